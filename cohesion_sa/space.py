@@ -111,7 +111,7 @@ class Parameter:
         slack = 1e-12 * max(abs(self.low), abs(self.high))
         if not math.isfinite(v) or v < self.low - slack or v > self.high + slack:
             raise ValueError(
-                f"parameter {self.name} = {value!r} {self.unit} is outside its bounds "
+                f"parameter {self.name} = {v!r} {self.unit} is outside its bounds "
                 f"[{self.low:g}, {self.high:g}] {self.unit}"
             )
         return v
