@@ -1,0 +1,390 @@
+"""Gaussian-process surrogates of scalar responses.
+
+:class:`GPSurrogate` follows the scikit-learn estimator contract: ``__init__`` stores settings,
+:meth:`GPSurrogate.fit` validates and returns ``self``, learned attributes end in ``_``,
+``predict(X, return_std=True)`` gives the uncertainty and ``random_state`` seeds the optimiser
+restarts. Inputs are **design coordinates** (log10 for log-scale parameters, see
+:mod:`cohesion_sa.space`), scaled to the unit cube by ``bounds`` (the space's design bounds) so
+that the anisotropic length scales are comparable between parameters.
+
+The kernel is ``C · k(r) + W``: an anisotropic Matérn (ν = 3/2, 5/2) or RBF signal ``k`` times an
+amplitude ``C``, plus a white-noise term ``W`` that absorbs run-to-run scatter of the simulator.
+The *latent* (noise-free) posterior is what sensitivity indices need; the *predictive* one, which
+adds the noise variance, is what held-out runs are compared with.
+
+:class:`SurrogateSet` bundles one surrogate per response (and optionally a curve surrogate) with
+the parameter space, so a saved file answers physical queries on its own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+from scipy.stats import norm
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from .space import ParameterSpace
+
+KERNELS = ("matern52", "matern32", "rbf")
+FILE_FORMAT = "cohesion-sa-surrogates/1"
+
+
+class GPSurrogate(RegressorMixin, BaseEstimator):
+    """Anisotropic GP regression on unit-scaled design coordinates.
+
+    Parameters
+    ----------
+    kernel : {"matern52", "matern32", "rbf"}
+        Signal kernel (anisotropic: one length scale per input).
+    bounds : array-like of shape (d, 2) or None
+        Design-coordinate box mapped onto the unit cube. ``None``: the training data's range.
+    log_y : bool
+        Fit ``log(y)`` (positive responses spanning decades); predictions are returned on the
+        response scale (log-normal mean and standard deviation; quantiles by
+        :meth:`predict_interval`).
+    noise : bool
+        Add a fitted white-noise term (recommended for DEM responses).
+    noise_bounds : tuple of float
+        Bounds of the white-noise variance on the standardised response.
+    length_scale_bounds : tuple of float
+        Bounds of every length scale, in unit-cube units.
+    n_restarts_optimizer : int
+        Extra restarts of the marginal-likelihood optimiser from random hyperparameters.
+    random_state : int or None
+        Seed of those restarts.
+    """
+
+    def __init__(self, kernel="matern52", bounds=None, log_y=False, noise=True,
+                 noise_bounds=(1e-10, 1.0), length_scale_bounds=(1e-2, 1e2),
+                 n_restarts_optimizer=2, random_state=None):
+        self.kernel = kernel
+        self.bounds = bounds
+        self.log_y = log_y
+        self.noise = noise
+        self.noise_bounds = noise_bounds
+        self.length_scale_bounds = length_scale_bounds
+        self.n_restarts_optimizer = n_restarts_optimizer
+        self.random_state = random_state
+
+    # -- fitting ------------------------------------------------------------------------------
+    def _signal_kernel(self, d: int):
+        ls = np.full(d, 0.5)
+        if self.kernel == "rbf":
+            k = RBF(ls, length_scale_bounds=self.length_scale_bounds)
+        else:
+            nu = 2.5 if self.kernel == "matern52" else 1.5
+            k = Matern(ls, length_scale_bounds=self.length_scale_bounds, nu=nu)
+        return ConstantKernel(1.0, (1e-3, 1e3)) * k
+
+    def fit(self, X, y):
+        """Fit to ``X`` (n, d) in design coordinates and responses ``y`` (n,). Returns self."""
+        if self.kernel not in KERNELS:
+            raise ValueError(f"kernel={self.kernel!r}; allowed: {', '.join(KERNELS)}")
+        if (isinstance(self.n_restarts_optimizer, bool)
+                or not isinstance(self.n_restarts_optimizer, (int, np.integer))
+                or self.n_restarts_optimizer < 0):
+            raise ValueError(f"n_restarts_optimizer={self.n_restarts_optimizer!r}; "
+                             "need an integer >= 0")
+        X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
+        if self.log_y:
+            if np.any(y <= 0):
+                raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
+            y = np.log(y)
+        d = X.shape[1]
+        if self.bounds is None:
+            lo, hi = X.min(axis=0), X.max(axis=0)
+        else:
+            b = np.asarray(self.bounds, dtype=float)
+            if b.shape != (d, 2) or not np.all(b[:, 1] > b[:, 0]):
+                raise ValueError(f"bounds has shape {b.shape}; need ({d}, 2) with low < high")
+            lo, hi = b[:, 0], b[:, 1]
+        span = np.where(hi > lo, hi - lo, 1.0)
+        self.x_low_, self.x_span_ = lo, span
+        self.y_mean_ = float(y.mean())
+        self.y_scale_ = float(y.std()) if y.std() > 0 else 1.0
+        kernel = self._signal_kernel(d)
+        if self.noise:
+            kernel = kernel + WhiteKernel(1e-4, noise_level_bounds=self.noise_bounds)
+        gp = GaussianProcessRegressor(kernel, alpha=1e-10, normalize_y=False,
+                                      n_restarts_optimizer=int(self.n_restarts_optimizer),
+                                      random_state=self.random_state)
+        gp.fit(self._unit(X), (y - self.y_mean_) / self.y_scale_)
+        self.gp_ = gp
+        self.kernel_ = gp.kernel_
+        self.signal_kernel_ = gp.kernel_.k1 if self.noise else gp.kernel_
+        self.noise_variance_ = (float(gp.kernel_.k2.noise_level) * self.y_scale_**2
+                                if self.noise else 0.0)
+        self.X_train_unit_ = gp.X_train_
+        return self
+
+    def _unit(self, X) -> np.ndarray:
+        return (X - self.x_low_) / self.x_span_
+
+    def _check_X(self, X) -> np.ndarray:
+        check_is_fitted(self, "gp_")
+        return validate_data(self, X, reset=False, dtype=np.float64)
+
+    # -- latent posterior (transformed scale) -------------------------------------------------
+    def latent(self, X, return_cov=False):
+        """Mean and std (or covariance) of the noise-free latent function on the fitted scale.
+
+        The fitted scale is ``log(y)`` with ``log_y=True``, else ``y``.
+        """
+        return self._latent_unit(self._unit(self._check_X(X)), return_cov)
+
+    def _latent_unit(self, Xu, return_cov=False):
+        k_star = self.signal_kernel_(Xu, self.X_train_unit_)
+        mean = k_star @ self.gp_.alpha_
+        v = solve_triangular(self.gp_.L_, k_star.T, lower=True, check_finite=False)
+        if return_cov:
+            cov = self.signal_kernel_(Xu) - v.T @ v
+            return (self.y_mean_ + self.y_scale_ * mean, cov * self.y_scale_**2)
+        var = np.maximum(self.signal_kernel_.diag(Xu) - np.einsum("ij,ij->j", v, v), 0.0)
+        return self.y_mean_ + self.y_scale_ * mean, np.sqrt(var) * self.y_scale_
+
+    def moments(self, X, level=0.95, include_noise=True, _checked=False):
+        """Mean, std, and the central ``level`` interval at ``X`` from one posterior evaluation.
+
+        Returns ``(mean, std, low, high)`` on the response scale: log-normal moments and exact
+        quantiles with ``log_y``, Gaussian ones otherwise. ``include_noise`` adds the fitted
+        run-to-run noise (compare with held-out runs) or leaves it out (the latent function).
+        """
+        if not 0 < level < 1:
+            raise ValueError(f"level={level!r}; need 0 < level < 1")
+        if _checked:  # internal fast path: X already float (n, d) design coordinates
+            check_is_fitted(self, "gp_")
+            X = np.asarray(X, dtype=float)
+        else:
+            X = self._check_X(X)
+        mu, sd = self._latent_unit(self._unit(X))
+        if include_noise:
+            sd = np.sqrt(sd**2 + self.noise_variance_)
+        z = norm.ppf(0.5 + level / 2)
+        lo, hi = mu - z * sd, mu + z * sd
+        if self.log_y:
+            mean = np.exp(mu + 0.5 * sd**2)
+            return mean, mean * np.sqrt(np.expm1(sd**2)), np.exp(lo), np.exp(hi)
+        return mu, sd, lo, hi
+
+    def predict(self, X, return_std=False, include_noise=True):
+        """Predict responses at ``X`` (design coordinates).
+
+        Returns the mean, and with ``return_std`` the standard deviation, on the response scale;
+        ``include_noise`` adds the fitted run-to-run noise (compare with held-out runs) or leaves
+        it out (the latent function).
+        """
+        mean, std, _, _ = self.moments(X, include_noise=include_noise)
+        return (mean, std) if return_std else mean
+
+    def predict_interval(self, X, level=0.95, include_noise=True):
+        """Central ``level`` predictive interval (exact quantiles, also for ``log_y``)."""
+        return self.moments(X, level, include_noise)[2:]
+
+    def sample_posterior(self, X, n_draws, random_state=None, method="auto", n_features=2000):
+        """Joint draws of the latent function at ``X``: array (n_draws, n), response scale.
+
+        Used by the surrogate route to Sobol indices (Marrel et al. 2009), where each draw is one
+        plausible model given the training runs.
+
+        Parameters
+        ----------
+        method : {"auto", "exact", "pathwise"}
+            ``exact``: Cholesky factor of the joint posterior covariance (O(n³); ``auto`` uses
+            it up to 1,500 points). ``pathwise``: Matheron's rule with a random-Fourier-feature
+            prior draw (Wilson et al. 2020, "Efficiently sampling functions from Gaussian
+            process posteriors", ICML), linear in n, so Saltelli samples of many thousand
+            points are affordable.
+        n_features : int
+            Random Fourier features of the pathwise prior draw.
+        """
+        n_draws = int(n_draws)
+        if n_draws < 1:
+            raise ValueError(f"n_draws={n_draws}; need >= 1")
+        if method not in ("auto", "exact", "pathwise"):
+            raise ValueError(f"method={method!r}; allowed: auto, exact, pathwise")
+        X = self._check_X(X)
+        rng = np.random.default_rng(random_state)
+        if method == "exact" or (method == "auto" and len(X) <= 1500):
+            draws = self._sample_exact(X, n_draws, rng)
+        else:
+            draws = self._sample_pathwise(X, n_draws, rng, int(n_features))
+        return np.exp(draws) if self.log_y else draws
+
+    def _sample_exact(self, X, n_draws, rng):
+        mu, cov = self.latent(X, return_cov=True)
+        cov = 0.5 * (cov + cov.T)
+        jitter = 1e-10 * max(float(np.mean(np.diag(cov))), 1e-300)
+        for _ in range(8):
+            try:
+                chol = np.linalg.cholesky(cov + jitter * np.eye(len(mu)))
+                break
+            except np.linalg.LinAlgError:
+                jitter *= 100.0
+        else:  # pragma: no cover - a PSD covariance factors once the jitter is large enough
+            raise np.linalg.LinAlgError("posterior covariance could not be factorised")
+        return mu + rng.standard_normal((n_draws, len(mu))) @ chol.T
+
+    def _sample_pathwise(self, X, n_draws, rng, n_features):
+        amp = float(self.signal_kernel_.k1.constant_value)
+        base = self.signal_kernel_.k2
+        ls = np.broadcast_to(np.asarray(base.length_scale, dtype=float), (X.shape[1],))
+        # Spectral density: Gaussian for RBF, Student-t with 2ν dof for Matérn ν.
+        omega = rng.standard_normal((n_features, X.shape[1])) / ls
+        if isinstance(base, Matern):
+            omega *= np.sqrt(2 * base.nu / rng.chisquare(2 * base.nu, size=(n_features, 1)))
+        phase = rng.uniform(0, 2 * np.pi, n_features)
+        weights = rng.standard_normal((n_features, n_draws))
+        scale = np.sqrt(2 * amp / n_features)
+
+        def prior(Xu):
+            return scale * np.cos(Xu @ omega.T + phase) @ weights  # (n, n_draws)
+
+        Xt = self.X_train_unit_
+        y_t = self.gp_.y_train_  # standardised training responses
+        eps = rng.standard_normal((len(Xt), n_draws)) * np.sqrt(
+            float(self.kernel_.k2.noise_level) if self.noise else 0.0)
+        resid = y_t[:, None] - prior(Xt) - eps
+        coef = cho_solve((self.gp_.L_, True), resid, check_finite=False)  # (n_train, n_draws)
+        Xu = self._unit(X)
+        out = np.empty((n_draws, len(X)))
+        for start in range(0, len(X), 2048):
+            chunk = Xu[start:start + 2048]
+            f = prior(chunk) + self.signal_kernel_(chunk, Xt) @ coef
+            out[:, start:start + 2048] = f.T
+        return self.y_mean_ + self.y_scale_ * out
+
+    def log_marginal_likelihood(self) -> float:
+        check_is_fitted(self, "gp_")
+        return float(self.gp_.log_marginal_likelihood_value_)
+
+    @property
+    def length_scales_(self) -> np.ndarray:
+        """Fitted length scales in unit-cube units (small = the response varies fast)."""
+        check_is_fitted(self, "gp_")
+        return np.atleast_1d(self.signal_kernel_.k2.length_scale)
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.single_output = True
+        return tags
+
+
+def _validate_responses(frame, names: Sequence[str]) -> dict[str, np.ndarray]:
+    out = {}
+    for name in names:
+        try:
+            y = np.asarray(frame[name], dtype=float)
+        except KeyError:
+            raise KeyError(f"no response column {name!r}") from None
+        out[name] = y
+    return out
+
+
+@dataclass(eq=False)
+class SurrogateSet:
+    """One :class:`GPSurrogate` per response over a :class:`ParameterSpace`, plus metadata.
+
+    Queries take **physical** parameter values (the units users type); conversion to design
+    coordinates happens here. ``curve`` optionally holds a
+    :class:`cohesion_sa.curve_surrogate.CurveSurrogate` fitted on the same space.
+    """
+
+    space: ParameterSpace
+    models: dict[str, GPSurrogate]
+    curve: object | None = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def response_names(self) -> tuple[str, ...]:
+        return tuple(self.models)
+
+    @classmethod
+    def fit(cls, space: ParameterSpace, X_physical, responses: Mapping[str, Sequence[float]], *,
+            log_y: Mapping[str, bool] | bool = False, kernel="matern52", noise=True,
+            n_restarts_optimizer=2, random_state=0, meta=None) -> SurrogateSet:
+        """Fit one surrogate per entry of ``responses`` (a dict or a DataFrame of columns).
+
+        Rows with a non-finite response are refused (drop failed runs first, explicitly).
+        """
+        X = space.to_design(space.check_matrix(X_physical))
+        names = list(responses.keys()) if isinstance(responses, Mapping) else list(responses)
+        ys = _validate_responses(responses, names)
+        models = {}
+        for name, y in ys.items():
+            if y.shape != (len(X),):
+                raise ValueError(f"response {name!r} has {y.size} values for {len(X)} points")
+            bad = ~np.isfinite(y)
+            if bad.any():
+                raise ValueError(f"response {name!r} has {int(bad.sum())} non-finite values "
+                                 f"(first at row {int(np.flatnonzero(bad)[0])}); drop failed runs")
+            lg = log_y.get(name, False) if isinstance(log_y, Mapping) else bool(log_y)
+            models[name] = GPSurrogate(kernel=kernel, bounds=space.design_bounds, log_y=lg,
+                                       noise=noise, n_restarts_optimizer=n_restarts_optimizer,
+                                       random_state=random_state).fit(X, y)
+        return cls(space, models, None, dict(meta or {}, n_train=len(X)))
+
+    def fit_curves(self, X_physical, curves, **options) -> SurrogateSet:
+        """Fit and attach a :class:`~cohesion_sa.curve_surrogate.CurveSurrogate`; returns self.
+
+        ``options`` go to the curve surrogate (``n_grid``, ``n_components``, ...).
+        """
+        from .curve_surrogate import CurveSurrogate
+
+        X = self.space.to_design(self.space.check_matrix(X_physical))
+        options.setdefault("random_state", 0)
+        self.curve = CurveSurrogate(bounds=self.space.design_bounds, **options).fit(X, curves)
+        return self
+
+    def _design(self, X_physical) -> np.ndarray:
+        if isinstance(X_physical, Mapping):
+            X_physical = [[X_physical[n] for n in self.space.names]] if all(
+                n in X_physical for n in self.space.names) else self.space.point(X_physical)
+        return self.space.to_design(self.space.check_matrix(X_physical))
+
+    def predict(self, X_physical, *, level=0.95) -> dict[str, dict[str, np.ndarray]]:
+        """``{response: {"mean", "std", "low", "high"}}`` at physical points (n, d) or a dict."""
+        Xd = self._design(X_physical)
+        out = {}
+        for name, m in self.models.items():
+            mean, std, lo, hi = m.moments(Xd, level, _checked=True)
+            out[name] = {"mean": mean, "std": std, "low": lo, "high": hi}
+        return out
+
+    def save(self, path) -> Path:
+        """Write the set (space, models, curve surrogate, metadata) to one file (joblib)."""
+        import joblib
+
+        path = Path(path)
+        payload = {"format": FILE_FORMAT, "space": self.space.to_dict(), "models": self.models,
+                   "curve": self.curve, "meta": self.meta}
+        joblib.dump(payload, path, compress=3)
+        return path
+
+    @classmethod
+    def load(cls, path) -> SurrogateSet:
+        """Read a file written by :meth:`save`; refuses other files with a clear error.
+
+        The file is a pickle: load only surrogate files you or your colleagues wrote.
+        """
+        import joblib
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"surrogate file {str(path)!r} not found")
+        try:
+            payload = joblib.load(path)
+        except Exception as err:
+            raise ValueError(f"{path} is not a cohesion-sa surrogate file ({err})") from None
+        if not isinstance(payload, dict) or payload.get("format") != FILE_FORMAT:
+            raise ValueError(f"{path} is not a cohesion-sa surrogate file "
+                             f"(expected format {FILE_FORMAT!r})")
+        return cls(ParameterSpace.from_dict(payload["space"]), payload["models"],
+                   payload.get("curve"), payload.get("meta", {}))
+

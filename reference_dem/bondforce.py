@@ -1,0 +1,220 @@
+"""The bond loop: Potyondy & Cundall (2004) parallel bonds as in the paper's eqs 8–18.
+
+Per bond b between i and j (unit normal n from i to j, centre distance d):
+
+* centre c = x_i + a_i n with a_i = d r_i/(r_i + r_j) (a_j = d - a_i);
+* relative velocity at c: v_rel = v_i - v_j + (a_i ω_i + a_j ω_j) × n;
+* normal deformation s_n = d - d_0, the exact time integral of the normal part of v_rel (the
+  rotational terms have no normal component), so it never drifts;
+* tangential deformation s_t += v_t dt, carried into the current tangent plane and turned with the
+  mean spin of the pair about n (objective);
+* twist θ_n += (ω_i - ω_j)·n dt and bending θ_t += tangential part of (ω_i - ω_j) dt;
+* F_n = K_n A s_n (on i, along n), F_t = -K_t A s_t, M_n = -K_t J θ_n n, M_t = -K_n I θ_t, with
+  A = π r_b², I = π r_b⁴/4, J = π r_b⁴/2; optional viscous forces -c_n v_n n - c_t v_t;
+* σ = F_n/A + |M_t| r_b/I (tension > 0) and τ = |F_t|/A + |M_n| r_b/J; the bond breaks when
+  σ > σ_max (mode 1, tension) or τ > τ_max (mode 2, shear) - the larger ratio names the mode.
+
+Wall bonds (j = -1) use the wall as the j side: n = -n_wall, d = distance to the plane, c on the
+plane, no spin of the wall. Each bond writes its force and torques into per-bond arrays
+(race-free); the integrator gathers them per particle.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .arrays import NCHUNK
+from .contacts import FASTMATH
+from .laws import rotate_tangential
+
+PI = math.pi
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _bond(b, P, B, W, prm, dt_inc, time):
+    """Evaluate bond b; returns (viscous dissipation, released energy, broken mode)."""
+    i = B.i[b]
+    j = B.j[b]
+    pos = P.pos
+    om = P.omega
+    vel = P.vel
+    if j >= 0:
+        dx = pos[0, j] - pos[0, i]
+        dy = pos[1, j] - pos[1, i]
+        dz = pos[2, j] - pos[2, i]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = d * P.radius[i] / (P.radius[i] + P.radius[j])
+        aj = d - ai
+        wjx = om[0, j]
+        wjy = om[1, j]
+        wjz = om[2, j]
+        sx = ai * om[0, i] + aj * wjx
+        sy = ai * om[1, i] + aj * wjy
+        sz = ai * om[2, i] + aj * wjz
+        vx = vel[0, i] - vel[0, j] + (sy * nz - sz * ny)
+        vy = vel[1, i] - vel[1, j] + (sz * nx - sx * nz)
+        vz = vel[2, i] - vel[2, j] + (sx * ny - sy * nx)
+        spin = 0.5 * dt_inc * ((om[0, i] + wjx) * nx + (om[1, i] + wjy) * ny
+                               + (om[2, i] + wjz) * nz)
+    else:
+        w = B.wall[b]
+        if not W.active[w]:
+            B.out_f[0, b] = 0.0
+            B.out_f[1, b] = 0.0
+            B.out_f[2, b] = 0.0
+            B.out_ti[0, b] = 0.0
+            B.out_ti[1, b] = 0.0
+            B.out_ti[2, b] = 0.0
+            return 0.0, 0.0, 0
+        nx = -W.normal[0, w]
+        ny = -W.normal[1, w]
+        nz = -W.normal[2, w]
+        d = -((pos[0, i] - W.point[0, w]) * nx + (pos[1, i] - W.point[1, w]) * ny
+              + (pos[2, i] - W.point[2, w]) * nz)
+        ai = d
+        aj = 0.0
+        wjx = 0.0
+        wjy = 0.0
+        wjz = 0.0
+        sx = ai * om[0, i]
+        sy = ai * om[1, i]
+        sz = ai * om[2, i]
+        vx = vel[0, i] - W.vel[0, w] + (sy * nz - sz * ny)
+        vy = vel[1, i] - W.vel[1, w] + (sz * nx - sx * nz)
+        vz = vel[2, i] - W.vel[2, w] + (sx * ny - sy * nx)
+        spin = 0.0
+    vn = vx * nx + vy * ny + vz * nz
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    stx, sty, stz = rotate_tangential(B.s_t[0, b], B.s_t[1, b], B.s_t[2, b], nx, ny, nz, spin)
+    stx += vtx * dt_inc
+    sty += vty * dt_inc
+    stz += vtz * dt_inc
+    rb = B.radius[b]
+    area = PI * rb * rb
+    kna = B.k_n[b] * area
+    kta = B.k_t[b] * area
+    s_n = d - B.length0[b]
+    f_n = kna * s_n
+    ftx = -kta * stx
+    fty = -kta * sty
+    ftz = -kta * stz
+    f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+    sigma = f_n / area
+    tau = f_t / area
+    e_el = 0.5 * kna * s_n * s_n + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
+    mnx = 0.0
+    mny = 0.0
+    mnz = 0.0
+    mtx = 0.0
+    mty = 0.0
+    mtz = 0.0
+    th_n = 0.0
+    thx = 0.0
+    thy = 0.0
+    thz = 0.0
+    if prm.moments:
+        ine = 0.25 * PI * rb * rb * rb * rb
+        jp = 2.0 * ine
+        dox = (om[0, i] - wjx) * dt_inc
+        doy = (om[1, i] - wjy) * dt_inc
+        doz = (om[2, i] - wjz) * dt_inc
+        don = dox * nx + doy * ny + doz * nz
+        th_n = B.theta_n[b] + don
+        thx, thy, thz = rotate_tangential(B.theta_t[0, b], B.theta_t[1, b], B.theta_t[2, b],
+                                          nx, ny, nz, spin)
+        thx += dox - don * nx
+        thy += doy - don * ny
+        thz += doz - don * nz
+        ktj = B.k_t[b] * jp
+        kni = B.k_n[b] * ine
+        m_n = -ktj * th_n
+        mnx = m_n * nx
+        mny = m_n * ny
+        mnz = m_n * nz
+        mtx = -kni * thx
+        mty = -kni * thy
+        mtz = -kni * thz
+        m_t = math.sqrt(mtx * mtx + mty * mty + mtz * mtz)
+        sigma += m_t * rb / ine
+        tau += abs(m_n) * rb / jp
+        e_el += 0.5 * ktj * th_n * th_n + 0.5 * kni * (thx * thx + thy * thy + thz * thz)
+    rs = sigma / B.sigma_max[b]
+    rt = tau / B.tau_max[b]
+    if rs > 1.0 or rt > 1.0:
+        mode = 1 if rs >= rt else 2
+        B.intact[b] = 0
+        B.mode[b] = mode
+        B.break_time[b] = time
+        B.break_pos[0, b] = pos[0, i] + ai * nx
+        B.break_pos[1, b] = pos[1, i] + ai * ny
+        B.break_pos[2, b] = pos[2, i] + ai * nz
+        B.normal_force[b] = 0.0
+        B.shear_force[b] = 0.0
+        for c in range(3):
+            B.out_f[c, b] = 0.0
+            B.out_ti[c, b] = 0.0
+            B.out_tj[c, b] = 0.0
+        return 0.0, e_el, mode
+    B.s_t[0, b] = stx
+    B.s_t[1, b] = sty
+    B.s_t[2, b] = stz
+    B.theta_n[b] = th_n
+    B.theta_t[0, b] = thx
+    B.theta_t[1, b] = thy
+    B.theta_t[2, b] = thz
+    B.normal_force[b] = f_n
+    B.shear_force[b] = f_t
+    cn = B.c_n[b]
+    ct = B.c_t[b]
+    e_v = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+    # force on i: elastic normal (along n in tension) + tangential + viscous
+    gx = ftx - ct * vtx
+    gy = fty - ct * vty
+    gz = ftz - ct * vtz
+    fnn = f_n - cn * vn
+    B.out_f[0, b] = fnn * nx + gx
+    B.out_f[1, b] = fnn * ny + gy
+    B.out_f[2, b] = fnn * nz + gz
+    cx = ny * gz - nz * gy
+    cy = nz * gx - nx * gz
+    cz = nx * gy - ny * gx
+    B.out_ti[0, b] = ai * cx + mnx + mtx
+    B.out_ti[1, b] = ai * cy + mny + mty
+    B.out_ti[2, b] = ai * cz + mnz + mtz
+    B.out_tj[0, b] = aj * cx - mnx - mtx
+    B.out_tj[1, b] = aj * cy - mny - mty
+    B.out_tj[2, b] = aj * cz - mnz - mtz
+    return e_v, 0.0, 0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
+    """Evaluate the intact bonds of chunk ``ch``; energies into ``ch_acc[ch, 2:4]``, break
+    counts into ``ch_acc[ch, 4:6]``."""
+    nb = B.i.shape[0]
+    size = (nb + NCHUNK - 1) // NCHUNK
+    e_v = 0.0
+    e_r = 0.0
+    n_t = 0.0
+    n_s = 0.0
+    for b in range(ch * size, min(nb, (ch + 1) * size)):
+        if B.intact[b]:
+            a, r, mode = _bond(b, P, B, W, prm, dt_inc, time)
+            e_v += a
+            e_r += r
+            if mode == 1:
+                n_t += 1.0
+            elif mode == 2:
+                n_s += 1.0
+    ch_acc[ch, 2] += e_v
+    ch_acc[ch, 3] += e_r
+    ch_acc[ch, 4] += n_t
+    ch_acc[ch, 5] += n_s

@@ -1,0 +1,392 @@
+"""Velocity-Verlet for translation and rotation, and the compiled step driver.
+
+One step (dt):
+1. half kick v += dt/2 F/m, ω += dt/2 T/I (free particles; optional Cundall local damping
+   F - α|F|sign(v) per component), drift x += dt v (fixed particles drift with their prescribed
+   velocity); walls move;
+2. forces at the new positions: contact pairs, bonds (increments from the half-step velocities, so
+   the increments are exactly the drift), then a per-particle gather that adds walls and gravity;
+3. second half kick. The gather also predicts the next drift's largest displacement from the
+   Verlet reference so that the driver stops *before* a drift that would invalidate the list.
+
+Compiled code returns :class:`reference_dem.errors.Flag` bits; Python raises.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .arrays import (
+    A_BOND_RELEASED,
+    A_BOND_VISCOUS,
+    A_BROKEN_S,
+    A_BROKEN_T,
+    A_DAMPING,
+    A_FRICTION,
+    A_HYST,
+    A_NEXT_DISP,
+    A_STEP,
+    A_TIME,
+    A_WORK_DRIVEN,
+    A_WORK_GRAVITY,
+    A_WORK_WALLS,
+    NCHUNK,
+)
+from .bondforce import bond_chunk
+from .contacts import FASTMATH, contact_chunk, wall_contact
+
+F_NAN = 1
+F_LOST = 2
+F_REBUILD = 8
+F_TOO_FAST = 16
+
+N_CH_ACC = 12  # per-chunk accumulator columns
+# 0 hyst, 1 friction, 2 bond viscous, 3 released, 4 broken t, 5 broken s, 6 damping,
+# 7 work gravity, 8 work driven, 9 next disp (max), 10 nan count, 11 lost count
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always")
+def _damped(f, v, alpha):
+    if alpha == 0.0 or v == 0.0:
+        return f
+    return f - alpha * abs(f) * (1.0 if v > 0.0 else -1.0)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def kick_drift_chunk(ch, P, prm, ch_acc):
+    """First half kick and drift of chunk ``ch``; lost particles counted in ``ch_acc[ch, 11]``."""
+    n = P.radius.shape[0]
+    dt = prm.dt
+    h = 0.5 * dt
+    alpha = prm.local_damping
+    size = (n + NCHUNK - 1) // NCHUNK
+    if True:
+        e_d = 0.0
+        lost = 0.0
+        for p in range(ch * size, min(n, (ch + 1) * size)):
+            if not P.fixed[p]:
+                im = P.inv_mass[p]
+                ii = P.inv_inertia[p]
+                for c in range(3):
+                    v = P.vel[c, p]
+                    f = _damped(P.force[c, p], v, alpha)
+                    e_d += (P.force[c, p] - f) * v * h
+                    P.vel[c, p] = v + h * f * im
+                    w = P.omega[c, p]
+                    t = _damped(P.torque[c, p], w, alpha)
+                    e_d += (P.torque[c, p] - t) * w * h
+                    P.omega[c, p] = w + h * t * ii
+            x = P.pos[0, p] + dt * P.vel[0, p]
+            y = P.pos[1, p] + dt * P.vel[1, p]
+            z = P.pos[2, p] + dt * P.vel[2, p]
+            P.pos[0, p] = x
+            P.pos[1, p] = y
+            P.pos[2, p] = z
+            if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
+                    and prm.lo_z <= z <= prm.hi_z):
+                lost += 1.0
+        ch_acc[ch, 6] += e_d
+        ch_acc[ch, 11] += lost
+
+
+@njit(cache=True)
+def move_walls(W, dt):
+    for w in range(W.point.shape[1]):
+        for c in range(3):
+            W.point[c, w] += dt * W.vel[c, w]
+            W.disp[c, w] += dt * W.vel[c, w]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
+    """Sum pair, bond, wall and gravity forces per particle of chunk ``ch``; optionally the
+    second half kick. Wall reactions go into ``wall_ch[ch]`` (W, 6: force, moment).
+    """
+    n = P.radius.shape[0]
+    nw = W.point.shape[1]
+    dt = prm.dt
+    h = 0.5 * dt
+    alpha = prm.local_damping
+    size = (n + NCHUNK - 1) // NCHUNK
+    if True:
+        e_h = 0.0
+        e_f = 0.0
+        e_d = 0.0
+        w_g = 0.0
+        w_dr = 0.0
+        disp = 0.0
+        nan = 0.0
+        for p in range(ch * size, min(n, (ch + 1) * size)):
+            m = P.mass[p]
+            fx = m * prm.gx
+            fy = m * prm.gy
+            fz = m * prm.gz
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for k in range(C.start[p], C.start[p + 1]):
+                if C.touch[k]:
+                    fx += C.out_f[0, k]
+                    fy += C.out_f[1, k]
+                    fz += C.out_f[2, k]
+                    tx += C.out_ti[0, k]
+                    ty += C.out_ti[1, k]
+                    tz += C.out_ti[2, k]
+            for kk in range(C.tstart[p], C.tstart[p + 1]):
+                k = C.tpair[kk]
+                if C.touch[k]:
+                    fx -= C.out_f[0, k]
+                    fy -= C.out_f[1, k]
+                    fz -= C.out_f[2, k]
+                    tx += C.out_tj[0, k]
+                    ty += C.out_tj[1, k]
+                    tz += C.out_tj[2, k]
+            for kk in range(B.pstart[p], B.pstart[p + 1]):
+                b = B.pbond[kk]
+                if B.pside[kk] > 0:
+                    fx += B.out_f[0, b]
+                    fy += B.out_f[1, b]
+                    fz += B.out_f[2, b]
+                    tx += B.out_ti[0, b]
+                    ty += B.out_ti[1, b]
+                    tz += B.out_ti[2, b]
+                else:
+                    fx -= B.out_f[0, b]
+                    fy -= B.out_f[1, b]
+                    fz -= B.out_f[2, b]
+                    tx += B.out_tj[0, b]
+                    ty += B.out_tj[1, b]
+                    tz += B.out_tj[2, b]
+            for w in range(nw):
+                if W.active[w]:
+                    wfx, wfy, wfz, wtx, wty, wtz, dist, a, b2 = wall_contact(p, w, P, W, prm,
+                                                                             dt_inc)
+                    if wfx != 0.0 or wfy != 0.0 or wfz != 0.0:
+                        fx += wfx
+                        fy += wfy
+                        fz += wfz
+                        tx += wtx
+                        ty += wty
+                        tz += wtz
+                        e_h += a
+                        e_f += b2
+                        # the wall feels -F at the contact point c = x - dist*n_w
+                        cx = P.pos[0, p] - dist * W.normal[0, w] - W.point[0, w]
+                        cy = P.pos[1, p] - dist * W.normal[1, w] - W.point[1, w]
+                        cz = P.pos[2, p] - dist * W.normal[2, w] - W.point[2, w]
+                        wall_ch[ch, w, 0] -= wfx
+                        wall_ch[ch, w, 1] -= wfy
+                        wall_ch[ch, w, 2] -= wfz
+                        wall_ch[ch, w, 3] -= cy * wfz - cz * wfy
+                        wall_ch[ch, w, 4] -= cz * wfx - cx * wfz
+                        wall_ch[ch, w, 5] -= cx * wfy - cy * wfx
+            P.force[0, p] = fx
+            P.force[1, p] = fy
+            P.force[2, p] = fz
+            P.torque[0, p] = tx
+            P.torque[1, p] = ty
+            P.torque[2, p] = tz
+            if not (math.isfinite(fx + fy + fz + tx + ty + tz)
+                    and math.isfinite(P.vel[0, p] + P.vel[1, p] + P.vel[2, p])):
+                nan += 1.0
+            if P.fixed[p]:
+                # work done on the rest of the system by the driven particle
+                w_dr -= (fx * P.vel[0, p] + fy * P.vel[1, p] + fz * P.vel[2, p]
+                         + tx * P.omega[0, p] + ty * P.omega[1, p] + tz * P.omega[2, p]) * dt_inc
+                vx = P.vel[0, p]
+                vy = P.vel[1, p]
+                vz = P.vel[2, p]
+            else:
+                w_g += m * (prm.gx * P.vel[0, p] + prm.gy * P.vel[1, p]
+                            + prm.gz * P.vel[2, p]) * dt_inc
+                if kick:
+                    im = P.inv_mass[p]
+                    ii = P.inv_inertia[p]
+                    for c in range(3):
+                        f = P.force[c, p]
+                        v = P.vel[c, p]
+                        fd = _damped(f, v, alpha)
+                        e_d += (f - fd) * v * h
+                        P.vel[c, p] = v + h * fd * im
+                        t = P.torque[c, p]
+                        wv = P.omega[c, p]
+                        td = _damped(t, wv, alpha)
+                        e_d += (t - td) * wv * h
+                        P.omega[c, p] = wv + h * td * ii
+                # predict the next half-step velocity (same expression as kick_drift)
+                im = P.inv_mass[p]
+                vx = P.vel[0, p] + h * _damped(fx, P.vel[0, p], alpha) * im
+                vy = P.vel[1, p] + h * _damped(fy, P.vel[1, p], alpha) * im
+                vz = P.vel[2, p] + h * _damped(fz, P.vel[2, p], alpha) * im
+            ex = P.pos[0, p] + dt * vx - P.x_ref[0, p]
+            ey = P.pos[1, p] + dt * vy - P.x_ref[1, p]
+            ez = P.pos[2, p] + dt * vz - P.x_ref[2, p]
+            e2 = ex * ex + ey * ey + ez * ez
+            if e2 > disp:
+                disp = e2
+        ch_acc[ch, 0] += e_h
+        ch_acc[ch, 1] += e_f
+        ch_acc[ch, 6] += e_d
+        ch_acc[ch, 7] += w_g
+        ch_acc[ch, 8] += w_dr
+        if disp > ch_acc[ch, 9]:
+            ch_acc[ch, 9] = disp
+        ch_acc[ch, 10] += nan
+
+
+@njit(cache=True, parallel=True)
+def _stage_par(stage, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
+    """One stage over all chunks, in parallel (stage 0 kick-drift, 1 contacts, 2 bonds,
+    3 gather). Each chunk writes only its own rows/bonds/particles: race-free."""
+    for ch in prange(NCHUNK):
+        _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+
+
+@njit(cache=True)
+def _stage_ser(stage, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
+    """The same stage, serially (no parallel-region overhead for one thread)."""
+    for ch in range(NCHUNK):
+        _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+
+
+@njit(cache=True)
+def _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
+    if stage == 0:
+        kick_drift_chunk(ch, P, prm, ch_acc)
+    elif stage == 1:
+        contact_chunk(ch, P, C, prm, dt_inc, ch_acc)
+    elif stage == 2:
+        bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc)
+    else:
+        gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _wall_reactions(P, B, W, prm, dt_inc, wall_ch):
+    """Total force/moment on each wall (contacts + wall bonds) and the work walls do."""
+    nw = W.point.shape[1]
+    work = 0.0
+    for w in range(nw):
+        for c in range(6):
+            s = 0.0
+            for ch in range(NCHUNK):
+                s += wall_ch[ch, w, c]
+            if c < 3:
+                W.force[c, w] = s
+            else:
+                W.moment[c - 3, w] = s
+    for b in range(prm.n_particle_bonds, B.i.shape[0]):
+        if B.intact[b]:
+            w = B.wall[b]
+            if W.active[w]:
+                fx = B.out_f[0, b]
+                fy = B.out_f[1, b]
+                fz = B.out_f[2, b]
+                i = B.i[b]
+                nwx = W.normal[0, w]
+                nwy = W.normal[1, w]
+                nwz = W.normal[2, w]
+                dist = ((P.pos[0, i] - W.point[0, w]) * nwx + (P.pos[1, i] - W.point[1, w]) * nwy
+                        + (P.pos[2, i] - W.point[2, w]) * nwz)
+                cx = P.pos[0, i] - dist * nwx - W.point[0, w]
+                cy = P.pos[1, i] - dist * nwy - W.point[1, w]
+                cz = P.pos[2, i] - dist * nwz - W.point[2, w]
+                W.force[0, w] -= fx
+                W.force[1, w] -= fy
+                W.force[2, w] -= fz
+                # the bond's couple on i: out_ti minus the lever term dist*(-n_w) x F
+                mx = B.out_ti[0, b] + dist * (nwy * fz - nwz * fy)
+                my = B.out_ti[1, b] + dist * (nwz * fx - nwx * fz)
+                mz = B.out_ti[2, b] + dist * (nwx * fy - nwy * fx)
+                W.moment[0, w] -= cy * fz - cz * fy + mx
+                W.moment[1, w] -= cz * fx - cx * fz + my
+                W.moment[2, w] -= cx * fy - cy * fx + mz
+    for w in range(nw):
+        if W.active[w]:
+            work -= (W.force[0, w] * W.vel[0, w] + W.force[1, w] * W.vel[1, w]
+                     + W.force[2, w] * W.vel[2, w]) * dt_inc
+    return work
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
+    """Evaluate all forces at the current positions (and the second half kick if ``kick``).
+
+    ``dt_inc`` is the time over which the half-step velocities act on the incremental
+    (tangential, rotational) deformations: dt during a step, 0 for a state re-evaluation.
+    Returns the flag bits (NaN).
+    """
+    ch_acc = np.zeros((NCHUNK, N_CH_ACC))
+    wall_ch = np.zeros((NCHUNK, W.point.shape[1], 6))
+    if par:
+        _stage_par(1, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _stage_par(2, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _stage_par(3, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+    else:
+        _stage_ser(1, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _stage_ser(2, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _stage_ser(3, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+    acc[A_WORK_WALLS] += _wall_reactions(P, B, W, prm, dt_inc, wall_ch)
+    tot = ch_acc.sum(axis=0)
+    acc[A_HYST] += tot[0]
+    acc[A_FRICTION] += tot[1]
+    acc[A_BOND_VISCOUS] += tot[2]
+    acc[A_BOND_RELEASED] += tot[3]
+    acc[A_BROKEN_T] += tot[4]
+    acc[A_BROKEN_S] += tot[5]
+    acc[A_DAMPING] += tot[6]
+    acc[A_WORK_GRAVITY] += tot[7]
+    acc[A_WORK_DRIVEN] += tot[8]
+    acc[A_NEXT_DISP] = math.sqrt(ch_acc[:, 9].max())
+    return F_NAN if tot[10] > 0 else 0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def run_steps(P, C, B, W, prm, acc, n_steps, par):
+    """Advance up to ``n_steps`` steps. Returns (flags, steps done).
+
+    Stops early with ``REBUILD`` before a drift that would move a particle more than half the
+    skin from its Verlet reference (the caller rebuilds the list and calls again), and with
+    ``NAN``/``LOST`` after the step where that happened.
+    """
+    ch_acc = np.zeros((NCHUNK, N_CH_ACC))
+    for s in range(n_steps):
+        if acc[A_NEXT_DISP] > prm.half_skin:
+            return F_REBUILD, s
+        ch_acc[:, 6] = 0.0
+        ch_acc[:, 11] = 0.0
+        if par:
+            _stage_par(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, ch_acc)
+        else:
+            _stage_ser(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, ch_acc)
+        move_walls(W, prm.dt)
+        acc[A_DAMPING] += ch_acc[:, 6].sum()
+        acc[A_TIME] += prm.dt
+        acc[A_STEP] += 1.0
+        flag = forces(P, C, B, W, prm, prm.dt, True, acc[A_TIME], acc, par)
+        if ch_acc[:, 11].sum() > 0:
+            flag |= F_LOST
+        if flag:
+            return flag, s + 1
+    return 0, n_steps
+
+
+@njit(cache=True)
+def predict_displacement(P, prm):
+    """Largest |x + dt v_half - x_ref| for the next drift (after the caller changed the state)."""
+    n = P.radius.shape[0]
+    h = 0.5 * prm.dt
+    big = 0.0
+    for p in range(n):
+        e2 = 0.0
+        for c in range(3):
+            v = P.vel[c, p]
+            if not P.fixed[p]:
+                v += h * _damped(P.force[c, p], v, prm.local_damping) * P.inv_mass[p]
+            e = P.pos[c, p] + prm.dt * v - P.x_ref[c, p]
+            e2 += e * e
+        big = max(big, e2)
+    return math.sqrt(big)

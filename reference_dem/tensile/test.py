@@ -1,0 +1,229 @@
+"""The tensile test: pull a prepared sample, record the curve, compute the responses.
+
+``run_tensile_test(params, config, seed) -> TensileResult``.
+
+The pull speed rule (:func:`pull_speed`). Quasi-static loading means that the loading time is
+many elastic-wave transits of the bar. In tension only the bonds carry load, so the bar's wave
+speed is about that of a chain of spheres joined by bond springs,
+c = d sqrt(k_n A_b / m) = sqrt(3 NS r / (4 rho)) (r the mean radius, A_b = pi r^2 / 4), and the
+strain at failure is about the bond's breaking stretch over its length, eps_f = NSL / (NS d).
+The grip speed v = eps_f c / transits loads the bar to eps_f in ``transits`` transit times,
+whatever the parameters: soft, strong bonds (NS = 1e8, NSL = 1000 kPa) stretch far and are
+pulled fast, stiff, weak ones slowly, and every run costs about the same number of steps
+(~ transits L / (c dt)). The speed is constant within a run. ``Pull.transits`` is shown to be
+converged by studies/convergence_tensile.py (halving the speed changes F_max by < 2 %).
+
+Force and displacement: the tension on the moving grip (N, the minus x-force the particles
+exert on it) against its displacement (mm) since the release.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from typing import NamedTuple
+
+import numpy as np
+
+from .config import TensileConfig, get_config
+from .frames import Frame, frame_from_simulation
+from .packing import MM, PackingCache, _check_seed
+from .preparation import FIXED_GRIP, MOVING_GRIP, MicroParams, micro_params, prepare
+from .responses import curve_responses
+
+TENSILE_VERSION = "1"
+"""Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
+
+
+class Breaks(NamedTuple):
+    """Broken bonds of a run.
+
+    Attributes
+    ----------
+    time : ndarray (n,)
+        Break time since the start of the pull (s).
+    displacement : ndarray (n,)
+        Grip displacement at the break (mm).
+    position : ndarray (n, 3)
+        Where the bond broke (mm).
+    mode : ndarray (n,) int
+        1 tension, 2 shear.
+    grip : ndarray (n,) bool
+        True for particle--grip bonds.
+    """
+
+    time: np.ndarray
+    displacement: np.ndarray
+    position: np.ndarray
+    mode: np.ndarray
+    grip: np.ndarray
+
+    def counts(self) -> dict:
+        return {"tension": int(np.sum(self.mode == 1)), "shear": int(np.sum(self.mode == 2)),
+                "grip": int(np.sum(self.grip))}
+
+
+class TensileResult(NamedTuple):
+    """Result of :func:`run_tensile_test`.
+
+    Attributes
+    ----------
+    curve : ndarray (n, 2)
+        Grip displacement (mm), force (N, tension positive).
+    responses : dict
+        ``F_max`` (N), ``energy`` (J), ``stiffness`` (N/mm) by :func:`.responses.curve_responses`.
+    breaks : Breaks
+    meta : dict
+        JSON-able: speed, time step, steps, particles, bonds, fracture position, energies, ...
+    frames : tuple of Frame
+        The sample at the peak and at the end (for pictures and VTK).
+    """
+
+    curve: np.ndarray
+    responses: dict
+    breaks: Breaks
+    meta: dict
+    frames: tuple = ()
+
+
+def wave_speed(micro: MicroParams, config: TensileConfig) -> float:
+    """Bond-chain wave speed sqrt(3 NS r / (4 rho)) (m/s) -- see the module docstring."""
+    r = config.sizes.mean_radius * MM
+    return math.sqrt(3.0 * micro.k_n * r / (4.0 * config.preparation.density))
+
+
+def failure_strain(micro: MicroParams, config: TensileConfig) -> float:
+    """Estimated strain at failure NSL / (NS d)."""
+    return micro.sigma_max / (micro.k_n * 2.0 * config.sizes.mean_radius * MM)
+
+
+def pull_speed(micro: MicroParams, config: TensileConfig) -> float:
+    """Grip speed (m/s) loading the bar to the estimated failure strain in ``transits`` transits."""
+    return failure_strain(micro, config) * wave_speed(micro, config) / config.pull.transits
+
+
+def _tension(snap) -> tuple[float, float]:
+    """(tension on the moving grip, tension on the fixed grip) in N from a snapshot."""
+    wf = np.asarray(snap.wall_force)
+    return float(-wf[MOVING_GRIP, 0]), float(wf[FIXED_GRIP, 0])
+
+
+def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = "quick",
+                     seed: int = 0, *, cache: PackingCache | None = None,
+                     frames: bool = True) -> TensileResult:
+    """Prepare a sample and pull it to rupture.
+
+    Parameters
+    ----------
+    params : mapping
+        ``YM`` (MPa), ``NS`` (N/m^3), ``NSL`` (kPa), ``TS`` (N/m^3), ``TSL`` (kPa).
+    config : str or TensileConfig
+        ``"quick"``, ``"standard"``, ``"fine"`` or a configuration.
+    seed : int
+        Fixes the packing (and so the whole run: the DEM itself is deterministic).
+    cache : PackingCache, optional
+        Where packings are cached (default ``data/packings``).
+    frames : bool
+        Capture the sample at the peak and at the end.
+    """
+    config = get_config(config)
+    seed = _check_seed(seed)
+    micro = micro_params(params)
+    t_wall = time.perf_counter()
+    prepared = prepare(config, micro, seed, cache)
+    sim = prepared.sim
+    pull = config.pull
+    if hasattr(sim, "set_local_damping"):
+        sim.set_local_damping(pull.damping)
+    length = prepared.meta["length_m"]
+    v = pull_speed(micro, config)
+    eps_f = failure_strain(micro, config)
+    u_est = eps_f * length
+    t_est = u_est / v
+    dt = float(sim.dt)
+    every = max(1, int(round(t_est / dt / pull.points)))
+    max_steps = int(math.ceil(pull.max_strain * t_est / dt))
+    t0, step0 = float(sim.time), int(sim.step_count)
+    x0 = float(sim.wall_displacement(MOVING_GRIP)[0])
+    sim.set_wall(MOVING_GRIP, velocity=(v, 0.0, 0.0))
+
+    rows = [(0.0, *_tension_now(sim))]
+    peak, peak_frame, below, stopped = -np.inf, None, 0, "max_strain"
+    energies = []
+    for snap in sim.run(max_steps, every=every):
+        f_move, f_fix = _tension(snap)
+        u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
+        rows.append((u, f_move, f_fix))
+        if f_move > peak:
+            peak = f_move
+            below = 0
+            if frames:
+                peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm")
+        elif f_move < pull.stop_fraction * peak:
+            below += 1
+            if below >= pull.stop_points:
+                stopped = "rupture"
+                break
+        else:
+            below = 0
+        energies.append(dict(snap.energies))
+    sim.set_wall(MOVING_GRIP, velocity=(0.0, 0.0, 0.0))
+    data = np.array(rows, dtype=float)
+    curve = data[:, :2].copy()
+    resp = curve_responses(curve)
+    breaks = _breaks(sim, t0, v, x0)
+    end_frame = frame_from_simulation(sim, label="after rupture" if stopped == "rupture"
+                                      else "end (no rupture)") if frames else None
+    work = float(np.sum(0.5 * (curve[1:, 1] + curve[:-1, 1]) * np.diff(curve[:, 0]))) * 1e-3
+    meta = {
+        "version": TENSILE_VERSION,
+        "config": config.name,
+        "seed": seed,
+        "speed_m_s": v,
+        "estimated_failure_strain": eps_f,
+        "wave_speed_m_s": wave_speed(micro, config),
+        "dt_s": dt,
+        "record_every": every,
+        "pull_steps": int(sim.step_count) - step0,
+        "pull_time_s": float(sim.time) - t0,
+        "stopped": stopped,
+        "failed": bool(resp.failed),
+        "u_peak_mm": resp.u_peak,
+        "u_failure_mm": resp.u_failure,
+        "fixed_grip_peak_N": float(np.max(data[:, 2])),
+        "breaks": breaks.counts(),
+        "fracture_x_mm": _fracture_x(breaks, resp.u_peak),
+        "external_work_J": work,
+        "energies_end": {k: float(x) for k, x in (energies[-1] if energies else {}).items()},
+        "notes": resp.notes,
+        **prepared.meta,
+        "wall_seconds": round(time.perf_counter() - t_wall, 3),
+    }
+    kept = tuple(f for f in (peak_frame, end_frame) if f is not None)
+    return TensileResult(curve, resp.as_dict(), breaks, meta, kept)
+
+
+def _tension_now(sim) -> tuple[float, float]:
+    return float(-sim.wall_force(MOVING_GRIP)[0]), float(sim.wall_force(FIXED_GRIP)[0])
+
+
+def _breaks(sim, t0: float, v: float, x0: float) -> Breaks:
+    b = sim.bonds()
+    broken = ~np.asarray(b.intact, dtype=bool)
+    bt = np.asarray(b.break_time, dtype=float)[broken]
+    during = bt >= t0  # bonds lost during release are not part of the test
+    sel = np.flatnonzero(broken)[during]
+    t = np.asarray(b.break_time, dtype=float)[sel] - t0
+    return Breaks(time=t, displacement=t * v / MM,
+                  position=np.asarray(b.break_position, dtype=float)[sel] / MM,
+                  mode=np.asarray(b.mode, dtype=np.int64)[sel],
+                  grip=np.asarray(b.j, dtype=np.int64)[sel] < 0)
+
+
+def _fracture_x(breaks: Breaks, u_peak: float) -> float | None:
+    """Median x (mm) of the bonds broken after the peak: where the fracture ran."""
+    after = breaks.displacement >= u_peak
+    if not after.any():
+        return None
+    return float(np.median(breaks.position[after, 0]))
