@@ -85,7 +85,8 @@ def _batch(surrogate: GPSurrogate, candidates_unit: np.ndarray, size: int) -> np
 def adaptive_design(evaluate: Callable[[Design], np.ndarray], space: ParameterSpace,
                     validation: tuple[Design, np.ndarray], *, target: float,
                     n_initial: int = 10, batch_size: int = 5, max_runs: int = 200,
-                    n_candidates: int = 2048, make_surrogate: Callable[[], GPSurrogate] | None = None,
+                    n_candidates: int = 2048,
+                    make_surrogate: Callable[[], GPSurrogate] | None = None,
                     seed: int = 0) -> AdaptiveResult:
     """Grow a design until the held-out normalised RMSE is at most ``target``.
 

@@ -205,6 +205,12 @@ def _worker_init(model_bytes: bytes, store: RunStore | None, threads: int | None
             os.environ[var] = str(threads)
     os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
     _WORKER["model"] = pickle.loads(model_bytes)
+    numba = sys.modules.get("numba")
+    if threads and numba is not None:  # imported before the variables were set (spawn's main)
+        try:
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        except (AttributeError, ValueError):
+            pass
     _WORKER["store"] = store
     threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
 
@@ -222,16 +228,17 @@ def _worker_run(spec: RunSpec) -> RunRecord:
     return _run_and_store(_WORKER["model"], _WORKER["store"], spec)
 
 
-# -- backends: each yields finished records ----------------------------------------------------
+# -- backends: each yields (finished record, whether it is already in the store) ---------------
 def _serial(model, store, todo, opts):
     for spec in todo:
-        yield evaluate_run(model, spec)
+        yield evaluate_run(model, spec), False
 
 
 def _local(model, store, todo, opts):
     workers = opts["workers"]
     ctx = multiprocessing.get_context(opts["mp_context"])
-    initargs = (pickle.dumps(model), store if opts["write_on_worker"] else None, opts["threads"])
+    on_worker = opts["write_on_worker"]
+    initargs = (pickle.dumps(model), store if on_worker else None, opts["threads"])
     pending = list(reversed(todo))  # pop() from the end keeps design order
     barren = 0  # consecutive pools that broke before finishing any run
     while pending:
@@ -259,10 +266,10 @@ def _local(model, store, todo, opts):
                         record = fut.result()
                     except BrokenProcessPool:
                         broken = True
-                        yield _failed(model, spec, _DIED, float("nan"))
+                        yield _failed(model, spec, _DIED, float("nan")), False
                     else:
                         finished += 1
-                        yield record
+                        yield record, on_worker
         except BaseException:  # Ctrl-C, or the caller stopped: do not wait for runs in flight
             _stop_pool(pool)
             raise
@@ -270,7 +277,7 @@ def _local(model, store, todo, opts):
         barren = barren + 1 if broken and not finished else 0
         if broken:  # the others that were running in the dead pool
             for spec in running.values():
-                yield _failed(model, spec, _DIED, float("nan"))
+                yield _failed(model, spec, _DIED, float("nan")), False
 
 
 def _stop_pool(pool: ProcessPoolExecutor) -> None:
@@ -314,9 +321,12 @@ def _dask(model, store, todo, opts):
         for fut in as_completed(futs):
             spec = futs[fut]
             try:
-                yield fut.result()
+                record = fut.result()
             except Exception as exc:  # e.g. KilledWorker: the run killed its worker repeatedly
-                yield _failed(model, spec, f"dask: {type(exc).__name__}: {exc}", float("nan"))
+                reason = f"dask: {type(exc).__name__}: {exc}"
+                yield _failed(model, spec, reason, float("nan")), False
+            else:
+                yield record, wstore is not None
     finally:
         if own:
             client.close()
@@ -389,7 +399,7 @@ def run_design(model, design: Design, store, *, seeds=0, independent: bool = Fal
         threads_per_worker = max(1, cores // workers)
     if write_on_worker is None:
         write_on_worker = store.shared
-    if backend == "local" and write_on_worker and not store.shared:
+    if backend != "serial" and write_on_worker and not store.shared:
         raise ValueError(f"write_on_worker=True needs a shared store; {store!r} is in memory")
     if backend != "dask" and (address is not None or client is not None):
         raise ValueError(f"address/client are Dask options; backend={backend!r}")
@@ -417,8 +427,8 @@ def run_design(model, design: Design, store, *, seeds=0, independent: bool = Fal
         bar.set_postfix(cached=cached, failed=0)
         n_failed = 0
         try:
-            for record in _BACKEND_FUNCS[backend](model, store, todo, opts):
-                if not opts["write_on_worker"]:
+            for record, written in _BACKEND_FUNCS[backend](model, store, todo, opts):
+                if not written:  # computed here, travelled back, or a failure seen only here
                     store.put(record)
                 new[record.key] = dataclasses.replace(record, curve=None)
                 n_failed += not record.ok

@@ -196,7 +196,8 @@ def sobol_gp(surrogate, space: ParameterSpace, *, response: str = "y", N: int = 
     st_lo, st_hi = np.percentile(st_all.reshape(-1, d), q, axis=0)
     extra = {"N": N, "n_draws": int(n_draws), "num_resamples": int(num_resamples),
              "S1_sd_gp": s1_draw.std(axis=0), "ST_sd_gp": st_draw.std(axis=0),
-             "S1_sd_mc": s1_all.std(axis=1).mean(axis=0), "ST_sd_mc": st_all.std(axis=1).mean(axis=0)}
+             "S1_sd_mc": s1_all.std(axis=1).mean(axis=0),
+             "ST_sd_mc": st_all.std(axis=1).mean(axis=0)}
     return SobolResult(space.names, response, s1_draw.mean(axis=0), s1_lo, s1_hi,
                        st_draw.mean(axis=0), st_lo, st_hi, "gp",
                        int(n_train) if n_train is not None else -1, conf_level, extra)

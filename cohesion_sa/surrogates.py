@@ -62,7 +62,7 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
     """
 
     def __init__(self, kernel="matern52", bounds=None, log_y=False, noise=True,
-                 noise_bounds=(1e-10, 1.0), length_scale_bounds=(1e-2, 1e2),
+                 noise_bounds=(1e-10, 1.0), length_scale_bounds=(5e-2, 1e2),
                  n_restarts_optimizer=2, random_state=None):
         self.kernel = kernel
         self.bounds = bounds

@@ -32,7 +32,7 @@ from .laws import rotate_tangential
 PI = math.pi
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def _bond(b, P, B, W, prm, dt_inc, time):
     """Evaluate bond b; returns (viscous dissipation, released energy, broken mode)."""
     i = B.i[b]

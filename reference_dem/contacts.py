@@ -17,7 +17,7 @@ from .laws import coulomb, rotate_tangential, series, walton_braun
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: NaN flags must work
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def _pair(k, i, j, P, C, prm, dt_inc):
     """Contact between particles i and j (pair index k). Returns (dissipated_hyst, dissipated_fric)."""
     pos = P.pos
@@ -117,7 +117,7 @@ def contact_chunk(ch, P, C, prm, dt_inc, ch_acc):
     ch_acc[ch, 1] += e_f
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def wall_contact(p, w, P, W, prm, dt_inc):
     """Particle p against wall w. Returns (fx, fy, fz, tx, ty, tz, lever, e_hyst, e_fric):
     force and torque on p, the distance from the centre to the plane, dissipated energies."""

@@ -48,7 +48,7 @@ N_CH_ACC = 12  # per-chunk accumulator columns
 # 7 work gravity, 8 work driven, 9 next disp (max), 10 nan count, 11 lost count
 
 
-@njit(cache=True, fastmath=FASTMATH, inline="always")
+@njit(cache=True, fastmath=FASTMATH)
 def _damped(f, v, alpha):
     if alpha == 0.0 or v == 0.0:
         return f
@@ -353,15 +353,16 @@ def run_steps(P, C, B, W, prm, acc, n_steps, par):
     ``NAN``/``LOST`` after the step where that happened.
     """
     ch_acc = np.zeros((NCHUNK, N_CH_ACC))
+    no_walls = np.zeros((NCHUNK, 0, 6))
     for s in range(n_steps):
         if acc[A_NEXT_DISP] > prm.half_skin:
             return F_REBUILD, s
         ch_acc[:, 6] = 0.0
         ch_acc[:, 11] = 0.0
         if par:
-            _stage_par(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, ch_acc)
+            _stage_par(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, no_walls)
         else:
-            _stage_ser(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, ch_acc)
+            _stage_ser(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, no_walls)
         move_walls(W, prm.dt)
         acc[A_DAMPING] += ch_acc[:, 6].sum()
         acc[A_TIME] += prm.dt

@@ -25,7 +25,7 @@ class BondLaw(IntEnum):
     POTYONDY_CUNDALL = 0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def walton_braun(s, ds, f_prev, k_load, k_unload, lam):
     """Walton & Braun (1986) hysteretic linear spring, paper eqs 1–4.
 
@@ -40,13 +40,13 @@ def walton_braun(s, ds, f_prev, k_load, k_unload, lam):
     return trial if trial > floor else floor
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def series(k1, k2):
     """Series combination 1/k = 1/k1 + 1/k2 (paper eq 5)."""
     return k1 * k2 / (k1 + k2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def rotate_tangential(tx, ty, tz, nx, ny, nz, spin):
     """Carry a tangential history vector into the plane normal to the current unit normal n.
 
@@ -70,7 +70,7 @@ def rotate_tangential(tx, ty, tz, nx, ny, nz, spin):
     return ux * f, uy * f, uz * f
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def coulomb(tx, ty, tz, fn, mu_s, mu_d, sliding):
     """Coulomb limit with static/dynamic friction on a trial tangential force.
 

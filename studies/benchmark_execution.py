@@ -7,10 +7,10 @@ available, against the quick DEM tensile configuration (target: overhead < 5 % o
 
     python studies/benchmark_execution.py [--seconds 0.2] [--runs 40] [--dem-runs 4] [--no-dem]
 
-Prints one JSON document. Per-run overhead with w workers on n runs:
-``(wall - startup) * w / n - model_time``, where ``startup`` is the wall time of a design of w
-zero-cost runs (spawning the worker processes and importing the model there), reported apart.
-The machine's load average is included: with shared cores the figures are only as quiet as it.
+Prints one JSON document. The per-run overhead is measured in the steady state, from the
+completion times of the runs (see :func:`_measure`); the one-off worker start-up and the
+teardown are reported apart. The machine's load average is included: with shared cores the
+figures are only as quiet as it.
 """
 
 from __future__ import annotations
@@ -33,15 +33,44 @@ from cohesion_sa.space import paper_space
 from cohesion_sa.store import DirectoryStore, RunRecord, run_key
 
 
-def _timed_run(model, design, workers, backend="local"):
+def _measure(model, design, workers, backend="local") -> dict:
+    """Run ``design`` into a fresh store and split the wall time into its parts.
+
+    Completion times are the modification times of the run records (each written by one
+    ``os.replace`` the moment its run finished). With w workers, the runs completed after the
+    first w ran back to back, so the steady per-run overhead is
+    ``(w * (t_last - t_w) - sum of their model times) / (n - w)``; ``startup`` is the time to the
+    first completion minus that run's model time (spawning workers, importing the model);
+    ``teardown`` is wall time after the last completion (pool shutdown, building the table).
+    """
     with tempfile.TemporaryDirectory() as td:
-        t0 = time.perf_counter()
-        frame = run_design(model, design, Path(td) / "s", backend=backend, workers=workers,
+        root = Path(td) / "s"
+        t0 = time.time()
+        frame = run_design(model, design, root, backend=backend, workers=workers,
                            progress=False)
-        wall = time.perf_counter() - t0
-    if not (frame.status == "ok").all():
-        raise RuntimeError(f"benchmark runs failed: {frame.reason[frame.status != 'ok'].iloc[0]}")
-    return wall, frame
+        wall = time.time() - t0
+        if not (frame.status == "ok").all():
+            bad = frame.reason[frame.status != "ok"].iloc[0]
+            raise RuntimeError(f"benchmark runs failed: {bad}")
+        done = {p.stem: p.stat().st_mtime - t0 for p in (root / "runs").glob("*/*.json")}
+    n, w = len(frame), workers if backend != "serial" else 1
+    model_time = dict(zip(frame.key, frame.wall_time, strict=True))
+    order = sorted(done, key=done.get)
+    t = np.array([done[k] for k in order])
+    later = sum(model_time[k] for k in order[w:])
+    steady = (w * (t[-1] - t[w - 1]) - later) / (n - w) if n > w else float("nan")
+    mean_model = float(frame.wall_time.mean())
+    return {
+        "runs": n,
+        "wall_s": wall,
+        "runs_per_minute": 60.0 * n / wall,
+        "steady_runs_per_minute": 60.0 * (n - w) / (t[-1] - t[w - 1]) if n > w else None,
+        "mean_model_time_s": mean_model,
+        "startup_s": float(t[0] - model_time[order[0]]),
+        "teardown_s": wall - float(t[-1]),
+        "overhead_per_run_s": steady,
+        "overhead_fraction": steady / mean_model,
+    }
 
 
 def store_put_cost(n: int = 200, curve_points: int = 500) -> dict:
@@ -64,27 +93,14 @@ def store_put_cost(n: int = 200, curve_points: int = 500) -> dict:
 
 def analytic(seconds: float, runs: int) -> dict:
     space = Ishigami().space()
-    out = {"model": f"Delayed({seconds} s) + Ishigami", "model_time_s": seconds, "runs": runs,
+    _measure(Delayed(0.0), designs.lhs(space, 2, seed=0), 1, "serial")  # imports, warm-up
+    out = {"model": f"Delayed({seconds} s) + Ishigami", "model_time_s": seconds,
+           "serial": _measure(Delayed(seconds), designs.lhs(space, runs, seed=1), 1, "serial"),
            "workers": {}}
-    _timed_run(Delayed(0.0), designs.lhs(space, 2, seed=0), 1, "serial")  # imports, warm-up
-    wall, frame = _timed_run(Delayed(seconds), designs.lhs(space, runs, seed=1), 1, "serial")
-    model_time = float(frame.wall_time.mean())  # measured: includes the sleep's overshoot
-    out["serial"] = {"wall_s": wall, "mean_model_time_s": model_time,
-                     "overhead_per_run_s": wall / runs - model_time}
     for w in (1, 2):
-        startup, _ = _timed_run(Delayed(0.0), designs.lhs(space, w, seed=2), w)
-        wall, frame = _timed_run(Delayed(seconds), designs.lhs(space, runs, seed=3), w)
-        model_time = float(frame.wall_time.mean())
-        per_run = (wall - startup) * w / runs - model_time
-        out["workers"][str(w)] = {
-            "wall_s": wall,
-            "runs_per_minute": 60.0 * runs / wall,
-            "ideal_runs_per_minute": 60.0 * w / seconds,
-            "mean_model_time_s": model_time,
-            "startup_s": startup,
-            "overhead_per_run_s": per_run,
-            "overhead_fraction": per_run / model_time,
-        }
+        m = _measure(Delayed(seconds), designs.lhs(space, runs, seed=3), w)
+        m["ideal_runs_per_minute"] = 60.0 * w / seconds
+        out["workers"][str(w)] = m
     return out
 
 
@@ -98,22 +114,11 @@ def dem(runs: int) -> dict:
     except Exception as exc:  # the DEM is not (yet) runnable here: say so in the JSON
         return {"available": False, "reason": f"{type(exc).__name__}: {exc}"}
     design = designs.lhs(paper_space(), runs, seed=4)
-    out = {"available": True, "config": "quick", "runs": runs, "first_run_s": warm,
-           "workers": {}}
+    out = {"available": True, "config": "quick", "first_run_in_process_s": warm, "workers": {}}
     for w in (1, 2):
-        startup, _ = _timed_run(Delayed(0.0), designs.lhs(Ishigami().space(), w, seed=2), w)
-        wall, frame = _timed_run(model, design, w)
-        model_time = float(frame.wall_time.mean())
-        per_run = (wall - startup) * w / runs - model_time
-        out["workers"][str(w)] = {
-            "wall_s": wall,
-            "runs_per_minute": 60.0 * runs / wall,
-            "mean_model_time_s": model_time,
-            "startup_s": startup,
-            "overhead_per_run_s": per_run,
-            "overhead_fraction": per_run / model_time,
-            "target_met": per_run / model_time < 0.05,
-        }
+        m = _measure(model, design, w)
+        m["target_met"] = bool(m["overhead_fraction"] < 0.05)
+        out["workers"][str(w)] = m
     return out
 
 

@@ -13,7 +13,7 @@ import sys
 import typer
 
 # Modules that register commands; each defines ``register(app: typer.Typer) -> None``.
-COMMAND_MODULES = ("tensile", "runs", "analysis", "gap")
+COMMAND_MODULES = ("tensile", "runs", "analysis", "study", "gap")
 
 app = typer.Typer(
     name="cohesion-sa",

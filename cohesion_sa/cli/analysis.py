@@ -68,8 +68,8 @@ def _jsonable(obj):
 def register(app: typer.Typer) -> None:
     @app.command()
     def predict(
-        surrogate: Path = typer.Argument(..., help="surrogate file written by SurrogateSet.save"),
-        param: list[str] = typer.Option(None, "--param", "-p",
+        surrogate: Path = typer.Argument(..., help="surrogate file written by SurrogateSet.save"),  # noqa: B008
+        param: list[str] = typer.Option(None, "--param", "-p",  # noqa: B008
                                         help="NAME=VALUE in physical units; one per parameter"),
         json_out: bool = typer.Option(False, "--json", help="print JSON"),
     ) -> None:
@@ -90,14 +90,14 @@ def register(app: typer.Typer) -> None:
 
     @app.command()
     def estimate(
-        surrogate: Path = typer.Argument(..., help="surrogate file written by SurrogateSet.save"),
-        target: list[str] = typer.Option(None, "--target", "-t",
+        surrogate: Path = typer.Argument(..., help="surrogate file written by SurrogateSet.save"),  # noqa: B008
+        target: list[str] = typer.Option(None, "--target", "-t",  # noqa: B008
                                          help="RESPONSE=VALUE to reach, e.g. F_max=12.5"),
-        sigma: list[str] = typer.Option(None, "--sigma",
+        sigma: list[str] = typer.Option(None, "--sigma",  # noqa: B008
                                         help="RESPONSE=SD uncertainty of a target"),
         rel_sigma: float = typer.Option(0.05, help="target uncertainty as a fraction, where "
                                         "--sigma is not given"),
-        curve: Path = typer.Option(None, help="CSV of a measured curve: displacement mm, force "
+        curve: Path = typer.Option(None, help="CSV of a measured curve: displacement mm, force "  # noqa: B008
                                    "N[, replicate]"),
         seed: int = typer.Option(0, help="seed of the posterior sampling"),
         json_out: bool = typer.Option(False, "--json", help="print JSON"),

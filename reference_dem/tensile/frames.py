@@ -71,8 +71,7 @@ def frame_from_simulation(sim, grip_walls=(0, 1), label: str = "") -> Frame:
     grip_index = np.full_like(wall, -1)
     for k, w in enumerate(grip_walls):
         grip_index[wall == w] = k
-    grip_x = np.array([sim.walls[w].point[0] if hasattr(sim, "walls") else np.nan
-                       for w in grip_walls], dtype=float)
+    grip_x = np.array([sim.wall_point(w)[0] for w in grip_walls], dtype=float)
     intact = np.asarray(bonds.intact, dtype=bool)
     bp = np.array(bonds.break_position, dtype=float)
     bp[intact] = np.nan

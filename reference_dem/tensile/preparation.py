@@ -134,7 +134,19 @@ def servo_grips(sim, target: float, area: float, *, speed: float, chunk: int,
 
 
 def _grip_x(sim, k: int) -> float:
-    return float(sim.walls[k].point[0] + sim.wall_displacement(k)[0])
+    return float(sim.wall_point(k)[0])
+
+
+def set_local_damping(sim, alpha: float) -> None:
+    """Change the Cundall local damping of a running simulation.
+
+    The engine takes it at construction only; until it has a public setter this sets the
+    attribute its step parameters are read from (they are rebuilt at every ``step``).
+    """
+    if hasattr(sim, "set_local_damping"):
+        sim.set_local_damping(alpha)
+    else:
+        sim._local_damping = float(alpha)
 
 
 def compact(config: TensileConfig, seed: int):

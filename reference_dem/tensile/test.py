@@ -29,7 +29,14 @@ import numpy as np
 from .config import TensileConfig, get_config
 from .frames import Frame, frame_from_simulation
 from .packing import MM, PackingCache, _check_seed
-from .preparation import FIXED_GRIP, MOVING_GRIP, MicroParams, micro_params, prepare
+from .preparation import (
+    FIXED_GRIP,
+    MOVING_GRIP,
+    MicroParams,
+    micro_params,
+    prepare,
+    set_local_damping,
+)
 from .responses import curve_responses
 
 TENSILE_VERSION = "1"
@@ -134,8 +141,7 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     prepared = prepare(config, micro, seed, cache)
     sim = prepared.sim
     pull = config.pull
-    if hasattr(sim, "set_local_damping"):
-        sim.set_local_damping(pull.damping)
+    set_local_damping(sim, pull.damping)
     length = prepared.meta["length_m"]
     v = pull_speed(micro, config)
     eps_f = failure_strain(micro, config)

@@ -4,10 +4,19 @@ import warnings
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.curve_surrogate import CurveSurrogate, resample_curve
 from cohesion_sa.space import Parameter, ParameterSpace
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
+    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
+    with threadpool_limits(1):
+        yield
 
 # A closed-form test model with three responses and a curve (no physics; exact answers):
 # F(u) = F_max · (u/u_p) · exp(1 − u/u_p), u ∈ [0, 3 u_p]: peak F_max at u_p = F_max / k (mm),

@@ -135,10 +135,14 @@ def test_a_worker_that_dies_fails_its_run_and_the_design_goes_on(tmp_path):
     # one worker: the run in flight when the process died is exactly the culprit
     x1 = np.array([-1.0, 3.0, 0.5, 1.0])
     d = designs.given(SPACE, np.column_stack([x1, np.zeros(4), np.zeros(4)]))
-    frame = run_design(Suicidal(), d, tmp_path / "s", backend="local", workers=1,
-                       progress=False)
+    store = DirectoryStore(tmp_path / "s")
+    frame = run_design(Suicidal(), d, store, backend="local", workers=1, progress=False)
     assert list(frame.status) == ["ok", "failed", "ok", "ok"]
     assert frame.reason[1].startswith("worker process died")
+    # the failure is stored like any other: reused, not rerun, unless asked
+    assert store.get(frame.key[1]).reason == frame.reason[1]
+    again = run_design(Suicidal(), d, store, backend="serial", progress=False)
+    assert again.cached.all() and list(again.status) == list(frame.status)
 
 
 def test_dask_local_cluster_gives_the_same_table_as_local_processes(tmp_path):

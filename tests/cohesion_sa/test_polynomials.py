@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from cohesion_sa import designs
-from cohesion_sa.polynomials import (PAPER_R2, compare_with_paper, design_frame, effect_ranking,
-                                     fit_full_quadratic, fit_paper_polynomial)
+from cohesion_sa.polynomials import (
+    PAPER_R2,
+    compare_with_paper,
+    design_frame,
+    effect_ranking,
+    fit_full_quadratic,
+    fit_paper_polynomial,
+)
 from cohesion_sa.space import paper_space
 
 

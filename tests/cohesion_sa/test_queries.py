@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.cli import main
@@ -12,6 +13,14 @@ from cohesion_sa.model import ModelResult
 from cohesion_sa.queries import check_point, forward, inverse, inverse_curve
 from cohesion_sa.space import Parameter, ParameterSpace
 from cohesion_sa.surrogates import SurrogateSet
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
+    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
+    with threadpool_limits(1):
+        yield
 
 # A closed-form test model with three responses and a curve (no physics; exact answers):
 # F(u) = F_max · (u/u_p) · exp(1 − u/u_p), u ∈ [0, 3 u_p]: peak F_max at u_p = F_max / k (mm),
@@ -124,7 +133,8 @@ def test_cli_predict_and_estimate(surrogates, tmp_path, capsys):
     assert main(["estimate", str(path), "-t", "F_max=10", "-t", "stiffness=17.24",
                  "--rel-sigma", "0.02", "--json"]) == 0
     est = json.loads(capsys.readouterr().out)
-    assert 400 < est["best"]["S"] < 600 and {r["parameter"] for r in est["spread"]} == {"E", "K", "S"}
+    assert 400 < est["best"]["S"] < 600
+    assert {r["parameter"] for r in est["spread"]} == {"E", "K", "S"}
     c = curves(np.array([[30.0, 1e9, 500.0]]))[0]
     csv = tmp_path / "lab.csv"
     csv.write_text("displacement_mm,force_N\n" + "\n".join(f"{u},{f}" for u, f in c))

@@ -5,6 +5,8 @@ import re
 import warnings
 
 import numpy as np
+import pytest
+from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.analytic import Ishigami
@@ -15,13 +17,22 @@ from cohesion_sa.space import paper_space
 from cohesion_sa.validation import scores
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
+    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
+    with threadpool_limits(1):
+        yield
+
+
 def test_report_is_self_contained_and_complete(tmp_path):
     model = Ishigami()
     d = designs.saltelli(model.space(), 64, seed=0)
     sob = sobol_direct(d, model(d.X), num_resamples=20)
     fac = designs.factorial(paper_space())
     Z = fac.X_design
-    frame = {"F_max": 1 + Z[:, 1] + 0.01 * Z[:, 2], "stiffness": 2 + 0.1 * Z[:, 0] + 0.001 * Z[:, 4]}
+    frame = {"F_max": 1 + Z[:, 1] + 0.01 * Z[:, 2],
+             "stiffness": 2 + 0.1 * Z[:, 0] + 0.001 * Z[:, 4]}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         paper = {r: fit_paper_polynomial(fac, y, r) for r, y in frame.items()}

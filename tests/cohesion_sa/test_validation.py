@@ -4,12 +4,27 @@ import warnings
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.analytic import Ishigami
 from cohesion_sa.surrogates import GPSurrogate
-from cohesion_sa.validation import (learning_curve, learning_curve_plot, parity_plot, scores,
-                                    validate, validation_table)
+from cohesion_sa.validation import (
+    learning_curve,
+    learning_curve_plot,
+    parity_plot,
+    scores,
+    validate,
+    validation_table,
+)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_blas_thread():
+    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
+    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
+    with threadpool_limits(1):
+        yield
 
 
 def test_scores_by_hand():

@@ -1,0 +1,251 @@
+"""The paper's study, end to end: the Table 1 factorial, surrogates, Sobol indices, the report.
+
+Stages (each hands the next an explicit object):
+
+1. **runs** — the main design (by default the 3⁵ factorial at Table 1's levels) and a held-out
+   Latin hypercube, executed into the run store (:func:`cohesion_sa.execution.run_design`;
+   finished runs are reused, so an interrupted study resumes where it stopped);
+2. **polynomials** — the paper's forms and a full quadratic in log space, fitted by OLS on the
+   factorial runs, with ANOVA effects and the comparison with the paper's effect ranking;
+3. **surrogates** — one GP per response (log response: all three are positive and vary over
+   decades), fitted on the main design's runs and validated on the held-out runs;
+4. **sensitivity** — Sobol first/total indices from the GPs with their posterior uncertainty
+   (Marrel et al. 2009); optionally also directly from a DEM Saltelli design, side by side;
+5. **report** — a self-contained HTML page, the surrogates (for ``cohesion-sa predict`` and
+   ``estimate``), and a JSON summary.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import designs
+from .designs import Design
+from .execution import run_design
+from .space import ParameterSpace, paper_space
+
+RESPONSES = ("F_max", "energy", "stiffness")
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What a sensitivity study runs and analyses.
+
+    Attributes
+    ----------
+    model : Model
+    space : ParameterSpace
+    design : Design
+        The main design (factorial for the paper's polynomials; any design trains the GPs).
+    training : Design or None
+        Space-filling runs added to the main design's for fitting the GPs. A factorial alone is a
+        poor GP design: with three levels per parameter the length scales are not identified
+        (a GP fitted on the 243 factorial runs alone predicted held-out F_max with R² 0.3).
+    validation : Design or None
+        Held-out runs for surrogate validation (never used in fitting).
+    saltelli : Design or None
+        A DEM Saltelli design for the direct Sobol estimate beside the GP route.
+    responses : tuple of str
+    seeds : int or sequence of int
+        Packing seed(s) for every run (common random numbers).
+    gp_sobol_N : int
+        Base samples of the Saltelli set evaluated on the GP posterior.
+    gp_draws : int
+        GP posterior draws carried into the index intervals.
+    """
+
+    model: object
+    space: ParameterSpace
+    design: Design
+    training: Design | None = None
+    validation: Design | None = None
+    saltelli: Design | None = None
+    responses: tuple[str, ...] = RESPONSES
+    seeds: object = 0
+    gp_sobol_N: int = 1024
+    gp_draws: int = 64
+    title: str = "Sensitivity of the bonded-particle tensile test"
+    extra_notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def quick_plan(config: str = "quick", *, seed: int = 0, n_training: int = 48,
+               n_validation: int = 24) -> StudyPlan:
+    """The main job's plan on the given DEM configuration: the factorial, a training LHS for the
+    GPs and a held-out LHS."""
+    from .dem_model import TensileModel
+
+    space = paper_space()
+    return StudyPlan(
+        model=TensileModel(config=config),
+        space=space,
+        design=designs.factorial(space),
+        training=designs.lhs(space, n_training, seed=seed + 2),
+        validation=designs.lhs(space, n_validation, seed=seed + 1),
+        seeds=seed,
+    )
+
+
+ANALYSES_KEYS = ("responses", "training", "validation", "saltelli", "gp_sobol_N", "gp_draws",
+                 "anova")
+
+
+def _lhs_option(study, a: Mapping, key: str, size: int, seed: int) -> Design | None:
+    val = a.get(key, {"size": size, "seed": seed})
+    if not isinstance(val, Mapping):
+        raise ValueError(f"{study.path}: [analyses].{key} must be a table like "
+                         f"{{size = {size}, seed = {seed}}}, got {val!r}")
+    n = int(val.get("size", size))
+    return designs.lhs(study.space, n, seed=int(val.get("seed", seed))) if n > 0 else None
+
+
+def plan_from_study(study, *, default_training: int = 48,
+                    default_validation: int = 24) -> StudyPlan:
+    """A plan from a loaded study file (:func:`cohesion_sa.study.load_study`).
+
+    ``[analyses]`` keys: ``responses`` (list), ``training`` and ``validation`` ({size, seed}:
+    Latin hypercubes; size 0 for none), ``saltelli`` ({N, seed}: a direct DEM Sobol design),
+    ``gp_sobol_N``, ``gp_draws``.
+    """
+    a = dict(study.analyses)
+    unknown = sorted(set(a) - set(ANALYSES_KEYS))
+    if unknown:
+        raise ValueError(f"{study.path}: [analyses] has unknown key(s) {', '.join(unknown)}; "
+                         f"allowed: {', '.join(ANALYSES_KEYS)}")
+    training = _lhs_option(study, a, "training", default_training, 2)
+    validation = _lhs_option(study, a, "validation", default_validation, 1)
+    sal = a.get("saltelli")
+    saltelli = (designs.saltelli(study.space, int(sal["N"]), seed=int(sal.get("seed", 0)))
+                if sal else None)
+    return StudyPlan(
+        model=study.model, space=study.space, design=study.design, training=training,
+        validation=validation,
+        saltelli=saltelli, responses=tuple(a.get("responses", RESPONSES)),
+        seeds=study.run.seeds if len(study.run.seeds) > 1 else study.run.seeds[0],
+        gp_sobol_N=int(a.get("gp_sobol_N", 1024)), gp_draws=int(a.get("gp_draws", 64)),
+        title=study.description or study.name,
+    )
+
+
+def _ok_rows(frame: pd.DataFrame, design: Design, responses) -> tuple[np.ndarray, pd.DataFrame]:
+    """Rows of ``frame`` that finished with finite responses, and their design points."""
+    ok = frame["status"].eq("ok")
+    for r in responses:
+        ok &= np.isfinite(frame[r].to_numpy(dtype=float))
+    good = frame[ok].sort_values(["point", "replicate"], kind="stable")
+    return design.X[good["point"].to_numpy()], good
+
+
+def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
+              backend: str = "local", progress: bool = True, address: str | None = None,
+              seed: int = 0) -> dict:
+    """Execute ``plan`` into ``store`` and write the report under ``out_dir``; returns a summary.
+
+    Files written: ``report.html``, ``surrogates.pkl``, ``summary.json``, ``runs.parquet``,
+    ``validation.parquet``, ``parity.png``.
+    """
+    from .polynomials import fit_full_quadratic, fit_paper_polynomial
+    from .report import build_report
+    from .sensitivity import compare_indices, sobol_direct, sobol_gp
+    from .surrogates import SurrogateSet
+    from .validation import parity_plot, validate_set, validation_table
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    run_opts = {"backend": backend, "workers": workers, "progress": progress}
+    if address:
+        run_opts["address"] = address
+
+    frame = run_design(plan.model, plan.design, store, seeds=plan.seeds, **run_opts)
+    frame.to_parquet(out / "runs.parquet", index=False)
+    X, good = _ok_rows(frame, plan.design, plan.responses)
+    n_failed = int(len(frame) - len(good))
+    if len(good) < 2 * plan.space.dim + 2:
+        raise ValueError(f"only {len(good)} of {len(frame)} runs finished; too few to analyse "
+                         f"(see {out / 'runs.parquet'} for the failure reasons)")
+    Y = {r: good[r].to_numpy(dtype=float) for r in plan.responses}
+
+    # The polynomial forms do not depend on how the points were sampled: with failed runs (or
+    # replicates) they are fitted on the finished rows as a 'given' design.
+    fit_design = (plan.design if n_failed == 0 and len(good) == len(plan.design)
+                  else designs.given(plan.space, X))
+    paper_fits, quad_fits = {}, {}
+    for r in plan.responses:
+        try:
+            paper_fits[r] = fit_paper_polynomial(fit_design, Y[r], r)
+        except ValueError:
+            pass  # no paper form for a custom response
+        quad_fits[r] = fit_full_quadratic(fit_design, Y[r], r)
+
+    X_fit, Y_fit, n_training = X, Y, 0
+    if plan.training is not None:
+        tr_frame = run_design(plan.model, plan.training, store, seeds=plan.seeds, **run_opts)
+        tr_frame.to_parquet(out / "training.parquet", index=False)
+        Xt, goodt = _ok_rows(tr_frame, plan.training, plan.responses)
+        n_training = len(goodt)
+        X_fit = np.vstack([X, Xt])
+        Y_fit = {r: np.concatenate([Y[r], goodt[r].to_numpy(dtype=float)]) for r in Y}
+    surrogates = SurrogateSet.fit(plan.space, X_fit, Y_fit, log_y=True, random_state=seed,
+                                  meta={"model": plan.model.name, "version": plan.model.version,
+                                        "config": plan.model.config()})
+    surrogates.save(out / "surrogates.pkl")
+
+    validation, val_frame = [], None
+    if plan.validation is not None:
+        val_frame = run_design(plan.model, plan.validation, store, seeds=plan.seeds, **run_opts)
+        val_frame.to_parquet(out / "validation.parquet", index=False)
+        Xv, goodv = _ok_rows(val_frame, plan.validation, plan.responses)
+        if len(goodv):
+            validation = validate_set(surrogates, Xv,
+                                      {r: goodv[r].to_numpy(dtype=float) for r in plan.responses})
+            parity_plot(validation, out / "parity.png")
+
+    sobol, comparisons = [], {}
+    gp_results = {r: sobol_gp(surrogates.models[r], plan.space, response=r, N=plan.gp_sobol_N,
+                              n_draws=plan.gp_draws, n_train=len(X_fit), seed=seed)
+                  for r in plan.responses}
+    sobol += list(gp_results.values())
+    if plan.saltelli is not None:
+        sal_frame = run_design(plan.model, plan.saltelli, store, seeds=plan.seeds, **run_opts)
+        sal_frame.to_parquet(out / "saltelli.parquet", index=False)
+        for r in plan.responses:
+            y = sal_frame.sort_values("point")[r].to_numpy(dtype=float)
+            if not np.all(np.isfinite(y)):
+                continue
+            direct = sobol_direct(plan.saltelli, y, response=r, seed=seed)
+            sobol.append(direct)
+            comparisons[f"{r}: direct DEM Saltelli vs GP"] = compare_indices(direct, gp_results[r])
+
+    notes = (f"Model {plan.model.name} v{plan.model.version}, config "
+             f"{json.dumps(plan.model.config(), default=str)[:300]}",
+             f"Main design: {plan.design.scheme}, {len(plan.design)} points; "
+             f"{len(good)} finished, {n_failed} failed; GPs fitted on these and "
+             f"{n_training} Latin-hypercube training runs.",
+             f"Held-out design: {len(plan.validation) if plan.validation is not None else 0} "
+             "Latin-hypercube points, never used in fitting.",
+             *plan.extra_notes)
+    report = build_report(out / "report.html", title=plan.title, sobol=sobol,
+                          comparisons=comparisons, paper_fits=paper_fits,
+                          quadratic_fits=quad_fits, validation=validation,
+                          main_effects=(plan.design, frame, list(plan.responses))
+                          if plan.design.scheme == "factorial" else None,
+                          notes=notes)
+    summary = {
+        "report": str(report),
+        "runs": len(frame), "failed": n_failed,
+        "validation": validation_table(validation).to_dict(orient="records") if validation else [],
+        "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
+        "sobol_gp": {r: {"S1": dict(zip(res.names, map(float, res.S1), strict=True)),
+                         "ST": dict(zip(res.names, map(float, res.ST), strict=True))}
+                     for r, res in gp_results.items()},
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary

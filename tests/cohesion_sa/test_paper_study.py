@@ -1,0 +1,68 @@
+"""The study pipeline end to end on a cheap analytic stand-in for the DEM (same five parameters,
+same three responses), so the plumbing is checked in seconds against answers known by
+construction."""
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cohesion_sa import designs
+from cohesion_sa.model import ModelResult
+from cohesion_sa.paper_study import StudyPlan, run_study
+from cohesion_sa.space import Parameter, ParameterSpace, paper_space
+
+
+@dataclass(frozen=True)
+class PaperLike:
+    """F_max driven by NSL and log NS (and their product), stiffness by YM then TSL."""
+
+    name: str = "paper_like"
+    version: str = "1"
+    response_names: tuple = ("F_max", "energy", "stiffness")
+
+    def config(self):
+        return {}
+
+    def evaluate(self, p, seed=0):
+        lns = math.log10(p["NS"]) - 7.0
+        f_max = 0.01 * p["NSL"] * lns + 0.2 * lns
+        stiffness = 0.3 * p["YM"] + 0.004 * p["TSL"] + 1.0
+        energy = 1e-3 * f_max**2 / stiffness
+        return ModelResult({"F_max": f_max, "energy": energy, "stiffness": stiffness})
+
+
+def test_study_pipeline_on_an_analytic_stand_in(tmp_path):
+    # Table 1's ranges with two levels each keep the factorial at 2^5 = 32 runs (seconds).
+    space = ParameterSpace(tuple(Parameter(p.name, p.low, p.high, p.unit, p.scale,
+                                           levels=(p.low, p.high))
+                                 for p in paper_space().parameters))
+    plan = StudyPlan(model=PaperLike(), space=space, design=designs.factorial(space),
+                     training=designs.lhs(space, 48, seed=2),
+                     validation=designs.lhs(space, 16, seed=1), gp_sobol_N=256, gp_draws=16)
+    summary = run_study(plan, tmp_path / "store", tmp_path / "out", backend="serial",
+                        progress=False)
+    assert summary["runs"] == 32 and summary["failed"] == 0
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "Sobol" in html and "data:image/png;base64" in html
+    on_disk = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert on_disk["runs"] == 32
+    # A smooth model: GPs trained on 32 factorial + 48 LHS runs predict held-out points well.
+    for row in summary["validation"]:
+        assert row["r2"] > 0.95, row
+    st = summary["sobol_gp"]
+    # By construction TS plays no role and YM/TSL none in F_max; NSL and NS drive it.
+    f = st["F_max"]["ST"]
+    assert min(f["NSL"], f["NS"]) > 0.1 and max(f["TS"], f["YM"], f["TSL"]) < 0.05
+    s = st["stiffness"]["ST"]
+    assert s["YM"] > s["TSL"] > max(s["NS"], s["TS"], s["NSL"])
+    # The paper's stiffness form (YM, YM², NSL, NSL², TSL, TSL²) holds the exact (linear)
+    # model: R² ≈ 1 (two levels leave the squares collinear; OLS's pseudo-inverse copes).
+    assert summary["r2_paper_forms"]["stiffness"] > 0.999
+    # Rerunning reuses every stored run: nothing is recomputed.
+    again = run_study(plan, tmp_path / "store", tmp_path / "out2", backend="serial",
+                      progress=False)
+    frame = __import__("pandas").read_parquet(tmp_path / "out2" / "runs.parquet")
+    assert frame["cached"].all() and again["runs"] == 32
+    np.testing.assert_allclose(again["sobol_gp"]["F_max"]["ST"]["NSL"], f["NSL"])
