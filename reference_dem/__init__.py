@@ -11,6 +11,38 @@ import os
 # the OpenMP layer: TBB slowed down over long runs here and workqueue was slower than serial
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
 
+
+def _invalidate_stale_numba_cache() -> None:
+    """Drop numba's on-disk cache when any module of this package changed.
+
+    numba keys a cached function on its own file only, so a kernel that calls a changed function
+    in another module would silently run the old code. A hash of all sources guards against it.
+    """
+    import hashlib
+    from pathlib import Path
+
+    here = Path(__file__).parent
+    digest = hashlib.sha256()
+    for f in sorted(here.glob("*.py")):
+        digest.update(f.name.encode())
+        digest.update(f.read_bytes())
+    stamp_dir = here / "__pycache__"
+    stamp = stamp_dir / "numba_sources.sha256"
+    new = digest.hexdigest()
+    try:
+        if stamp.exists() and stamp.read_text() == new:
+            return
+        stamp_dir.mkdir(exist_ok=True)
+        for pattern in ("*.nbi", "*.nbc"):
+            for f in stamp_dir.glob(pattern):
+                f.unlink(missing_ok=True)
+        stamp.write_text(new)
+    except OSError:  # read-only install: nothing to invalidate
+        pass
+
+
+_invalidate_stale_numba_cache()
+
 from .errors import (  # noqa: E402
     DEMError,
     LostParticleError,

@@ -33,187 +33,210 @@ PI = math.pi
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _bond(b, P, B, W, prm, dt_inc, time):
-    """Evaluate bond b; returns (viscous dissipation, released energy, broken mode)."""
-    i = B.i[b]
-    j = B.j[b]
+def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
+    """Evaluate the intact bonds of chunk ``ch``; energies into ``ch_acc[ch, 2:4]``, break
+    counts into ``ch_acc[ch, 4:6]``.
+
+    The arrays are taken out of the NamedTuples once, here: passing the tuples to a function
+    called per bond copied them by value on every call (about 20x slower, numba 0.68).
+    """
     pos = P.pos
     om = P.omega
     vel = P.vel
-    if j >= 0:
-        dx = pos[0, j] - pos[0, i]
-        dy = pos[1, j] - pos[1, i]
-        dz = pos[2, j] - pos[2, i]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        inv = 1.0 / d
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        ai = d * P.radius[i] / (P.radius[i] + P.radius[j])
-        aj = d - ai
-        wjx = om[0, j]
-        wjy = om[1, j]
-        wjz = om[2, j]
-        sx = ai * om[0, i] + aj * wjx
-        sy = ai * om[1, i] + aj * wjy
-        sz = ai * om[2, i] + aj * wjz
-        vx = vel[0, i] - vel[0, j] + (sy * nz - sz * ny)
-        vy = vel[1, i] - vel[1, j] + (sz * nx - sx * nz)
-        vz = vel[2, i] - vel[2, j] + (sx * ny - sy * nx)
-        spin = 0.5 * dt_inc * ((om[0, i] + wjx) * nx + (om[1, i] + wjy) * ny
-                               + (om[2, i] + wjz) * nz)
-    else:
-        w = B.wall[b]
-        if not W.active[w]:
-            B.out_f[0, b] = 0.0
-            B.out_f[1, b] = 0.0
-            B.out_f[2, b] = 0.0
-            B.out_ti[0, b] = 0.0
-            B.out_ti[1, b] = 0.0
-            B.out_ti[2, b] = 0.0
-            return 0.0, 0.0, 0
-        nx = -W.normal[0, w]
-        ny = -W.normal[1, w]
-        nz = -W.normal[2, w]
-        d = -((pos[0, i] - W.point[0, w]) * nx + (pos[1, i] - W.point[1, w]) * ny
-              + (pos[2, i] - W.point[2, w]) * nz)
-        ai = d
-        aj = 0.0
-        wjx = 0.0
-        wjy = 0.0
-        wjz = 0.0
-        sx = ai * om[0, i]
-        sy = ai * om[1, i]
-        sz = ai * om[2, i]
-        vx = vel[0, i] - W.vel[0, w] + (sy * nz - sz * ny)
-        vy = vel[1, i] - W.vel[1, w] + (sz * nx - sx * nz)
-        vz = vel[2, i] - W.vel[2, w] + (sx * ny - sy * nx)
-        spin = 0.0
-    vn = vx * nx + vy * ny + vz * nz
-    vtx = vx - vn * nx
-    vty = vy - vn * ny
-    vtz = vz - vn * nz
-    stx, sty, stz = rotate_tangential(B.s_t[0, b], B.s_t[1, b], B.s_t[2, b], nx, ny, nz, spin)
-    stx += vtx * dt_inc
-    sty += vty * dt_inc
-    stz += vtz * dt_inc
-    rb = B.radius[b]
-    area = PI * rb * rb
-    kna = B.k_n[b] * area
-    kta = B.k_t[b] * area
-    s_n = d - B.length0[b]
-    f_n = kna * s_n
-    ftx = -kta * stx
-    fty = -kta * sty
-    ftz = -kta * stz
-    f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
-    sigma = f_n / area
-    tau = f_t / area
-    e_el = 0.5 * kna * s_n * s_n + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
-    mnx = 0.0
-    mny = 0.0
-    mnz = 0.0
-    mtx = 0.0
-    mty = 0.0
-    mtz = 0.0
-    th_n = 0.0
-    thx = 0.0
-    thy = 0.0
-    thz = 0.0
-    if prm.moments:
-        ine = 0.25 * PI * rb * rb * rb * rb
-        jp = 2.0 * ine
-        dox = (om[0, i] - wjx) * dt_inc
-        doy = (om[1, i] - wjy) * dt_inc
-        doz = (om[2, i] - wjz) * dt_inc
-        don = dox * nx + doy * ny + doz * nz
-        th_n = B.theta_n[b] + don
-        thx, thy, thz = rotate_tangential(B.theta_t[0, b], B.theta_t[1, b], B.theta_t[2, b],
-                                          nx, ny, nz, spin)
-        thx += dox - don * nx
-        thy += doy - don * ny
-        thz += doz - don * nz
-        ktj = B.k_t[b] * jp
-        kni = B.k_n[b] * ine
-        m_n = -ktj * th_n
-        mnx = m_n * nx
-        mny = m_n * ny
-        mnz = m_n * nz
-        mtx = -kni * thx
-        mty = -kni * thy
-        mtz = -kni * thz
-        m_t = math.sqrt(mtx * mtx + mty * mty + mtz * mtz)
-        sigma += m_t * rb / ine
-        tau += abs(m_n) * rb / jp
-        e_el += 0.5 * ktj * th_n * th_n + 0.5 * kni * (thx * thx + thy * thy + thz * thz)
-    rs = sigma / B.sigma_max[b]
-    rt = tau / B.tau_max[b]
-    if rs > 1.0 or rt > 1.0:
-        mode = 1 if rs >= rt else 2
-        B.intact[b] = 0
-        B.mode[b] = mode
-        B.break_time[b] = time
-        B.break_pos[0, b] = pos[0, i] + ai * nx
-        B.break_pos[1, b] = pos[1, i] + ai * ny
-        B.break_pos[2, b] = pos[2, i] + ai * nz
-        B.normal_force[b] = 0.0
-        B.shear_force[b] = 0.0
-        for c in range(3):
-            B.out_f[c, b] = 0.0
-            B.out_ti[c, b] = 0.0
-            B.out_tj[c, b] = 0.0
-        return 0.0, e_el, mode
-    B.s_t[0, b] = stx
-    B.s_t[1, b] = sty
-    B.s_t[2, b] = stz
-    B.theta_n[b] = th_n
-    B.theta_t[0, b] = thx
-    B.theta_t[1, b] = thy
-    B.theta_t[2, b] = thz
-    B.normal_force[b] = f_n
-    B.shear_force[b] = f_t
-    cn = B.c_n[b]
-    ct = B.c_t[b]
-    e_v = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
-    # force on i: elastic normal (along n in tension) + tangential + viscous
-    gx = ftx - ct * vtx
-    gy = fty - ct * vty
-    gz = ftz - ct * vtz
-    fnn = f_n - cn * vn
-    B.out_f[0, b] = fnn * nx + gx
-    B.out_f[1, b] = fnn * ny + gy
-    B.out_f[2, b] = fnn * nz + gz
-    cx = ny * gz - nz * gy
-    cy = nz * gx - nx * gz
-    cz = nx * gy - ny * gx
-    B.out_ti[0, b] = ai * cx + mnx + mtx
-    B.out_ti[1, b] = ai * cy + mny + mty
-    B.out_ti[2, b] = ai * cz + mnz + mtz
-    B.out_tj[0, b] = aj * cx - mnx - mtx
-    B.out_tj[1, b] = aj * cy - mny - mty
-    B.out_tj[2, b] = aj * cz - mnz - mtz
-    return e_v, 0.0, 0
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
-    """Evaluate the intact bonds of chunk ``ch``; energies into ``ch_acc[ch, 2:4]``, break
-    counts into ``ch_acc[ch, 4:6]``."""
-    nb = B.i.shape[0]
+    radius = P.radius
+    bi = B.i
+    bj = B.j
+    bwall = B.wall
+    k_n = B.k_n
+    k_t = B.k_t
+    sig_max = B.sigma_max
+    tau_max = B.tau_max
+    c_n = B.c_n
+    c_t = B.c_t
+    b_rad = B.radius
+    length0 = B.length0
+    intact = B.intact
+    bmode = B.mode
+    break_time = B.break_time
+    break_pos = B.break_pos
+    s_t = B.s_t
+    theta_n = B.theta_n
+    theta_t = B.theta_t
+    normal_force = B.normal_force
+    shear_force = B.shear_force
+    out_f = B.out_f
+    out_ti = B.out_ti
+    out_tj = B.out_tj
+    w_active = W.active
+    w_normal = W.normal
+    w_point = W.point
+    w_vel = W.vel
+    moments = prm.moments
+    nb = bi.shape[0]
     size = (nb + NCHUNK - 1) // NCHUNK
     e_v = 0.0
     e_r = 0.0
     n_t = 0.0
     n_s = 0.0
     for b in range(ch * size, min(nb, (ch + 1) * size)):
-        if B.intact[b]:
-            a, r, mode = _bond(b, P, B, W, prm, dt_inc, time)
-            e_v += a
-            e_r += r
+        if not intact[b]:
+            continue
+        i = bi[b]
+        j = bj[b]
+        if j >= 0:
+            dx = pos[0, j] - pos[0, i]
+            dy = pos[1, j] - pos[1, i]
+            dz = pos[2, j] - pos[2, i]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            inv = 1.0 / d
+            nx = dx * inv
+            ny = dy * inv
+            nz = dz * inv
+            ai = d * radius[i] / (radius[i] + radius[j])
+            aj = d - ai
+            wjx = om[0, j]
+            wjy = om[1, j]
+            wjz = om[2, j]
+            sx = ai * om[0, i] + aj * wjx
+            sy = ai * om[1, i] + aj * wjy
+            sz = ai * om[2, i] + aj * wjz
+            vx = vel[0, i] - vel[0, j] + (sy * nz - sz * ny)
+            vy = vel[1, i] - vel[1, j] + (sz * nx - sx * nz)
+            vz = vel[2, i] - vel[2, j] + (sx * ny - sy * nx)
+            spin = 0.5 * dt_inc * ((om[0, i] + wjx) * nx + (om[1, i] + wjy) * ny
+                                   + (om[2, i] + wjz) * nz)
+        else:
+            w = bwall[b]
+            if not w_active[w]:
+                for c in range(3):
+                    out_f[c, b] = 0.0
+                    out_ti[c, b] = 0.0
+                continue
+            nx = -w_normal[0, w]
+            ny = -w_normal[1, w]
+            nz = -w_normal[2, w]
+            d = -((pos[0, i] - w_point[0, w]) * nx + (pos[1, i] - w_point[1, w]) * ny
+                  + (pos[2, i] - w_point[2, w]) * nz)
+            ai = d
+            aj = 0.0
+            wjx = 0.0
+            wjy = 0.0
+            wjz = 0.0
+            sx = ai * om[0, i]
+            sy = ai * om[1, i]
+            sz = ai * om[2, i]
+            vx = vel[0, i] - w_vel[0, w] + (sy * nz - sz * ny)
+            vy = vel[1, i] - w_vel[1, w] + (sz * nx - sx * nz)
+            vz = vel[2, i] - w_vel[2, w] + (sx * ny - sy * nx)
+            spin = 0.0
+        vn = vx * nx + vy * ny + vz * nz
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        stx, sty, stz = rotate_tangential(s_t[0, b], s_t[1, b], s_t[2, b], nx, ny, nz, spin)
+        stx += vtx * dt_inc
+        sty += vty * dt_inc
+        stz += vtz * dt_inc
+        rb = b_rad[b]
+        area = PI * rb * rb
+        kna = k_n[b] * area
+        kta = k_t[b] * area
+        sn = d - length0[b]
+        f_n = kna * sn
+        ftx = -kta * stx
+        fty = -kta * sty
+        ftz = -kta * stz
+        f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
+        sigma = f_n / area
+        tau = f_t / area
+        e_el = 0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
+        mnx = 0.0
+        mny = 0.0
+        mnz = 0.0
+        mtx = 0.0
+        mty = 0.0
+        mtz = 0.0
+        th_n = 0.0
+        thx = 0.0
+        thy = 0.0
+        thz = 0.0
+        if moments:
+            ine = 0.25 * PI * rb * rb * rb * rb
+            jp = 2.0 * ine
+            dox = (om[0, i] - wjx) * dt_inc
+            doy = (om[1, i] - wjy) * dt_inc
+            doz = (om[2, i] - wjz) * dt_inc
+            don = dox * nx + doy * ny + doz * nz
+            th_n = theta_n[b] + don
+            thx, thy, thz = rotate_tangential(theta_t[0, b], theta_t[1, b], theta_t[2, b],
+                                              nx, ny, nz, spin)
+            thx += dox - don * nx
+            thy += doy - don * ny
+            thz += doz - don * nz
+            ktj = k_t[b] * jp
+            kni = k_n[b] * ine
+            m_n = -ktj * th_n
+            mnx = m_n * nx
+            mny = m_n * ny
+            mnz = m_n * nz
+            mtx = -kni * thx
+            mty = -kni * thy
+            mtz = -kni * thz
+            m_t = math.sqrt(mtx * mtx + mty * mty + mtz * mtz)
+            sigma += m_t * rb / ine
+            tau += abs(m_n) * rb / jp
+            e_el += 0.5 * ktj * th_n * th_n + 0.5 * kni * (thx * thx + thy * thy + thz * thz)
+        rs = sigma / sig_max[b]
+        rt = tau / tau_max[b]
+        if rs > 1.0 or rt > 1.0:
+            mode = 1 if rs >= rt else 2
+            intact[b] = 0
+            bmode[b] = mode
+            break_time[b] = time
+            break_pos[0, b] = pos[0, i] + ai * nx
+            break_pos[1, b] = pos[1, i] + ai * ny
+            break_pos[2, b] = pos[2, i] + ai * nz
+            normal_force[b] = 0.0
+            shear_force[b] = 0.0
+            for c in range(3):
+                out_f[c, b] = 0.0
+                out_ti[c, b] = 0.0
+                out_tj[c, b] = 0.0
+            e_r += e_el
             if mode == 1:
                 n_t += 1.0
-            elif mode == 2:
+            else:
                 n_s += 1.0
+            continue
+        s_t[0, b] = stx
+        s_t[1, b] = sty
+        s_t[2, b] = stz
+        theta_n[b] = th_n
+        theta_t[0, b] = thx
+        theta_t[1, b] = thy
+        theta_t[2, b] = thz
+        normal_force[b] = f_n
+        shear_force[b] = f_t
+        cn = c_n[b]
+        ct = c_t[b]
+        e_v += (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+        # force on i: elastic normal (along n in tension) + tangential + viscous
+        gx = ftx - ct * vtx
+        gy = fty - ct * vty
+        gz = ftz - ct * vtz
+        fnn = f_n - cn * vn
+        out_f[0, b] = fnn * nx + gx
+        out_f[1, b] = fnn * ny + gy
+        out_f[2, b] = fnn * nz + gz
+        cx = ny * gz - nz * gy
+        cy = nz * gx - nx * gz
+        cz = nx * gy - ny * gx
+        out_ti[0, b] = ai * cx + mnx + mtx
+        out_ti[1, b] = ai * cy + mny + mty
+        out_ti[2, b] = ai * cz + mnz + mtz
+        out_tj[0, b] = aj * cx - mnx - mtx
+        out_tj[1, b] = aj * cy - mny - mty
+        out_tj[2, b] = aj * cz - mnz - mtz
     ch_acc[ch, 2] += e_v
     ch_acc[ch, 3] += e_r
     ch_acc[ch, 4] += n_t

@@ -36,7 +36,8 @@ from .arrays import (
     NCHUNK,
 )
 from .bondforce import bond_chunk
-from .contacts import FASTMATH, contact_chunk, wall_contact
+from .contacts import FASTMATH, contact_chunk
+from .laws import coulomb, rotate_tangential, series, walton_braun
 
 F_NAN = 1
 F_LOST = 2
@@ -58,38 +59,50 @@ def _damped(f, v, alpha):
 @njit(cache=True, fastmath=FASTMATH)
 def kick_drift_chunk(ch, P, prm, ch_acc):
     """First half kick and drift of chunk ``ch``; lost particles counted in ``ch_acc[ch, 11]``."""
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    inv_mass = P.inv_mass
+    inv_inertia = P.inv_inertia
+    fixed = P.fixed
     n = P.radius.shape[0]
     dt = prm.dt
     h = 0.5 * dt
     alpha = prm.local_damping
+    lo_x = prm.lo_x
+    lo_y = prm.lo_y
+    lo_z = prm.lo_z
+    hi_x = prm.hi_x
+    hi_y = prm.hi_y
+    hi_z = prm.hi_z
     size = (n + NCHUNK - 1) // NCHUNK
-    if True:
-        e_d = 0.0
-        lost = 0.0
-        for p in range(ch * size, min(n, (ch + 1) * size)):
-            if not P.fixed[p]:
-                im = P.inv_mass[p]
-                ii = P.inv_inertia[p]
-                for c in range(3):
-                    v = P.vel[c, p]
-                    f = _damped(P.force[c, p], v, alpha)
-                    e_d += (P.force[c, p] - f) * v * h
-                    P.vel[c, p] = v + h * f * im
-                    w = P.omega[c, p]
-                    t = _damped(P.torque[c, p], w, alpha)
-                    e_d += (P.torque[c, p] - t) * w * h
-                    P.omega[c, p] = w + h * t * ii
-            x = P.pos[0, p] + dt * P.vel[0, p]
-            y = P.pos[1, p] + dt * P.vel[1, p]
-            z = P.pos[2, p] + dt * P.vel[2, p]
-            P.pos[0, p] = x
-            P.pos[1, p] = y
-            P.pos[2, p] = z
-            if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
-                    and prm.lo_z <= z <= prm.hi_z):
-                lost += 1.0
-        ch_acc[ch, 6] += e_d
-        ch_acc[ch, 11] += lost
+    e_d = 0.0
+    lost = 0.0
+    for p in range(ch * size, min(n, (ch + 1) * size)):
+        if not fixed[p]:
+            im = inv_mass[p]
+            ii = inv_inertia[p]
+            for c in range(3):
+                v = vel[c, p]
+                f = _damped(force[c, p], v, alpha)
+                e_d += (force[c, p] - f) * v * h
+                vel[c, p] = v + h * f * im
+                w = om[c, p]
+                t = _damped(torque[c, p], w, alpha)
+                e_d += (torque[c, p] - t) * w * h
+                om[c, p] = w + h * t * ii
+        x = pos[0, p] + dt * vel[0, p]
+        y = pos[1, p] + dt * vel[1, p]
+        z = pos[2, p] + dt * vel[2, p]
+        pos[0, p] = x
+        pos[1, p] = y
+        pos[2, p] = z
+        if not (lo_x <= x <= hi_x and lo_y <= y <= hi_y and lo_z <= z <= hi_z):
+            lost += 1.0
+    ch_acc[ch, 6] += e_d
+    ch_acc[ch, 11] += lost
 
 
 @njit(cache=True)
@@ -102,139 +115,230 @@ def move_walls(W, dt):
 
 @njit(cache=True, fastmath=FASTMATH)
 def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
-    """Sum pair, bond, wall and gravity forces per particle of chunk ``ch``; optionally the
-    second half kick. Wall reactions go into ``wall_ch[ch]`` (W, 6: force, moment).
+    """Per particle of chunk ``ch``: sum pair and bond forces, add wall contacts and gravity,
+    then (``kick``) the second half kick, and predict the next drift's displacement from the
+    Verlet reference. Wall reactions go into ``wall_ch[ch]`` (W, 6: force, moment).
+
+    Wall contact (particle p, wall w): distance to the plane dist = (x - x_w)·n_w, overlap
+    s = r - dist, unit normal n = -n_w (particle to wall), K_nl = K_p K_b/(K_p + K_b) with
+    K_b = E_b 2 r, lever dist, relative velocity v_p - v_w + dist ω_p × n; same laws as pairs.
     """
-    n = P.radius.shape[0]
-    nw = W.point.shape[1]
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    mass = P.mass
+    inv_mass = P.inv_mass
+    inv_inertia = P.inv_inertia
+    fixed = P.fixed
+    radius = P.radius
+    kp = P.k_particle
+    kb = P.k_boundary
+    x_ref = P.x_ref
+    start = C.start
+    touch = C.touch
+    c_f = C.out_f
+    c_ti = C.out_ti
+    c_tj = C.out_tj
+    tstart = C.tstart
+    tpair = C.tpair
+    pstart = B.pstart
+    pbond = B.pbond
+    pside = B.pside
+    b_f = B.out_f
+    b_ti = B.out_ti
+    b_tj = B.out_tj
+    w_point = W.point
+    w_normal = W.normal
+    w_vel = W.vel
+    w_active = W.active
+    w_fn = W.fn
+    w_sn = W.sn
+    w_ft = W.ft
+    w_slide = W.slide
+    n = radius.shape[0]
+    nw = w_point.shape[1]
     dt = prm.dt
     h = 0.5 * dt
     alpha = prm.local_damping
+    gx = prm.gx
+    gy = prm.gy
+    gz = prm.gz
+    inv_eps2 = prm.inv_eps2
+    lam = prm.lam
+    r_t = prm.r_t
+    mu_s = prm.mu_s_wall
+    mu_d = prm.mu_d_wall
     size = (n + NCHUNK - 1) // NCHUNK
-    if True:
-        e_h = 0.0
-        e_f = 0.0
-        e_d = 0.0
-        w_g = 0.0
-        w_dr = 0.0
-        disp = 0.0
-        nan = 0.0
-        for p in range(ch * size, min(n, (ch + 1) * size)):
-            m = P.mass[p]
-            fx = m * prm.gx
-            fy = m * prm.gy
-            fz = m * prm.gz
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for k in range(C.start[p], C.start[p + 1]):
-                if C.touch[k]:
-                    fx += C.out_f[0, k]
-                    fy += C.out_f[1, k]
-                    fz += C.out_f[2, k]
-                    tx += C.out_ti[0, k]
-                    ty += C.out_ti[1, k]
-                    tz += C.out_ti[2, k]
-            for kk in range(C.tstart[p], C.tstart[p + 1]):
-                k = C.tpair[kk]
-                if C.touch[k]:
-                    fx -= C.out_f[0, k]
-                    fy -= C.out_f[1, k]
-                    fz -= C.out_f[2, k]
-                    tx += C.out_tj[0, k]
-                    ty += C.out_tj[1, k]
-                    tz += C.out_tj[2, k]
-            for kk in range(B.pstart[p], B.pstart[p + 1]):
-                b = B.pbond[kk]
-                if B.pside[kk] > 0:
-                    fx += B.out_f[0, b]
-                    fy += B.out_f[1, b]
-                    fz += B.out_f[2, b]
-                    tx += B.out_ti[0, b]
-                    ty += B.out_ti[1, b]
-                    tz += B.out_ti[2, b]
-                else:
-                    fx -= B.out_f[0, b]
-                    fy -= B.out_f[1, b]
-                    fz -= B.out_f[2, b]
-                    tx += B.out_tj[0, b]
-                    ty += B.out_tj[1, b]
-                    tz += B.out_tj[2, b]
-            for w in range(nw):
-                if W.active[w]:
-                    wfx, wfy, wfz, wtx, wty, wtz, dist, a, b2 = wall_contact(p, w, P, W, prm,
-                                                                             dt_inc)
-                    if wfx != 0.0 or wfy != 0.0 or wfz != 0.0:
-                        fx += wfx
-                        fy += wfy
-                        fz += wfz
-                        tx += wtx
-                        ty += wty
-                        tz += wtz
-                        e_h += a
-                        e_f += b2
-                        # the wall feels -F at the contact point c = x - dist*n_w
-                        cx = P.pos[0, p] - dist * W.normal[0, w] - W.point[0, w]
-                        cy = P.pos[1, p] - dist * W.normal[1, w] - W.point[1, w]
-                        cz = P.pos[2, p] - dist * W.normal[2, w] - W.point[2, w]
-                        wall_ch[ch, w, 0] -= wfx
-                        wall_ch[ch, w, 1] -= wfy
-                        wall_ch[ch, w, 2] -= wfz
-                        wall_ch[ch, w, 3] -= cy * wfz - cz * wfy
-                        wall_ch[ch, w, 4] -= cz * wfx - cx * wfz
-                        wall_ch[ch, w, 5] -= cx * wfy - cy * wfx
-            P.force[0, p] = fx
-            P.force[1, p] = fy
-            P.force[2, p] = fz
-            P.torque[0, p] = tx
-            P.torque[1, p] = ty
-            P.torque[2, p] = tz
-            if not (math.isfinite(fx + fy + fz + tx + ty + tz)
-                    and math.isfinite(P.vel[0, p] + P.vel[1, p] + P.vel[2, p])):
-                nan += 1.0
-            if P.fixed[p]:
-                # work done on the rest of the system by the driven particle
-                w_dr -= (fx * P.vel[0, p] + fy * P.vel[1, p] + fz * P.vel[2, p]
-                         + tx * P.omega[0, p] + ty * P.omega[1, p] + tz * P.omega[2, p]) * dt_inc
-                vx = P.vel[0, p]
-                vy = P.vel[1, p]
-                vz = P.vel[2, p]
+    e_h = 0.0
+    e_f = 0.0
+    e_d = 0.0
+    w_g = 0.0
+    w_dr = 0.0
+    disp = 0.0
+    nan = 0.0
+    for p in range(ch * size, min(n, (ch + 1) * size)):
+        m = mass[p]
+        fx = m * gx
+        fy = m * gy
+        fz = m * gz
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for k in range(start[p], start[p + 1]):
+            if touch[k]:
+                fx += c_f[0, k]
+                fy += c_f[1, k]
+                fz += c_f[2, k]
+                tx += c_ti[0, k]
+                ty += c_ti[1, k]
+                tz += c_ti[2, k]
+        for kk in range(tstart[p], tstart[p + 1]):
+            k = tpair[kk]
+            if touch[k]:
+                fx -= c_f[0, k]
+                fy -= c_f[1, k]
+                fz -= c_f[2, k]
+                tx += c_tj[0, k]
+                ty += c_tj[1, k]
+                tz += c_tj[2, k]
+        for kk in range(pstart[p], pstart[p + 1]):
+            b = pbond[kk]
+            if pside[kk] > 0:
+                fx += b_f[0, b]
+                fy += b_f[1, b]
+                fz += b_f[2, b]
+                tx += b_ti[0, b]
+                ty += b_ti[1, b]
+                tz += b_ti[2, b]
             else:
-                w_g += m * (prm.gx * P.vel[0, p] + prm.gy * P.vel[1, p]
-                            + prm.gz * P.vel[2, p]) * dt_inc
-                if kick:
-                    im = P.inv_mass[p]
-                    ii = P.inv_inertia[p]
-                    for c in range(3):
-                        f = P.force[c, p]
-                        v = P.vel[c, p]
-                        fd = _damped(f, v, alpha)
-                        e_d += (f - fd) * v * h
-                        P.vel[c, p] = v + h * fd * im
-                        t = P.torque[c, p]
-                        wv = P.omega[c, p]
-                        td = _damped(t, wv, alpha)
-                        e_d += (t - td) * wv * h
-                        P.omega[c, p] = wv + h * td * ii
-                # predict the next half-step velocity (same expression as kick_drift)
-                im = P.inv_mass[p]
-                vx = P.vel[0, p] + h * _damped(fx, P.vel[0, p], alpha) * im
-                vy = P.vel[1, p] + h * _damped(fy, P.vel[1, p], alpha) * im
-                vz = P.vel[2, p] + h * _damped(fz, P.vel[2, p], alpha) * im
-            ex = P.pos[0, p] + dt * vx - P.x_ref[0, p]
-            ey = P.pos[1, p] + dt * vy - P.x_ref[1, p]
-            ez = P.pos[2, p] + dt * vz - P.x_ref[2, p]
-            e2 = ex * ex + ey * ey + ez * ez
-            if e2 > disp:
-                disp = e2
-        ch_acc[ch, 0] += e_h
-        ch_acc[ch, 1] += e_f
-        ch_acc[ch, 6] += e_d
-        ch_acc[ch, 7] += w_g
-        ch_acc[ch, 8] += w_dr
-        if disp > ch_acc[ch, 9]:
-            ch_acc[ch, 9] = disp
-        ch_acc[ch, 10] += nan
+                fx -= b_f[0, b]
+                fy -= b_f[1, b]
+                fz -= b_f[2, b]
+                tx += b_tj[0, b]
+                ty += b_tj[1, b]
+                tz += b_tj[2, b]
+        for w in range(nw):
+            if not w_active[w]:
+                continue
+            nwx = w_normal[0, w]
+            nwy = w_normal[1, w]
+            nwz = w_normal[2, w]
+            dist = ((pos[0, p] - w_point[0, w]) * nwx + (pos[1, p] - w_point[1, w]) * nwy
+                    + (pos[2, p] - w_point[2, w]) * nwz)
+            s = radius[p] - dist
+            if s <= 0.0:
+                if w_sn[w, p] != 0.0:
+                    w_fn[w, p] = 0.0
+                    w_sn[w, p] = 0.0
+                    w_ft[w, 0, p] = 0.0
+                    w_ft[w, 1, p] = 0.0
+                    w_ft[w, 2, p] = 0.0
+                    w_slide[w, p] = 0
+                continue
+            nx = -nwx
+            ny = -nwy
+            nz = -nwz
+            k_l = series(kp[p], kb[p])
+            k_u = k_l * inv_eps2
+            f_prev = w_fn[w, p]
+            ds = s - w_sn[w, p]
+            fn = walton_braun(s, ds, f_prev, k_l, k_u, lam)
+            e_h += 0.5 * (fn + f_prev) * ds - (fn * fn - f_prev * f_prev) / (2.0 * k_u)
+            ox = dist * om[0, p]
+            oy = dist * om[1, p]
+            oz = dist * om[2, p]
+            vx = vel[0, p] - w_vel[0, w] + (oy * nz - oz * ny)
+            vy = vel[1, p] - w_vel[1, w] + (oz * nx - ox * nz)
+            vz = vel[2, p] - w_vel[2, w] + (ox * ny - oy * nx)
+            vn = vx * nx + vy * ny + vz * nz
+            ux = (vx - vn * nx) * dt_inc
+            uy = (vy - vn * ny) * dt_inc
+            uz = (vz - vn * nz) * dt_inc
+            # the wall does not rotate: the history stays in the wall frame (no spin term)
+            px, py, pz = rotate_tangential(w_ft[w, 0, p], w_ft[w, 1, p], w_ft[w, 2, p],
+                                           nx, ny, nz, 0.0)
+            k_t = r_t * k_l
+            qx, qy, qz, sl = coulomb(px - k_t * ux, py - k_t * uy, pz - k_t * uz, fn, mu_s,
+                                     mu_d, w_slide[w, p])
+            e_f += (-0.5 * ((px + qx) * ux + (py + qy) * uy + (pz + qz) * uz)
+                    - ((qx * qx + qy * qy + qz * qz) - (px * px + py * py + pz * pz))
+                    / (2.0 * k_t))
+            w_fn[w, p] = fn
+            w_sn[w, p] = s
+            w_ft[w, 0, p] = qx
+            w_ft[w, 1, p] = qy
+            w_ft[w, 2, p] = qz
+            w_slide[w, p] = sl
+            wfx = qx - fn * nx
+            wfy = qy - fn * ny
+            wfz = qz - fn * nz
+            fx += wfx
+            fy += wfy
+            fz += wfz
+            tx += dist * (ny * qz - nz * qy)
+            ty += dist * (nz * qx - nx * qz)
+            tz += dist * (nx * qy - ny * qx)
+            # the wall feels -F at the contact point c = x - dist n_w (moment about its point)
+            cx = pos[0, p] - dist * nwx - w_point[0, w]
+            cy = pos[1, p] - dist * nwy - w_point[1, w]
+            cz = pos[2, p] - dist * nwz - w_point[2, w]
+            wall_ch[ch, w, 0] -= wfx
+            wall_ch[ch, w, 1] -= wfy
+            wall_ch[ch, w, 2] -= wfz
+            wall_ch[ch, w, 3] -= cy * wfz - cz * wfy
+            wall_ch[ch, w, 4] -= cz * wfx - cx * wfz
+            wall_ch[ch, w, 5] -= cx * wfy - cy * wfx
+        force[0, p] = fx
+        force[1, p] = fy
+        force[2, p] = fz
+        torque[0, p] = tx
+        torque[1, p] = ty
+        torque[2, p] = tz
+        if not math.isfinite(fx + fy + fz + tx + ty + tz + vel[0, p] + vel[1, p] + vel[2, p]):
+            nan += 1.0
+        if fixed[p]:
+            # work done on the rest of the system by the driven particle
+            w_dr -= (fx * vel[0, p] + fy * vel[1, p] + fz * vel[2, p]
+                     + tx * om[0, p] + ty * om[1, p] + tz * om[2, p]) * dt_inc
+            vx = vel[0, p]
+            vy = vel[1, p]
+            vz = vel[2, p]
+        else:
+            w_g += m * (gx * vel[0, p] + gy * vel[1, p] + gz * vel[2, p]) * dt_inc
+            im = inv_mass[p]
+            if kick:
+                ii = inv_inertia[p]
+                for c in range(3):
+                    f = force[c, p]
+                    v = vel[c, p]
+                    fd = _damped(f, v, alpha)
+                    e_d += (f - fd) * v * h
+                    vel[c, p] = v + h * fd * im
+                    t = torque[c, p]
+                    wv = om[c, p]
+                    td = _damped(t, wv, alpha)
+                    e_d += (t - td) * wv * h
+                    om[c, p] = wv + h * td * ii
+            # predict the next half-step velocity (same expression as kick_drift)
+            vx = vel[0, p] + h * _damped(fx, vel[0, p], alpha) * im
+            vy = vel[1, p] + h * _damped(fy, vel[1, p], alpha) * im
+            vz = vel[2, p] + h * _damped(fz, vel[2, p], alpha) * im
+        ex = pos[0, p] + dt * vx - x_ref[0, p]
+        ey = pos[1, p] + dt * vy - x_ref[1, p]
+        ez = pos[2, p] + dt * vz - x_ref[2, p]
+        e2 = ex * ex + ey * ey + ez * ez
+        if e2 > disp:
+            disp = e2
+    ch_acc[ch, 0] += e_h
+    ch_acc[ch, 1] += e_f
+    ch_acc[ch, 6] += e_d
+    ch_acc[ch, 7] += w_g
+    ch_acc[ch, 8] += w_dr
+    if disp > ch_acc[ch, 9]:
+        ch_acc[ch, 9] = disp
+    ch_acc[ch, 10] += nan
 
 
 @njit(cache=True, parallel=True)

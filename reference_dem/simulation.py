@@ -338,6 +338,19 @@ class Simulation:
         if W.active[i] and (point is not None or active):
             self._check_wall_side(i)
 
+    def set_local_damping(self, alpha):
+        """Set the Cundall local damping coefficient α in [0, 1) (0 = off), e.g. off after
+        sample preparation."""
+        a = float(alpha)
+        if not (math.isfinite(a) and 0.0 <= a < 1.0):
+            raise ValueError(f"local_damping = {alpha!r}; allowed range [0, 1)")
+        self._local_damping = a
+
+    @property
+    def local_damping(self) -> float:
+        """Cundall local damping coefficient in use."""
+        return self._local_damping
+
     def set_contact(self, contact: ContactParams):
         """Replace the contact parameters (history kept; dt re-checked)."""
         if not isinstance(contact, ContactParams):

@@ -104,18 +104,21 @@ def analytic(seconds: float, runs: int) -> dict:
     return out
 
 
-def dem(runs: int) -> dict:
+def dem(runs: int, workers=(1, 2), warmup: bool = True) -> dict:
+    """Quick DEM runs; ``warmup`` first runs one in this process (JIT cache, packing cache)."""
     try:
         model = make_model("dem_tensile", config="quick")
-        point = dict(zip(paper_space().names, [40.0, 1e9, 500.0, 1e9, 500.0], strict=True))
-        t0 = time.perf_counter()
-        model.evaluate(point, 0)  # JIT compile / load cache, prepare and cache the packing
-        warm = time.perf_counter() - t0
+        warm = None
+        if warmup:
+            point = dict(zip(paper_space().names, [40.0, 1e9, 500.0, 1e9, 500.0], strict=True))
+            t0 = time.perf_counter()
+            model.evaluate(point, 0)
+            warm = time.perf_counter() - t0
     except Exception as exc:  # the DEM is not (yet) runnable here: say so in the JSON
         return {"available": False, "reason": f"{type(exc).__name__}: {exc}"}
     design = designs.lhs(paper_space(), runs, seed=4)
     out = {"available": True, "config": "quick", "first_run_in_process_s": warm, "workers": {}}
-    for w in (1, 2):
+    for w in workers:
         m = _measure(model, design, w)
         m["target_met"] = bool(m["overhead_fraction"] < 0.05)
         out["workers"][str(w)] = m
@@ -127,6 +130,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--seconds", type=float, default=0.2, help="Delayed model time per run")
     ap.add_argument("--runs", type=int, default=40, help="analytic runs per measurement")
     ap.add_argument("--dem-runs", type=int, default=4, help="quick DEM runs per measurement")
+    ap.add_argument("--dem-workers", default="1,2", help="worker counts for the DEM, e.g. 1,2")
+    ap.add_argument("--no-dem-warmup", action="store_true",
+                    help="skip the in-process DEM warm-up run (JIT and packing caches warm)")
     ap.add_argument("--no-dem", action="store_true", help="skip the DEM measurement")
     args = ap.parse_args(argv)
     result = {
@@ -135,7 +141,9 @@ def main(argv=None) -> dict:
         "python": sys.version.split()[0],
         "store": store_put_cost(),
         "analytic": analytic(args.seconds, args.runs),
-        "dem": {"available": False, "reason": "--no-dem"} if args.no_dem else dem(args.dem_runs),
+        "dem": ({"available": False, "reason": "--no-dem"} if args.no_dem else
+                dem(args.dem_runs, [int(w) for w in args.dem_workers.split(",")],
+                    not args.no_dem_warmup)),
         "load_average_1min_after": os.getloadavg()[0],
     }
     print(json.dumps(result, indent=2))

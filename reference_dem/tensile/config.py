@@ -210,6 +210,9 @@ class Pull:
     ----------
     transits : float
         Loading time to the estimated failure strain, in wave transit times of the bar (> 0).
+    ramp : float
+        The grip accelerates linearly to its speed over this many transit times (>= 0), so
+        the start sends no shock down the bar.
     damping : float
         Local (Cundall) damping during the pull, in [0, 1).
     points : int
@@ -224,6 +227,7 @@ class Pull:
     """
 
     transits: float = 10.0
+    ramp: float = 2.0
     damping: float = 0.1
     points: int = 400
     stop_fraction: float = 0.1
@@ -232,6 +236,8 @@ class Pull:
 
     def __post_init__(self):
         _positive("Pull", transits=self.transits)
+        if not (isinstance(self.ramp, int | float) and math.isfinite(self.ramp) and self.ramp >= 0):
+            raise ValueError(f"Pull.ramp = {self.ramp!r}; allowed: a finite number >= 0")
         _fraction("Pull", False, True, damping=self.damping)
         _fraction("Pull", True, True, stop_fraction=self.stop_fraction)
         if not (isinstance(self.points, int) and self.points >= 20):

@@ -28,7 +28,7 @@ from numba import njit
 
 from .config import Geometry, TensileConfig
 
-PACKING_VERSION = 1
+PACKING_VERSION = 2
 """Bumped whenever generation or compaction changes the spheres a key stands for."""
 
 DEFAULT_CACHE = Path(__file__).resolve().parents[2] / "data" / "packings"
@@ -117,6 +117,93 @@ def _rsa(radii, lo, hi, candidates, cell):
         if not ok:
             break
     return placed, pos, c
+
+
+@njit(cache=True)
+def _relax(pos, rad, lo, hi, cell, sweeps, tol):
+    """Gauss--Seidel overlap removal: push overlapping pairs apart, clamp into the box.
+
+    Returns (the largest remaining overlap (m), sweeps used). Geometry only, no dynamics.
+    """
+    n = rad.shape[0]
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        dims[d] = max(1, int((hi[d] - lo[d]) / cell))
+    worst = 0.0
+    for sweep in range(sweeps):
+        head = -np.ones(dims[0] * dims[1] * dims[2], np.int64)
+        nxt = -np.ones(n, np.int64)
+        cid = np.empty((n, 3), np.int64)
+        for k in range(n):
+            for d in range(3):
+                cid[k, d] = min(dims[d] - 1, max(0, int((pos[k, d] - lo[d]) / cell)))
+            c = (cid[k, 0] * dims[1] + cid[k, 1]) * dims[2] + cid[k, 2]
+            nxt[k] = head[c]
+            head[c] = k
+        worst = 0.0
+        for k in range(n):
+            for a in range(max(0, cid[k, 0] - 1), min(dims[0], cid[k, 0] + 2)):
+                for b in range(max(0, cid[k, 1] - 1), min(dims[1], cid[k, 1] + 2)):
+                    for e in range(max(0, cid[k, 2] - 1), min(dims[2], cid[k, 2] + 2)):
+                        j = head[(a * dims[1] + b) * dims[2] + e]
+                        while j >= 0:
+                            if j > k:
+                                dx = pos[j, 0] - pos[k, 0]
+                                dy = pos[j, 1] - pos[k, 1]
+                                dz = pos[j, 2] - pos[k, 2]
+                                dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+                                ov = rad[j] + rad[k] - dist
+                                if ov > 0.0 and dist > 0.0:
+                                    worst = max(worst, ov)
+                                    h = 0.5 * ov / dist
+                                    pos[j, 0] += h * dx
+                                    pos[j, 1] += h * dy
+                                    pos[j, 2] += h * dz
+                                    pos[k, 0] -= h * dx
+                                    pos[k, 1] -= h * dy
+                                    pos[k, 2] -= h * dz
+                            j = nxt[j]
+            for d in range(3):
+                pos[k, d] = min(hi[d] - rad[k], max(lo[d] + rad[k], pos[k, d]))
+        if worst < tol:
+            return worst, sweep + 1
+    return worst, sweeps
+
+
+def jam_packing(pos, rad, box, *, shrink=0.99, tol_factor=2e-3, sweeps=50):
+    """Compress a loose packing geometrically between the end pistons until it jams.
+
+    The pistons (x faces of ``box``) close in small affine steps (positions scaled with the
+    box, then overlaps removed by :func:`_relax`); when the overlaps can no longer be removed
+    to ``tol_factor * r_min`` within ``sweeps`` sweeps, the last overlap-free state is the
+    jammed, frictionless random packing. The step halves at each failure down to 1e-4 of the
+    length. This replaces the slow approach phase of a dynamic compaction (hundreds of thousands
+    of steps); the stress is then applied dynamically on the engine.
+
+    Returns positions (m), box (m) with x from 0 to the jammed length, and the number of
+    accepted steps.
+    """
+    pos = np.array(pos, dtype=float)
+    box = np.array(box, dtype=float)
+    tol = tol_factor * float(rad.min())
+    cell = 2.0 * float(rad.max())
+    lo, hi = box[:, 0].copy(), box[:, 1].copy()
+    step = 1.0 - shrink
+    accepted = 0
+    while step > 1e-4:
+        trial = pos.copy()
+        new_len = (hi[0] - lo[0]) * (1.0 - step)
+        trial[:, 0] = lo[0] + (trial[:, 0] - lo[0]) * (1.0 - step)
+        new_hi = hi.copy()
+        new_hi[0] = lo[0] + new_len
+        worst, _ = _relax(trial, rad, lo, new_hi, cell, sweeps, tol)
+        if worst < tol:
+            pos, hi = trial, new_hi
+            accepted += 1
+        else:
+            step *= 0.5
+    box[:, 0], box[:, 1] = lo, hi
+    return pos, box, accepted
 
 
 def sample_radii(config: TensileConfig, n: int, rng: np.random.Generator) -> np.ndarray:

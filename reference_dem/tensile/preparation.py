@@ -34,7 +34,14 @@ from typing import NamedTuple
 import numpy as np
 
 from .config import TensileConfig
-from .packing import MM, Packing, PackingCache, carve, loose_packing, solid_fraction
+from .packing import (
+    Packing,
+    PackingCache,
+    carve,
+    jam_packing,
+    loose_packing,
+    solid_fraction,
+)
 
 FIXED_GRIP, MOVING_GRIP = 0, 1
 SIDE_WALLS = (2, 3, 4, 5)
@@ -100,29 +107,51 @@ def axial_compression(sim) -> float:
     return 0.5 * (f1 - f0)
 
 
-def servo_grips(sim, target: float, area: float, *, speed: float, chunk: int,
-                tol: float = 0.01, settle: int = 5, max_chunks: int = 2000,
-                move_fixed: bool = True) -> dict:
-    """Move the grips until the axial compressive stress is ``target`` (Pa) and at rest.
+def servo_chunk(sim, length: float, modulus: float, density: float) -> int:
+    """Steps in two compression-wave transits of the sample, c = sqrt(E / rho) (at least 50).
 
-    A proportional servo: each grip moves at ``speed * clip(error, -1, 1)`` where ``error`` is
-    the stress error relative to ``scale = max(target, 1 kPa)``; stops after ``settle``
-    consecutive chunks of ``chunk`` steps with ``|error| < tol``. Returns the iterations used
-    and the final stress; raises ``RuntimeError`` when it does not converge.
+    The servo waits this long between corrections so that the wall force it reads has felt the
+    whole sample.
+    """
+    return max(50, int(math.ceil(2.0 * length * math.sqrt(density / modulus) / sim.dt)))
+
+
+def servo_grips(sim, target: float, area: float, *, chunk: int, v_max: float,
+                tol: float = 0.02, settle: int = 3, max_chunks: int = 400,
+                move_fixed: bool = True, gain: float = 0.5) -> dict:
+    """Move the grips until the axial compressive stress is ``target`` (Pa), and at rest.
+
+    An adaptive secant servo: after each chunk of ``chunk`` steps the axial stiffness
+    dsigma/dx is estimated from the last two readings (floored at ``scale / (0.02 L)``, i.e.
+    the stress scale reached within 2 % strain, so a loose packing is closed in big steps), and
+    the grips move at the speed that closes ``gain`` of the stress error in one chunk, at most
+    ``v_max``. Done after ``settle`` consecutive chunks with ``|error| < tol * scale``,
+    ``scale = max(target, 1 kPa)``. Raises ``RuntimeError`` when it does not converge.
     """
     scale = max(target, 1e3)
+    length = _grip_x(sim, MOVING_GRIP) - _grip_x(sim, FIXED_GRIP)
+    k_floor = scale / (0.02 * length)
+    t_chunk = chunk * sim.dt
+    movers = 2.0 if move_fixed else 1.0
     ok = 0
+    prev = None
     sigma = axial_compression(sim) / area
-    for it in range(max_chunks):
+    for it in range(1, max_chunks + 1):
         sigma = axial_compression(sim) / area
-        err = (target - sigma) / scale
-        v = speed * float(np.clip(err, -1.0, 1.0))
+        gap = _grip_x(sim, MOVING_GRIP) - _grip_x(sim, FIXED_GRIP)
+        k_est = k_floor
+        if prev is not None and gap != prev[0]:
+            k_est = max(k_floor, abs((sigma - prev[1]) / (gap - prev[0])))
+        prev = (gap, sigma)
+        err = target - sigma
+        ok = ok + 1 if abs(err) < tol * scale else 0
+        if ok >= settle:
+            break
+        closing = gain * err / k_est  # gap change (m) wanted, > 0 means close
+        v = float(np.clip(closing / t_chunk / movers, -v_max, v_max))
         sim.set_wall(MOVING_GRIP, velocity=(-v, 0.0, 0.0))
         sim.set_wall(FIXED_GRIP, velocity=(v if move_fixed else 0.0, 0.0, 0.0))
         sim.step(chunk)
-        ok = ok + 1 if abs(err) < tol else 0
-        if ok >= settle:
-            break
     else:
         raise RuntimeError(
             f"servo did not reach the axial stress {target:.4g} Pa within {max_chunks} x "
@@ -130,7 +159,7 @@ def servo_grips(sim, target: float, area: float, *, speed: float, chunk: int,
         )
     sim.set_wall(MOVING_GRIP, velocity=(0.0, 0.0, 0.0))
     sim.set_wall(FIXED_GRIP, velocity=(0.0, 0.0, 0.0))
-    return {"chunks": it + 1, "stress_Pa": float(axial_compression(sim) / area)}
+    return {"chunks": it, "stress_Pa": float(sigma)}
 
 
 def _grip_x(sim, k: int) -> float:
@@ -150,40 +179,36 @@ def set_local_damping(sim, alpha: float) -> None:
 
 
 def compact(config: TensileConfig, seed: int):
-    """Stage 1: make the cached packing; returns ``(positions, radii, box, meta)``."""
+    """Stage 1: make the cached packing; returns ``(positions, radii, box, meta)``.
+
+    RSA loose packing, geometric jamming between the pistons (:func:`.packing.jam_packing`),
+    then the engine: frictionless spheres at the reference modulus, pistons servo-controlled
+    first fast to half the prestress, then slowly to the prestress and rest.
+    """
     from reference_dem import ContactParams, Simulation, make_particles
 
     t0 = time.perf_counter()
     prep = config.preparation
     pos, rad, box = loose_packing(config, seed)
+    pos, box, _ = jam_packing(pos, rad, box)
     area = float((box[1, 1] - box[1, 0]) * (box[2, 1] - box[2, 0]))
     contact = ContactParams(E=prep.reference_modulus * 1e6, mu_s=0.0, mu_d=0.0,
                             mu_s_wall=0.0, mu_d_wall=0.0)
     sim = Simulation(make_particles(pos, rad, prep.density), contact=contact,
                      walls=mould_walls(box), local_damping=prep.damping)
-    # pistons close fast while the packing is loose, then the servo takes over
-    d_mean = 2 * config.sizes.mean_radius * MM
-    gap_target = config.geometry.length * MM
-    fast = 1.0  # m/s; pistons meet the packing's jamming front within ~0.02 s
-    chunk = 200
-    while _grip_x(sim, MOVING_GRIP) - _grip_x(sim, FIXED_GRIP) > 0.8 * gap_target + d_mean:
-        if axial_compression(sim) / area > 0.2 * prep.prestress * 1e3:
-            break
-        sim.set_wall(MOVING_GRIP, velocity=(-fast / 2, 0, 0))
-        sim.set_wall(FIXED_GRIP, velocity=(fast / 2, 0, 0))
-        sim.step(chunk)
-    info = servo_grips(sim, prep.prestress * 1e3, area, speed=0.05, chunk=chunk)
+    chunk = servo_chunk(sim, box[0, 1] - box[0, 0], contact.E, prep.density)
+    info = servo_grips(sim, prep.prestress * 1e3, area, chunk=chunk, v_max=0.2)
     x0, x1 = _grip_x(sim, FIXED_GRIP), _grip_x(sim, MOVING_GRIP)
-    p = np.array(sim.particles.positions, dtype=float)
-    p[:, 0] -= x0
-    order = np.argsort(p[:, 0], kind="stable")
+    q = np.array(sim.particles.positions, dtype=float)
+    q[:, 0] -= x0
+    order = np.argsort(q[:, 0], kind="stable")
     new_box = box.copy()
     new_box[0] = (0.0, x1 - x0)
     r = np.array(sim.particles.radius, dtype=float)[order]
     meta = {"n": int(len(r)), "solid_fraction": solid_fraction(r, new_box),
-            "compaction_steps": int(sim.step_count), "stress_Pa": info["stress_Pa"],
-            "seconds": round(time.perf_counter() - t0, 2)}
-    return p[order], r, new_box, meta
+            "compaction_steps": int(sim.step_count), "servo_chunks": info["chunks"],
+            "stress_Pa": info["stress_Pa"], "seconds": round(time.perf_counter() - t0, 2)}
+    return q[order], r, new_box, meta
 
 
 class Prepared(NamedTuple):
@@ -212,16 +237,16 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
                      bond=BondParams(k_n=micro.k_n, k_t=micro.k_t, sigma_max=micro.sigma_max,
                                      tau_max=micro.tau_max),
                      walls=mould_walls(packing.box), local_damping=prep.damping)
-    chunk = 100
-    equil = servo_grips(sim, prep.prestress * 1e3, area, speed=0.01, chunk=chunk)
+    chunk = servo_chunk(sim, length, micro.E, prep.density)
+    equil = servo_grips(sim, prep.prestress * 1e3, area, chunk=chunk, v_max=0.05)
     t_ac = float(sim.time)
     overlap = contact_overlaps(sim)
     counts = sim.activate_bonds(f_ac=prep.f_ac, walls=(FIXED_GRIP, MOVING_GRIP))
     for w in SIDE_WALLS:
         sim.set_wall(w, active=False)
     # unload axially with the fixed grip held: the sample leaves the mould stress-free
-    release = servo_grips(sim, 0.0, area, speed=0.01, chunk=chunk,
-                          tol=0.02 * prep.prestress * 1e3 / 1e3, move_fixed=False)
+    release = servo_grips(sim, 0.0, area, chunk=chunk, v_max=0.05,
+                          tol=0.02 * prep.prestress, move_fixed=False)
     meta = {
         "packing": cache.path(config, seed).name,
         "packing_cached": cached,

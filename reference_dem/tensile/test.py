@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .config import TensileConfig, get_config
-from .frames import Frame, frame_from_simulation
+from .frames import frame_from_simulation
 from .packing import MM, PackingCache, _check_seed
 from .preparation import (
     FIXED_GRIP,
@@ -152,15 +152,23 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     max_steps = int(math.ceil(pull.max_strain * t_est / dt))
     t0, step0 = float(sim.time), int(sim.step_count)
     x0 = float(sim.wall_displacement(MOVING_GRIP)[0])
-    sim.set_wall(MOVING_GRIP, velocity=(v, 0.0, 0.0))
+    t_ramp = pull.ramp * length / wave_speed(micro, config)
+    max_steps += int(math.ceil(0.5 * t_ramp / dt))  # the ramp loses half its duration
 
+    e_start = sim.energies()
     rows = [(0.0, *_tension_now(sim))]
+    times = [0.0]
     peak, peak_frame, below, stopped = -np.inf, None, 0, "max_strain"
     energies = []
+    sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, 0.5 * every * dt, t_ramp), 0.0, 0.0))
     for snap in sim.run(max_steps, every=every):
+        # velocity for the next interval: the ramp evaluated at the interval's midpoint
+        t_next = float(snap.time) - t0 + 0.5 * every * dt
+        sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
         f_move, f_fix = _tension(snap)
         u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
         rows.append((u, f_move, f_fix))
+        times.append(float(snap.time) - t0)
         if f_move > peak:
             peak = f_move
             below = 0
@@ -178,7 +186,7 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     data = np.array(rows, dtype=float)
     curve = data[:, :2].copy()
     resp = curve_responses(curve)
-    breaks = _breaks(sim, t0, v, x0)
+    breaks = _breaks(sim, t0, np.array(times), curve[:, 0])
     end_frame = frame_from_simulation(sim, label="after rupture" if stopped == "rupture"
                                       else "end (no rupture)") if frames else None
     work = float(np.sum(0.5 * (curve[1:, 1] + curve[:-1, 1]) * np.diff(curve[:, 0]))) * 1e-3
@@ -201,7 +209,8 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
         "breaks": breaks.counts(),
         "fracture_x_mm": _fracture_x(breaks, resp.u_peak),
         "external_work_J": work,
-        "energies_end": {k: float(x) for k, x in (energies[-1] if energies else {}).items()},
+        "energies_pull": {k: float(x) - e_start[k] for k, x in
+                          (energies[-1] if energies else e_start).items()},
         "notes": resp.notes,
         **prepared.meta,
         "wall_seconds": round(time.perf_counter() - t_wall, 3),
@@ -210,18 +219,23 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     return TensileResult(curve, resp.as_dict(), breaks, meta, kept)
 
 
+def _ramped(v: float, t: float, t_ramp: float) -> float:
+    return v if t >= t_ramp else v * t / t_ramp
+
+
 def _tension_now(sim) -> tuple[float, float]:
     return float(-sim.wall_force(MOVING_GRIP)[0]), float(sim.wall_force(FIXED_GRIP)[0])
 
 
-def _breaks(sim, t0: float, v: float, x0: float) -> Breaks:
+def _breaks(sim, t0: float, times: np.ndarray, disp: np.ndarray) -> Breaks:
+    """Broken bonds since ``t0``; displacement at the break interpolated in the record."""
     b = sim.bonds()
     broken = ~np.asarray(b.intact, dtype=bool)
     bt = np.asarray(b.break_time, dtype=float)[broken]
     during = bt >= t0  # bonds lost during release are not part of the test
     sel = np.flatnonzero(broken)[during]
     t = np.asarray(b.break_time, dtype=float)[sel] - t0
-    return Breaks(time=t, displacement=t * v / MM,
+    return Breaks(time=t, displacement=np.interp(t, times, disp),
                   position=np.asarray(b.break_position, dtype=float)[sel] / MM,
                   mode=np.asarray(b.mode, dtype=np.int64)[sel],
                   grip=np.asarray(b.j, dtype=np.int64)[sel] < 0)
