@@ -75,6 +75,7 @@ BACKENDS = ("serial", "local", "dask")
 __all__ = [
     "BACKENDS",
     "RunSpec",
+    "design_frame",
     "design_status",
     "evaluate_run",
     "plan_runs",
@@ -439,33 +440,50 @@ def run_design(model, design: Design, store, *, seeds=0, independent: bool = Fal
     return _design_frame(model, specs, store, new)
 
 
-def _design_frame(model, specs, store: RunStore, new: Mapping[str, RunRecord]) -> pd.DataFrame:
+def design_frame(model, design: Design, store, seeds=0, *,
+                 independent: bool = False) -> pd.DataFrame:
+    """The table :func:`run_design` would return, from the store alone; computes nothing.
+
+    Runs not stored yet are rows with ``status = "missing"`` and NaN responses, so an analysis
+    can look at a study while it is still running.
+    """
+    specs = plan_runs(model, design, seeds, independent=independent)
+    return _design_frame(model, specs, open_store(store), {}, allow_missing=True)
+
+
+def _design_frame(model, specs, store: RunStore, new: Mapping[str, RunRecord],
+                  allow_missing: bool = False) -> pd.DataFrame:
     import pandas as pd
 
     rows = []
-    records = {}
+    records: dict[str, RunRecord | None] = {}
     for s in specs:
         if s.key not in records:
             rec = new.get(s.key) or store.get(s.key, curve=False)
-            if rec is None:  # cannot happen unless someone deletes runs concurrently
+            if rec is None and not allow_missing:  # only if runs are deleted concurrently
                 raise RuntimeError(f"run {s.key} is neither stored nor computed")
             records[s.key] = rec
         rows.append((s, records[s.key]))
     pnames = list(dict.fromkeys(n for s in specs for n in s.params))
     rnames = list(dict.fromkeys([*model.response_names,
-                                 *(n for _, r in rows for n in r.responses)]))
+                                 *(n for _, r in rows if r is not None for n in r.responses)]))
     cols: dict[str, list] = {c: [] for c in ("point", "replicate", *pnames, *rnames,
                                              *META_COLUMNS, "cached")}
+    missing = {"status": "missing", "reason": "", "wall_time": float("nan"),
+               "model": model.name, "version": model.version}
     for s, r in rows:
         cols["point"].append(s.point)
         cols["replicate"].append(s.replicate)
         for p in pnames:
             cols[p].append(float(s.params[p]))
         for q in rnames:
-            cols[q].append(float(r.responses.get(q, np.nan)))
+            cols[q].append(float("nan") if r is None else float(r.responses.get(q, np.nan)))
         for c in META_COLUMNS:
-            cols[c].append(s.seed if c == "seed" else getattr(r, c))
-        cols["cached"].append(s.key not in new)
+            if c in ("seed", "key"):
+                cols[c].append(getattr(s, c))
+            else:
+                cols[c].append(missing[c] if r is None else getattr(r, c))
+        cols["cached"].append(r is not None and s.key not in new)
     frame = pd.DataFrame(cols)
     return frame.astype({"point": "int64", "replicate": "int64", "seed": "int64",
                          "wall_time": float, "cached": bool})

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import designs
-from .execution import BACKENDS, design_status, replicate_seeds, run_design
+from .execution import BACKENDS, design_frame, design_status, replicate_seeds, run_design
 from .models import make_model
 from .space import Parameter, ParameterSpace, paper_space
 from .store import DirectoryStore, MemoryStore
@@ -131,6 +131,12 @@ class Study:
 
         _atomic_write(self.results_path, lambda f: frame.to_parquet(f, index=False))
         return frame
+
+    def results(self):
+        """The study's table from the store as it is now (missing runs: ``status="missing"``)."""
+        store = self.open_store() if self.store_path.exists() else MemoryStore()
+        return design_frame(self.model, self.design, store, self.run.seeds,
+                            independent=self.run.independent)
 
     def status(self) -> dict:
         """``{"study", "store", "total", "done", "failed", "missing"}`` for the design's runs."""

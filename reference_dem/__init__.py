@@ -12,6 +12,10 @@ import os
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
 
 
+_KERNEL_MODULES = ("arrays.py", "laws.py", "contacts.py", "bondforce.py", "integrator.py",
+                   "neighbours.py", "verlet.py")
+
+
 def _invalidate_stale_numba_cache() -> None:
     """Drop numba's on-disk cache when any module of this package changed.
 
@@ -23,7 +27,7 @@ def _invalidate_stale_numba_cache() -> None:
 
     here = Path(__file__).parent
     digest = hashlib.sha256()
-    for f in sorted(here.glob("*.py")):
+    for f in sorted(here / m for m in _KERNEL_MODULES):
         digest.update(f.name.encode())
         digest.update(f.read_bytes())
     stamp_dir = here / "__pycache__"

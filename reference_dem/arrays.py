@@ -129,7 +129,7 @@ A_BROKEN_S = 11
 A_STEP = 12
 N_ACC = 13
 
-NCHUNK = 64  # fixed chunking: sums are identical whatever the number of threads
+NCHUNK = 16  # chunks of the parallel drivers (fixed: sums are reproducible run to run)
 
 
 def empty_contacts(n: int) -> ContactArrays:

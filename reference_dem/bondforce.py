@@ -25,7 +25,6 @@ import math
 
 from numba import njit
 
-from .arrays import NCHUNK
 from .contacts import FASTMATH
 from .laws import rotate_tangential
 
@@ -33,12 +32,14 @@ PI = math.pi
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
-    """Evaluate the intact bonds of chunk ``ch``; energies into ``ch_acc[ch, 2:4]``, break
-    counts into ``ch_acc[ch, 4:6]``.
+def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
+    """Evaluate the intact bonds lo <= b < hi; energies into ``ch_acc[slot, 2:4]``, break
+    counts into ``ch_acc[slot, 4:6]``.
 
     The arrays are taken out of the NamedTuples once, here: passing the tuples to a function
     called per bond copied them by value on every call (about 20x slower, numba 0.68).
+    ``direct`` (serial only): add particle-bond forces straight into ``P.force``/``P.torque``
+    (wall bonds always fill the per-bond arrays too: the wall reactions are summed from them).
     """
     pos = P.pos
     om = P.omega
@@ -67,18 +68,18 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
     out_f = B.out_f
     out_ti = B.out_ti
     out_tj = B.out_tj
+    force = P.force
+    torque = P.torque
     w_active = W.active
     w_normal = W.normal
     w_point = W.point
     w_vel = W.vel
     moments = prm.moments
-    nb = bi.shape[0]
-    size = (nb + NCHUNK - 1) // NCHUNK
     e_v = 0.0
     e_r = 0.0
     n_t = 0.0
     n_s = 0.0
-    for b in range(ch * size, min(nb, (ch + 1) * size)):
+    for b in range(lo, hi):
         if not intact[b]:
             continue
         i = bi[b]
@@ -139,6 +140,7 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
         stz += vtz * dt_inc
         rb = b_rad[b]
         area = PI * rb * rb
+        inv_area = 1.0 / area
         kna = k_n[b] * area
         kta = k_t[b] * area
         sn = d - length0[b]
@@ -147,9 +149,8 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
         fty = -kta * sty
         ftz = -kta * stz
         f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
-        sigma = f_n / area
-        tau = f_t / area
-        e_el = 0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
+        sigma = f_n * inv_area
+        tau = f_t * inv_area
         mnx = 0.0
         mny = 0.0
         mnz = 0.0
@@ -160,8 +161,10 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
         thx = 0.0
         thy = 0.0
         thz = 0.0
+        ktj = 0.0
+        kni = 0.0
         if moments:
-            ine = 0.25 * PI * rb * rb * rb * rb
+            ine = 0.25 * area * rb * rb  # I = pi rb^4/4, J = 2 I
             jp = 2.0 * ine
             dox = (om[0, i] - wjx) * dt_inc
             doy = (om[1, i] - wjy) * dt_inc
@@ -183,13 +186,16 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
             mty = -kni * thy
             mtz = -kni * thz
             m_t = math.sqrt(mtx * mtx + mty * mty + mtz * mtz)
-            sigma += m_t * rb / ine
-            tau += abs(m_n) * rb / jp
+            # |M_t| rb/I and |M_n| rb/J, with rb/I = 4/(area rb) = 2 rb/J
+            r_over_i = 4.0 * inv_area / rb
+            sigma += m_t * r_over_i
+            tau += 0.5 * abs(m_n) * r_over_i
+        smax = sig_max[b]
+        tmax = tau_max[b]
+        if sigma > smax or tau > tmax:
+            e_el = 0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
             e_el += 0.5 * ktj * th_n * th_n + 0.5 * kni * (thx * thx + thy * thy + thz * thz)
-        rs = sigma / sig_max[b]
-        rt = tau / tau_max[b]
-        if rs > 1.0 or rt > 1.0:
-            mode = 1 if rs >= rt else 2
+            mode = 1 if sigma * tmax >= tau * smax else 2  # the larger of sigma/NSL, tau/TSL
             intact[b] = 0
             bmode[b] = mode
             break_time[b] = time
@@ -225,19 +231,40 @@ def bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc):
         gy = fty - ct * vty
         gz = ftz - ct * vtz
         fnn = f_n - cn * vn
-        out_f[0, b] = fnn * nx + gx
-        out_f[1, b] = fnn * ny + gy
-        out_f[2, b] = fnn * nz + gz
+        hx = fnn * nx + gx
+        hy = fnn * ny + gy
+        hz = fnn * nz + gz
         cx = ny * gz - nz * gy
         cy = nz * gx - nx * gz
         cz = nx * gy - ny * gx
-        out_ti[0, b] = ai * cx + mnx + mtx
-        out_ti[1, b] = ai * cy + mny + mty
-        out_ti[2, b] = ai * cz + mnz + mtz
+        tix = ai * cx + mnx + mtx
+        tiy = ai * cy + mny + mty
+        tiz = ai * cz + mnz + mtz
+        if direct:
+            force[0, i] += hx
+            force[1, i] += hy
+            force[2, i] += hz
+            torque[0, i] += tix
+            torque[1, i] += tiy
+            torque[2, i] += tiz
+            if j >= 0:
+                force[0, j] -= hx
+                force[1, j] -= hy
+                force[2, j] -= hz
+                torque[0, j] += aj * cx - mnx - mtx
+                torque[1, j] += aj * cy - mny - mty
+                torque[2, j] += aj * cz - mnz - mtz
+                continue
+        out_f[0, b] = hx
+        out_f[1, b] = hy
+        out_f[2, b] = hz
+        out_ti[0, b] = tix
+        out_ti[1, b] = tiy
+        out_ti[2, b] = tiz
         out_tj[0, b] = aj * cx - mnx - mtx
         out_tj[1, b] = aj * cy - mny - mty
         out_tj[2, b] = aj * cz - mnz - mtz
-    ch_acc[ch, 2] += e_v
-    ch_acc[ch, 3] += e_r
-    ch_acc[ch, 4] += n_t
-    ch_acc[ch, 5] += n_s
+    ch_acc[slot, 2] += e_v
+    ch_acc[slot, 3] += e_r
+    ch_acc[slot, 4] += n_t
+    ch_acc[slot, 5] += n_s

@@ -12,15 +12,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .arrays import NCHUNK
 from .laws import coulomb, rotate_tangential, series, walton_braun
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: NaN flags must work
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def contact_chunk(ch, P, C, prm, dt_inc, ch_acc):
-    """Evaluate the pairs of the rows i in chunk ``ch``; energies into ``ch_acc[ch, 0:2]``.
+def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
+    """Evaluate the pairs of the rows lo <= i < hi; energies into ``ch_acc[slot, 0:2]``.
 
     Pair (i, j), unit normal n from i to j, overlap s = r_i + r_j - d: Walton–Braun normal
     force F_n (compressive > 0) with K_nl = K_i K_j/(K_i + K_j), K_i = E 2 r_i, K_nu = K_nl/ε²;
@@ -33,7 +32,9 @@ def contact_chunk(ch, P, C, prm, dt_inc, ch_acc):
     work into the tangential spring minus the change of |F_t|²/2K_t.
 
     The arrays are taken out of the NamedTuples once, here: a NamedTuple passed to a function
-    called per pair is copied by value on every call (about 20x slower, numba 0.68).
+    called per pair is copied by value on every call (about 20x slower, numba 0.68); the
+    callers make one call per chunk. ``direct`` (serial only): add the forces straight into
+    ``P.force``/``P.torque`` instead of the per-pair arrays (no gather needed, faster).
     """
     pos = P.pos
     vel = P.vel
@@ -50,16 +51,16 @@ def contact_chunk(ch, P, C, prm, dt_inc, ch_acc):
     out_f = C.out_f
     out_ti = C.out_ti
     out_tj = C.out_tj
+    force = P.force
+    torque = P.torque
     inv_eps2 = prm.inv_eps2
     lam = prm.lam
     r_t = prm.r_t
     mu_s = prm.mu_s
     mu_d = prm.mu_d
-    n = radius.shape[0]
-    size = (n + NCHUNK - 1) // NCHUNK
     e_h = 0.0
     e_f = 0.0
-    for i in range(ch * size, min(n, (ch + 1) * size)):
+    for i in range(lo, hi):
         xi = pos[0, i]
         yi = pos[1, i]
         zi = pos[2, i]
@@ -122,20 +123,37 @@ def contact_chunk(ch, P, C, prm, dt_inc, ch_acc):
             ft[1, k] = fy
             ft[2, k] = fz
             slide[k] = sl
-            out_f[0, k] = fx - fn * nx
-            out_f[1, k] = fy - fn * ny
-            out_f[2, k] = fz - fn * nz
+            gx = fx - fn * nx
+            gy = fy - fn * ny
+            gz = fz - fn * nz
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
-            out_ti[0, k] = ai * cx
-            out_ti[1, k] = ai * cy
-            out_ti[2, k] = ai * cz
-            out_tj[0, k] = aj * cx
-            out_tj[1, k] = aj * cy
-            out_tj[2, k] = aj * cz
-    ch_acc[ch, 0] += e_h
-    ch_acc[ch, 1] += e_f
+            if direct:
+                force[0, i] += gx
+                force[1, i] += gy
+                force[2, i] += gz
+                force[0, j] -= gx
+                force[1, j] -= gy
+                force[2, j] -= gz
+                torque[0, i] += ai * cx
+                torque[1, i] += ai * cy
+                torque[2, i] += ai * cz
+                torque[0, j] += aj * cx
+                torque[1, j] += aj * cy
+                torque[2, j] += aj * cz
+            else:
+                out_f[0, k] = gx
+                out_f[1, k] = gy
+                out_f[2, k] = gz
+                out_ti[0, k] = ai * cx
+                out_ti[1, k] = ai * cy
+                out_ti[2, k] = ai * cz
+                out_tj[0, k] = aj * cx
+                out_tj[1, k] = aj * cy
+                out_tj[2, k] = aj * cz
+    ch_acc[slot, 0] += e_h
+    ch_acc[slot, 1] += e_f
 
 
 def reset_wall_history(W, w):

@@ -57,8 +57,9 @@ def _damped(f, v, alpha):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def kick_drift_chunk(ch, P, prm, ch_acc):
-    """First half kick and drift of chunk ``ch``; lost particles counted in ``ch_acc[ch, 11]``."""
+def kick_drift_chunk(lo, hi, slot, P, prm, ch_acc):
+    """First half kick and drift of particles lo <= p < hi; lost ones counted in
+    ``ch_acc[slot, 11]``."""
     pos = P.pos
     vel = P.vel
     om = P.omega
@@ -77,10 +78,9 @@ def kick_drift_chunk(ch, P, prm, ch_acc):
     hi_x = prm.hi_x
     hi_y = prm.hi_y
     hi_z = prm.hi_z
-    size = (n + NCHUNK - 1) // NCHUNK
     e_d = 0.0
     lost = 0.0
-    for p in range(ch * size, min(n, (ch + 1) * size)):
+    for p in range(lo, hi):
         if not fixed[p]:
             im = inv_mass[p]
             ii = inv_inertia[p]
@@ -101,8 +101,8 @@ def kick_drift_chunk(ch, P, prm, ch_acc):
         pos[2, p] = z
         if not (lo_x <= x <= hi_x and lo_y <= y <= hi_y and lo_z <= z <= hi_z):
             lost += 1.0
-    ch_acc[ch, 6] += e_d
-    ch_acc[ch, 11] += lost
+    ch_acc[slot, 6] += e_d
+    ch_acc[slot, 11] += lost
 
 
 @njit(cache=True)
@@ -114,14 +114,15 @@ def move_walls(W, dt):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
-    """Per particle of chunk ``ch``: sum pair and bond forces, add wall contacts and gravity,
+def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, direct):
+    """Per particle lo <= p < hi: sum pair and bond forces, add wall contacts and gravity,
     then (``kick``) the second half kick, and predict the next drift's displacement from the
-    Verlet reference. Wall reactions go into ``wall_ch[ch]`` (W, 6: force, moment).
+    Verlet reference. Wall reactions go into ``wall_ch[slot]`` (W, 6: force, moment).
 
     Wall contact (particle p, wall w): distance to the plane dist = (x - x_w)·n_w, overlap
     s = r - dist, unit normal n = -n_w (particle to wall), K_nl = K_p K_b/(K_p + K_b) with
     K_b = E_b 2 r, lever dist, relative velocity v_p - v_w + dist ω_p × n; same laws as pairs.
+    ``direct``: pair and bond forces are already in ``P.force``/``P.torque`` (serial driver).
     """
     pos = P.pos
     vel = P.vel
@@ -170,7 +171,6 @@ def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
     r_t = prm.r_t
     mu_s = prm.mu_s_wall
     mu_d = prm.mu_d_wall
-    size = (n + NCHUNK - 1) // NCHUNK
     e_h = 0.0
     e_f = 0.0
     e_d = 0.0
@@ -178,47 +178,55 @@ def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
     w_dr = 0.0
     disp = 0.0
     nan = 0.0
-    for p in range(ch * size, min(n, (ch + 1) * size)):
+    for p in range(lo, hi):
         m = mass[p]
-        fx = m * gx
-        fy = m * gy
-        fz = m * gz
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
-        for k in range(start[p], start[p + 1]):
-            if touch[k]:
-                fx += c_f[0, k]
-                fy += c_f[1, k]
-                fz += c_f[2, k]
-                tx += c_ti[0, k]
-                ty += c_ti[1, k]
-                tz += c_ti[2, k]
-        for kk in range(tstart[p], tstart[p + 1]):
-            k = tpair[kk]
-            if touch[k]:
-                fx -= c_f[0, k]
-                fy -= c_f[1, k]
-                fz -= c_f[2, k]
-                tx += c_tj[0, k]
-                ty += c_tj[1, k]
-                tz += c_tj[2, k]
-        for kk in range(pstart[p], pstart[p + 1]):
-            b = pbond[kk]
-            if pside[kk] > 0:
-                fx += b_f[0, b]
-                fy += b_f[1, b]
-                fz += b_f[2, b]
-                tx += b_ti[0, b]
-                ty += b_ti[1, b]
-                tz += b_ti[2, b]
-            else:
-                fx -= b_f[0, b]
-                fy -= b_f[1, b]
-                fz -= b_f[2, b]
-                tx += b_tj[0, b]
-                ty += b_tj[1, b]
-                tz += b_tj[2, b]
+        if direct:
+            fx = force[0, p]
+            fy = force[1, p]
+            fz = force[2, p]
+            tx = torque[0, p]
+            ty = torque[1, p]
+            tz = torque[2, p]
+        else:
+            fx = m * gx
+            fy = m * gy
+            fz = m * gz
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for k in range(start[p], start[p + 1]):
+                if touch[k]:
+                    fx += c_f[0, k]
+                    fy += c_f[1, k]
+                    fz += c_f[2, k]
+                    tx += c_ti[0, k]
+                    ty += c_ti[1, k]
+                    tz += c_ti[2, k]
+            for kk in range(tstart[p], tstart[p + 1]):
+                k = tpair[kk]
+                if touch[k]:
+                    fx -= c_f[0, k]
+                    fy -= c_f[1, k]
+                    fz -= c_f[2, k]
+                    tx += c_tj[0, k]
+                    ty += c_tj[1, k]
+                    tz += c_tj[2, k]
+            for kk in range(pstart[p], pstart[p + 1]):
+                b = pbond[kk]
+                if pside[kk] > 0:
+                    fx += b_f[0, b]
+                    fy += b_f[1, b]
+                    fz += b_f[2, b]
+                    tx += b_ti[0, b]
+                    ty += b_ti[1, b]
+                    tz += b_ti[2, b]
+                else:
+                    fx -= b_f[0, b]
+                    fy -= b_f[1, b]
+                    fz -= b_f[2, b]
+                    tx += b_tj[0, b]
+                    ty += b_tj[1, b]
+                    tz += b_tj[2, b]
         for w in range(nw):
             if not w_active[w]:
                 continue
@@ -284,19 +292,20 @@ def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
             cx = pos[0, p] - dist * nwx - w_point[0, w]
             cy = pos[1, p] - dist * nwy - w_point[1, w]
             cz = pos[2, p] - dist * nwz - w_point[2, w]
-            wall_ch[ch, w, 0] -= wfx
-            wall_ch[ch, w, 1] -= wfy
-            wall_ch[ch, w, 2] -= wfz
-            wall_ch[ch, w, 3] -= cy * wfz - cz * wfy
-            wall_ch[ch, w, 4] -= cz * wfx - cx * wfz
-            wall_ch[ch, w, 5] -= cx * wfy - cy * wfx
+            wall_ch[slot, w, 0] -= wfx
+            wall_ch[slot, w, 1] -= wfy
+            wall_ch[slot, w, 2] -= wfz
+            wall_ch[slot, w, 3] -= cy * wfz - cz * wfy
+            wall_ch[slot, w, 4] -= cz * wfx - cx * wfz
+            wall_ch[slot, w, 5] -= cx * wfy - cy * wfx
         force[0, p] = fx
         force[1, p] = fy
         force[2, p] = fz
         torque[0, p] = tx
         torque[1, p] = ty
         torque[2, p] = tz
-        if not math.isfinite(fx + fy + fz + tx + ty + tz + vel[0, p] + vel[1, p] + vel[2, p]):
+        # abs(.) < inf, not math.isfinite: the latter is folded away under these fastmath flags
+        if not (abs(fx + fy + fz + tx + ty + tz + vel[0, p] + vel[1, p] + vel[2, p]) < math.inf):
             nan += 1.0
         if fixed[p]:
             # work done on the rest of the system by the driven particle
@@ -331,41 +340,71 @@ def gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
         e2 = ex * ex + ey * ey + ez * ez
         if e2 > disp:
             disp = e2
-    ch_acc[ch, 0] += e_h
-    ch_acc[ch, 1] += e_f
-    ch_acc[ch, 6] += e_d
-    ch_acc[ch, 7] += w_g
-    ch_acc[ch, 8] += w_dr
-    if disp > ch_acc[ch, 9]:
-        ch_acc[ch, 9] = disp
-    ch_acc[ch, 10] += nan
+    ch_acc[slot, 0] += e_h
+    ch_acc[slot, 1] += e_f
+    ch_acc[slot, 6] += e_d
+    ch_acc[slot, 7] += w_g
+    ch_acc[slot, 8] += w_dr
+    if disp > ch_acc[slot, 9]:
+        ch_acc[slot, 9] = disp
+    ch_acc[slot, 10] += nan
+
+
+@njit(cache=True)
+def _init_forces(P, prm):
+    """Gravity into ``P.force``, zero torque (the serial driver then scatters into them)."""
+    for p in range(P.radius.shape[0]):
+        m = P.mass[p]
+        P.force[0, p] = m * prm.gx
+        P.force[1, p] = m * prm.gy
+        P.force[2, p] = m * prm.gz
+        P.torque[0, p] = 0.0
+        P.torque[1, p] = 0.0
+        P.torque[2, p] = 0.0
+
+
+@njit(cache=True)
+def _bounds(n, nch, ch):
+    size = (n + nch - 1) // nch
+    return min(n, ch * size), min(n, (ch + 1) * size)
 
 
 @njit(cache=True, parallel=True)
-def _stage_par(stage, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
-    """One stage over all chunks, in parallel (stage 0 kick-drift, 1 contacts, 2 bonds,
-    3 gather). Each chunk writes only its own rows/bonds/particles: race-free."""
-    for ch in prange(NCHUNK):
-        _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+def _kick_par(P, prm, ch_acc):
+    """Parallel drivers: one call per chunk (NamedTuples are copied on each call, so chunks
+    are few and large); each chunk writes only its own particles/rows/bonds: race-free."""
+    n = P.radius.shape[0]
+    nch = ch_acc.shape[0]
+    for ch in prange(nch):
+        lo, hi = _bounds(n, nch, ch)
+        kick_drift_chunk(lo, hi, ch, P, prm, ch_acc)
 
 
-@njit(cache=True)
-def _stage_ser(stage, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
-    """The same stage, serially (no parallel-region overhead for one thread)."""
-    for ch in range(NCHUNK):
-        _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+@njit(cache=True, parallel=True)
+def _contacts_par(P, C, prm, dt_inc, ch_acc):
+    n = P.radius.shape[0]
+    nch = ch_acc.shape[0]
+    for ch in prange(nch):
+        lo, hi = _bounds(n, nch, ch)
+        contact_chunk(lo, hi, ch, P, C, prm, dt_inc, ch_acc, False)
 
 
-@njit(cache=True)
-def _chunk(stage, ch, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch):
-    if stage == 0:
-        kick_drift_chunk(ch, P, prm, ch_acc)
-    elif stage == 1:
-        contact_chunk(ch, P, C, prm, dt_inc, ch_acc)
-    elif stage == 2:
-        bond_chunk(ch, P, B, W, prm, dt_inc, time, ch_acc)
-    else:
-        gather_chunk(ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch)
+@njit(cache=True, parallel=True)
+def _bonds_par(P, B, W, prm, dt_inc, time, ch_acc):
+    nb = B.i.shape[0]
+    nch = ch_acc.shape[0]
+    for ch in prange(nch):
+        lo, hi = _bounds(nb, nch, ch)
+        bond_chunk(lo, hi, ch, P, B, W, prm, dt_inc, time, ch_acc, False)
+
+
+@njit(cache=True, parallel=True)
+def _gather_par(P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
+    n = P.radius.shape[0]
+    nch = ch_acc.shape[0]
+    for ch in prange(nch):
+        lo, hi = _bounds(n, nch, ch)
+        gather_chunk(lo, hi, ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, False)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -376,7 +415,7 @@ def _wall_reactions(P, B, W, prm, dt_inc, wall_ch):
     for w in range(nw):
         for c in range(6):
             s = 0.0
-            for ch in range(NCHUNK):
+            for ch in range(wall_ch.shape[0]):
                 s += wall_ch[ch, w, c]
             if c < 3:
                 W.force[c, w] = s
@@ -423,16 +462,19 @@ def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
     (tangential, rotational) deformations: dt during a step, 0 for a state re-evaluation.
     Returns the flag bits (NaN).
     """
-    ch_acc = np.zeros((NCHUNK, N_CH_ACC))
-    wall_ch = np.zeros((NCHUNK, W.point.shape[1], 6))
+    nch = NCHUNK if par else 1
+    ch_acc = np.zeros((nch, N_CH_ACC))
+    wall_ch = np.zeros((nch, W.point.shape[1], 6))
+    n = P.radius.shape[0]
     if par:
-        _stage_par(1, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
-        _stage_par(2, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
-        _stage_par(3, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _contacts_par(P, C, prm, dt_inc, ch_acc)
+        _bonds_par(P, B, W, prm, dt_inc, time, ch_acc)
+        _gather_par(P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch)
     else:
-        _stage_ser(1, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
-        _stage_ser(2, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
-        _stage_ser(3, P, C, B, W, prm, dt_inc, kick, time, ch_acc, wall_ch)
+        _init_forces(P, prm)
+        contact_chunk(0, n, 0, P, C, prm, dt_inc, ch_acc, True)
+        bond_chunk(0, B.i.shape[0], 0, P, B, W, prm, dt_inc, time, ch_acc, True)
+        gather_chunk(0, n, 0, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, True)
     acc[A_WORK_WALLS] += _wall_reactions(P, B, W, prm, dt_inc, wall_ch)
     tot = ch_acc.sum(axis=0)
     acc[A_HYST] += tot[0]
@@ -456,17 +498,17 @@ def run_steps(P, C, B, W, prm, acc, n_steps, par):
     skin from its Verlet reference (the caller rebuilds the list and calls again), and with
     ``NAN``/``LOST`` after the step where that happened.
     """
-    ch_acc = np.zeros((NCHUNK, N_CH_ACC))
-    no_walls = np.zeros((NCHUNK, 0, 6))
+    ch_acc = np.zeros((NCHUNK if par else 1, N_CH_ACC))
+    n = P.radius.shape[0]
     for s in range(n_steps):
         if acc[A_NEXT_DISP] > prm.half_skin:
             return F_REBUILD, s
         ch_acc[:, 6] = 0.0
         ch_acc[:, 11] = 0.0
         if par:
-            _stage_par(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, no_walls)
+            _kick_par(P, prm, ch_acc)
         else:
-            _stage_ser(0, P, C, B, W, prm, 0.0, True, 0.0, ch_acc, no_walls)
+            kick_drift_chunk(0, n, 0, P, prm, ch_acc)
         move_walls(W, prm.dt)
         acc[A_DAMPING] += ch_acc[:, 6].sum()
         acc[A_TIME] += prm.dt

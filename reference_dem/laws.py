@@ -66,7 +66,13 @@ def rotate_tangential(tx, ty, tz, nx, ny, nz, spin):
     u2 = ux * ux + uy * uy + uz * uz
     if u2 == 0.0:
         return 0.0, 0.0, 0.0
-    f = math.sqrt(t2 / u2)
+    delta = t2 - u2
+    if abs(delta) < 1e-6 * t2:
+        # small turn (every ordinary step): sqrt(t2/u2) = 1 + delta/(2 u2) to O((delta/u2)^2)
+        # < 1e-12, which saves the square root
+        f = 1.0 + 0.5 * delta / u2
+    else:
+        f = math.sqrt(t2 / u2)
     return ux * f, uy * f, uz * f
 
 

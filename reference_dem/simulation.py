@@ -80,7 +80,7 @@ def _positive_array(name, value, n):
     bad = ~(np.isfinite(a) & (a > 0))
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"{name}[{k}] = {a[k]!r}; must be finite and > 0")
+        raise ValueError(f"{name}[{k}] = {float(a[k])!r}; must be finite and > 0")
     return a
 
 
@@ -474,9 +474,17 @@ class Simulation:
 
     # ------------------------------------------------------------------ stepping
     def _evaluate(self):
+        """Re-evaluate forces at the current state without advancing time.
+
+        A contact that exists at this point (initial overlap, a wall moved into the sample)
+        starts on the loading branch; the work of that jump is not physical work, so the
+        dissipation counters are left unchanged by a re-evaluation.
+        """
         numba.set_num_threads(self.threads)
+        keep = self._acc[[A.A_HYST, A.A_FRICTION]].copy()
         flag = forces(self._P, self._C, self._B, self._W, self._params(), 0.0, False,
                       self._acc[A.A_TIME], self._acc, self.threads > 1)
+        self._acc[[A.A_HYST, A.A_FRICTION]] = keep
         self._forces_valid = True
         if flag:
             raise_for_flags(flag, self.step_count, self.time)
@@ -581,6 +589,8 @@ class Simulation:
         ``work_driven`` (by fixed particles). ``balance`` = stored + dissipated + released -
         work, constant up to the integration error.
         """
+        if not self._forces_valid:
+            self._evaluate()
         P, B, C, W = self._P, self._B, self._C, self._W
         v2 = (P.vel**2).sum(axis=0)
         w2 = (P.omega**2).sum(axis=0)

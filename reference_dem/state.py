@@ -75,12 +75,12 @@ def make_particles(positions, radii, density, fixed=None, velocities=None, omega
     bad = ~(np.isfinite(radii) & (radii > 0))
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"radii[{k}] = {radii[k]!r}; radii must be finite and > 0")
+        raise ValueError(f"radii[{k}] = {float(radii[k])!r}; radii must be finite and > 0")
     rho = np.broadcast_to(np.asarray(density, dtype=float), (n,)).copy()
     bad = ~(np.isfinite(rho) & (rho > 0))
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"density[{k}] = {rho[k]!r}; density must be finite and > 0")
+        raise ValueError(f"density[{k}] = {float(rho[k])!r}; density must be finite and > 0")
     mass = rho * (4.0 / 3.0) * np.pi * radii**3
     inertia = 0.4 * mass * radii**2
     if fixed is None:
@@ -110,4 +110,4 @@ def check_particles(p: Particles) -> None:
         bad = ~(np.isfinite(a) & (a > 0))
         if bad.any():
             k = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"{name}[{k}] = {a[k]!r}; must be finite and > 0")
+            raise ValueError(f"{name}[{k}] = {float(a[k])!r}; must be finite and > 0")

@@ -33,7 +33,7 @@ from cohesion_sa.space import paper_space
 from cohesion_sa.store import DirectoryStore, RunRecord, run_key
 
 
-def _measure(model, design, workers, backend="local") -> dict:
+def _measure(model, design, workers, backend="local", allow_failed=False) -> dict:
     """Run ``design`` into a fresh store and split the wall time into its parts.
 
     Completion times are the modification times of the run records (each written by one
@@ -49,9 +49,9 @@ def _measure(model, design, workers, backend="local") -> dict:
         frame = run_design(model, design, root, backend=backend, workers=workers,
                            progress=False)
         wall = time.time() - t0
-        if not (frame.status == "ok").all():
-            bad = frame.reason[frame.status != "ok"].iloc[0]
-            raise RuntimeError(f"benchmark runs failed: {bad}")
+        failed = frame[frame.status != "ok"]
+        if len(failed) and not allow_failed:
+            raise RuntimeError(f"benchmark runs failed: {failed.reason.iloc[0]}")
         done = {p.stem: p.stat().st_mtime - t0 for p in (root / "runs").glob("*/*.json")}
     n, w = len(frame), workers if backend != "serial" else 1
     model_time = dict(zip(frame.key, frame.wall_time, strict=True))
@@ -70,6 +70,8 @@ def _measure(model, design, workers, backend="local") -> dict:
         "teardown_s": wall - float(t[-1]),
         "overhead_per_run_s": steady,
         "overhead_fraction": steady / mean_model,
+        "failed_runs": int(len(failed)),
+        "failure_reasons": failed.reason.value_counts().to_dict(),
     }
 
 
@@ -119,7 +121,7 @@ def dem(runs: int, workers=(1, 2), warmup: bool = True) -> dict:
     design = designs.lhs(paper_space(), runs, seed=4)
     out = {"available": True, "config": "quick", "first_run_in_process_s": warm, "workers": {}}
     for w in workers:
-        m = _measure(model, design, w)
+        m = _measure(model, design, w, allow_failed=True)  # a failed run still costs its time
         m["target_met"] = bool(m["overhead_fraction"] < 0.05)
         out["workers"][str(w)] = m
     return out

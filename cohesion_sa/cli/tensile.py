@@ -17,7 +17,7 @@ def tensile(
     TS: float = typer.Option(1e9, "--TS", help="Bond tangential stiffness (N/m^3)."),
     TSL: float = typer.Option(500.0, "--TSL", help="Bond tangential stress limit (kPa)."),
     seed: int = typer.Option(0, "--seed", help="Packing seed."),
-    out: Path = typer.Option(None, "--out", help="Folder for curve.csv, PNGs and VTK files."),
+    out: Path = typer.Option(None, "--out", help="Folder for curve.csv, PNGs and VTK files."),  # noqa: B008
     as_json: bool = typer.Option(False, "--json", help="Print the responses as JSON."),
 ) -> None:
     """Run one tensile test and print F_max (N), energy (J) and stiffness (N/mm)."""

@@ -7,13 +7,18 @@ curve model with zero uncertainty in tests; the DEM itself is too slow for this 
     emulator.space                       -> ParameterSpace
     emulator.predict_curves(X, grid)     -> (mean (n, m), std (n, m)); X physical (n, d), grid mm
 
-The misfit of a parameter point θ is the sum over the grid of squared standardised residuals,
+The misfit of a parameter point θ is the Gaussian −2 log-likelihood over the grid,
 
-    J(θ) = Σ_u (μ(θ, u) − F̄(u))² / (s(u)² (1 + 1/K) + σ_em(θ, u)²),
+    J(θ) = Σ_u [ (μ(θ, u) − F̄(u))² / v(θ, u) + log(v(θ, u) / v_lab(u)) ],
+    v = v_lab + σ_em(θ, u)²,   v_lab = s(u)² (1 + 1/K),
 
 with F̄ and s the replicate mean and scatter of the band and σ_em the emulator's own uncertainty,
-so that a point where the emulator is unsure weighs less. Grid points are correlated, so J is
-rescaled by n_eff / m (:func:`effective_sample_size`) before it is used as −2 log-likelihood.
+so that a point where the emulator is unsure weighs less — and the log term keeps the
+calibration from preferring regions only because the emulator is unsure there (without it, a
+surrogate's wide extrapolation bands at a corner of the space looked like a good fit). For an
+exact emulator (σ_em = 0) J is the plain sum of squared standardised residuals. Grid points are
+correlated, so J is rescaled by n_eff / m (:func:`effective_sample_size`) before it is used as
+−2 log-likelihood.
 
 Minimisation: J on a scrambled Sobol' set in the unit cube (vectorised), then L-BFGS-B from the
 best few points. The parameter sets whose rescaled misfit is within :data:`SPREAD_DELTA` of the
@@ -35,6 +40,10 @@ from .band import Band
 SPREAD_DELTA = 4.0
 """Points within this rescaled misfit of the best one form the answer's spread (about a 2σ
 likelihood-ratio region in one dimension)."""
+
+
+FD_STEP = 1e-4
+"""Finite-difference step in the unit cube for the misfit gradient."""
 
 
 class CurveEmulator(Protocol):
@@ -102,12 +111,13 @@ class Calibration:
 
 
 def misfit(emulator: CurveEmulator, X_physical, band: Band) -> np.ndarray:
-    """Unscaled J for each row of X (physical)."""
+    """Unscaled J (−2 log-likelihood up to a constant) for each row of X (physical)."""
     mu, sd_em = emulator.predict_curves(np.atleast_2d(X_physical), band.grid)
-    var = (band.scatter**2) * (1.0 + 1.0 / band.k) + sd_em**2
-    r2 = (mu - band.mean) ** 2 / var
+    var_lab = (band.scatter**2) * (1.0 + 1.0 / band.k)
+    var = var_lab + sd_em**2
+    terms = (mu - band.mean) ** 2 / var + np.log(var / var_lab)
     ok = np.isfinite(band.mean)
-    return np.sum(r2[:, ok], axis=1)
+    return np.sum(terms[:, ok], axis=1)
 
 
 def calibrate(emulator: CurveEmulator, band: Band, *, n_scan: int = 512, n_starts: int = 6,
@@ -125,8 +135,17 @@ def calibrate(emulator: CurveEmulator, band: Band, *, n_scan: int = 512, n_start
     J0 = j_unit(U0)
     order = np.argsort(J0)
     found_U, found_J = [U0], [J0]
+    eye = np.eye(space.dim) * FD_STEP
+
+    def value_and_gradient(u):
+        # one batched emulator call for the point and its d forward (or, at the upper bound,
+        # backward) neighbours: d + 1 times fewer calls than scipy's own finite differences
+        step = np.where(u + FD_STEP <= 1.0, 1.0, -1.0)[:, None] * eye
+        J = j_unit(np.vstack([u, u + step]))
+        return float(J[0]), (J[1:] - J[0]) / np.diag(step)
+
     for i in order[:n_starts]:
-        res = minimize(lambda u: float(j_unit(u)[0]), U0[i], method="L-BFGS-B",
+        res = minimize(value_and_gradient, U0[i], method="L-BFGS-B", jac=True,
                        bounds=[(0.0, 1.0)] * space.dim, options={"maxiter": 200})
         found_U.append(np.atleast_2d(res.x))
         found_J.append(np.atleast_1d(res.fun))

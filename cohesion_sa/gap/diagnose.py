@@ -166,7 +166,7 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: CurveEmulator,
     thresholds = leave_one_out_thresholds(band)
 
     base = calibrate(baseline, band, seed=seed)
-    base_gap = locate_gap(base.curve, band, thresholds)
+    base_gap = locate_gap(base.curve, band, thresholds, model_std=base.curve_std)
     base_resp = response_gaps(base.curve, lab_curves)
     base_bic = base.bic(n_eff)
 
@@ -177,7 +177,8 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: CurveEmulator,
             raise ValueError(f"candidate {name!r} adds no parameter to the baseline space")
         cal = calibrate(emulator, band, seed=seed)
         results.append(CandidateResult(name, cal, base_bic - cal.bic(n_eff),
-                                       locate_gap(cal.curve, band, thresholds),
+                                       locate_gap(cal.curve, band, thresholds,
+                                                  model_std=cal.curve_std),
                                        response_gaps(cal.curve, lab_curves)))
     results.sort(key=lambda c: c.delta_bic, reverse=True)
 

@@ -59,10 +59,17 @@ def region_masks(band: Band) -> dict[str, np.ndarray]:
     }
 
 
-def standardised_residual(model_force: np.ndarray, band: Band) -> np.ndarray:
-    """z(u) on the band's grid (NaN where the band or the model is unobserved)."""
-    k = band.k
-    return (model_force - band.mean) / (band.scatter * np.sqrt(1.0 + 1.0 / k))
+def standardised_residual(model_force: np.ndarray, band: Band,
+                          model_std: np.ndarray | None = None) -> np.ndarray:
+    """z(u) on the band's grid (NaN where the band or the model is unobserved).
+
+    ``model_std`` (an emulator's own uncertainty on the grid) is added in quadrature to the
+    replicate term, so that an emulated curve is not blamed for its emulator's error.
+    """
+    var = band.scatter**2 * (1.0 + 1.0 / band.k)
+    if model_std is not None:
+        var = var + np.asarray(model_std, dtype=float) ** 2
+    return (model_force - band.mean) / np.sqrt(var)
 
 
 def region_scores(z: np.ndarray, masks: dict[str, np.ndarray]) -> dict[str, float]:
@@ -140,11 +147,16 @@ def leave_one_out_thresholds(band: Band) -> dict[str, float]:
     return {r: max(MIN_THRESHOLD, worst[r]) for r in REGIONS}
 
 
-def locate_gap(model_curve, band: Band, thresholds: dict[str, float] | None = None) -> CurveGap:
-    """Score a model curve ((n, 2): mm, N) against a lab band region by region."""
+def locate_gap(model_curve, band: Band, thresholds: dict[str, float] | None = None, *,
+               model_std: np.ndarray | None = None) -> CurveGap:
+    """Score a model curve ((n, 2): mm, N) against a lab band region by region.
+
+    ``model_std``: an emulated curve's standard deviation on ``band.grid`` (see
+    :func:`standardised_residual`); leave it out for a simulated (DEM) curve.
+    """
     f_model = resample(model_curve, band.grid)
     masks = region_masks(band)
-    z = standardised_residual(f_model, band)
+    z = standardised_residual(f_model, band, model_std)
     scores = region_scores(z, masks)
     thresholds = thresholds or leave_one_out_thresholds(band)
     resid = f_model - band.mean

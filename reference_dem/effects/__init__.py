@@ -22,6 +22,8 @@ test with a sequence of them.
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 from .base import Effect
 from .compliance import MachineCompliance
 from .particle_size import ParticleSize
@@ -43,7 +45,12 @@ def make_effect(name: str, magnitude: float = 0.0, **settings) -> Effect:
         cls = EFFECTS[name]
     except (KeyError, TypeError):
         raise ValueError(f"effect {name!r} is unknown; allowed: {', '.join(EFFECTS)}") from None
-    return cls(magnitude, **settings)
+    try:
+        return cls(magnitude, **settings)
+    except TypeError:
+        known = [f.name for f in fields(cls) if f.name != "magnitude"]
+        raise ValueError(f"effect {name!r}: unknown setting(s) {', '.join(sorted(settings))}; "
+                         f"allowed: {', '.join(known) or 'none'}") from None
 
 
 def effect_parameter(name: str):

@@ -14,20 +14,21 @@ that act after activation (``bond_limits``, ``transform_curve``) share the basel
 sample; those that change the configuration, the micro-parameters or the bond parameters get
 their own (:func:`preparation_key`).
 
-Interim composition: until the tensile test takes ``effects=`` itself, the stages are composed
-here from the tensile building blocks; :func:`_prepare_bonded` repeats the preparation of
-:func:`reference_dem.tensile.preparation.prepare` with the bond parameters as an argument, and
-:func:`pull_sample` the pull loop of :func:`reference_dem.tensile.test.run_tensile_test` (same
-speed rule, recording and stopping rules).
+Interim composition: until the tensile test takes ``effects=`` itself, the stages call the
+tensile engineer's own code so that nothing of the preparation or the pull is repeated here:
+:func:`prepare_sample` calls :func:`reference_dem.tensile.preparation.prepare` (with the bond
+parameters of ``adjust_bond_params`` substituted for the engine's ``BondParams`` during the
+call), and :func:`pull_sample` calls :func:`reference_dem.tensile.test.run_tensile_test` with
+its ``prepare`` substituted by one that hands over a deep copy of the prepared sample with the
+bond limits applied. Both substitutions last for the call only (not thread-safe).
 """
 
 from __future__ import annotations
 
 import copy
 import json
-import math
-import time
 from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -58,6 +59,7 @@ class PreparedSample(NamedTuple):
     micro: object  # MicroParams after adjust_micro
     bond: object  # BondParams after adjust_bond_params
     seed: int
+    params: dict  # the paper-unit parameters (YM MPa, NS, NSL kPa, TS, TSL kPa)
 
 
 def _check_effects(effects) -> tuple[Effect, ...]:
@@ -103,52 +105,33 @@ def preparation_key(params, config, seed: int, effects: Sequence[Effect] = ()) -
 def prepare_sample(params: Mapping[str, float], config="quick", seed: int = 0,
                    effects: Sequence[Effect] = (), *, cache=None) -> PreparedSample:
     """Prepare the sample of ``seed`` for ``params`` with the pre-preparation hooks applied."""
+    import reference_dem
     from reference_dem.tensile.packing import _check_seed
     from reference_dem.tensile.preparation import prepare
 
     seed = _check_seed(seed)
+    effects = _check_effects(effects)
     cfg, micro, bond = effective_setup(params, config, effects)
-    default = (bond.damping == 0.0 and bond.moments
-               and (bond.k_n, bond.k_t, bond.sigma_max, bond.tau_max)
-               == (micro.k_n, micro.k_t, micro.sigma_max, micro.tau_max))
-    prepared = (prepare(cfg, micro, seed, cache) if default
-                else _prepare_bonded(cfg, micro, bond, seed, cache))
-    return PreparedSample(prepared, cfg, micro, bond, seed)
+
+    def bond_params(**kw):
+        b = reference_dem.params.BondParams(**kw)
+        for e in effects:
+            b = e.adjust_bond_params(b)
+        return b
+
+    with _substitute(reference_dem, "BondParams", bond_params):
+        prepared = prepare(cfg, micro, seed, cache)
+    return PreparedSample(prepared, cfg, micro, bond, seed, dict(params))
 
 
-def _prepare_bonded(config, micro, bond, seed, cache):
-    """:func:`reference_dem.tensile.preparation.prepare` with given bond parameters."""
-    from reference_dem import ContactParams, Simulation, make_particles
-    from reference_dem.tensile.packing import PackingCache, carve
-    from reference_dem.tensile.preparation import (
-        FIXED_GRIP, MOVING_GRIP, SIDE_WALLS, Prepared, compact, mould_walls, servo_grips)
-
-    prep = config.preparation
-    cache = cache or PackingCache()
-    t0 = time.perf_counter()
-    packing, cached = cache.get(config, seed, compact)
-    length = float(packing.box[0, 1] - packing.box[0, 0])
-    keep = carve(packing.positions, config.geometry, length)
-    pos, rad = packing.positions[keep], packing.radii[keep]
-    area = float((packing.box[1, 1] - packing.box[1, 0]) * (packing.box[2, 1] - packing.box[2, 0]))
-    sim = Simulation(make_particles(pos, rad, prep.density), contact=ContactParams(E=micro.E),
-                     bond=bond, walls=mould_walls(packing.box), local_damping=prep.damping)
-    equil = servo_grips(sim, prep.prestress * 1e3, area, speed=0.01, chunk=100)
-    t_ac = float(sim.time)
-    counts = sim.activate_bonds(f_ac=prep.f_ac, walls=(FIXED_GRIP, MOVING_GRIP))
-    for w in SIDE_WALLS:
-        sim.set_wall(w, active=False)
-    release = servo_grips(sim, 0.0, area, speed=0.01, chunk=100,
-                          tol=0.02 * prep.prestress * 1e3 / 1e3, move_fixed=False)
-    meta = {
-        "packing": cache.path(config, seed).name, "packing_cached": cached,
-        "n_particles": int(len(rad)), "length_m": length, "t_ac_s": t_ac,
-        "prestress_Pa_at_bonding": equil["stress_Pa"],
-        "bonds": {k: int(v) for k, v in counts.items()},
-        "release_stress_Pa": release["stress_Pa"], "preparation_steps": int(sim.step_count),
-        "preparation_seconds": round(time.perf_counter() - t0, 3),
-    }
-    return Prepared(sim, packing, keep, meta)
+@contextmanager
+def _substitute(owner, name, value):
+    old = getattr(owner, name)
+    setattr(owner, name, value)
+    try:
+        yield
+    finally:
+        setattr(owner, name, old)
 
 
 def effect_rng(seed: int, effect_seed: int = 0) -> np.random.Generator:
@@ -168,66 +151,35 @@ def apply_bond_limits(sim, effects: Sequence[Effect], rng: np.random.Generator) 
 
 
 def pull_sample(sample: PreparedSample, effects: Sequence[Effect] = (), *,
-                effect_seed: int = 0) -> EffectRun:
+                effect_seed: int = 0, frames: bool = False) -> EffectRun:
     """Pull a deep copy of a prepared sample with the post-activation hooks applied."""
-    from reference_dem.tensile.preparation import MOVING_GRIP, set_local_damping
+    from reference_dem.tensile import test as tensile_test
+    from reference_dem.tensile.preparation import micro_params
     from reference_dem.tensile.responses import curve_responses
-    from reference_dem.tensile.test import _breaks, _fracture_x, _tension, _tension_now
-    from reference_dem.tensile.test import failure_strain, pull_speed
 
     effects = _check_effects(effects)
-    t_wall = time.perf_counter()
-    prepared = sample.prepared
-    sim = copy.deepcopy(prepared.sim)
-    config, micro = sample.config, sample.micro
-    n_limits = apply_bond_limits(sim, effects, effect_rng(sample.seed, effect_seed))
-    pull = config.pull
-    set_local_damping(sim, pull.damping)
-    length = prepared.meta["length_m"]
-    v = pull_speed(micro, config)
-    t_est = failure_strain(micro, config) * length / v
-    dt = float(sim.dt)
-    every = max(1, int(round(t_est / dt / pull.points)))
-    max_steps = int(math.ceil(pull.max_strain * t_est / dt))
-    t0, step0 = float(sim.time), int(sim.step_count)
-    x0 = float(sim.wall_displacement(MOVING_GRIP)[0])
-    sim.set_wall(MOVING_GRIP, velocity=(v, 0.0, 0.0))
-    rows = [(0.0, _tension_now(sim)[0])]
-    peak, below, stopped = -np.inf, 0, "max_strain"
-    for snap in sim.run(max_steps, every=every):
-        f = _tension(snap)[0]
-        u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) * 1e3
-        rows.append((u, f))
-        if f > peak:
-            peak, below = f, 0
-        elif f < pull.stop_fraction * peak:
-            below += 1
-            if below >= pull.stop_points:
-                stopped = "rupture"
-                break
-        else:
-            below = 0
-    sim.set_wall(MOVING_GRIP, velocity=(0.0, 0.0, 0.0))
-    raw = np.array(rows, dtype=float)
-    curve = raw
+    if micro_params(sample.params) != sample.micro:
+        raise ValueError("an effect changed the micro-parameters; the tensile test needs its "
+                         "effects hook for that")
+    counted = {}
+
+    def prepared_copy(config, micro, seed, cache=None):
+        p = sample.prepared
+        sim = copy.deepcopy(p.sim)
+        counted["n"] = apply_bond_limits(sim, effects, effect_rng(sample.seed, effect_seed))
+        return p._replace(sim=sim)
+
+    with _substitute(tensile_test, "prepare", prepared_copy):
+        r = tensile_test.run_tensile_test(sample.params, sample.config, sample.seed,
+                                          frames=frames)
+    curve = r.curve
     for e in effects:
         curve = e.transform_curve(curve)
-    resp = curve_responses(curve)
-    breaks = _breaks(sim, t0, v, x0)
-    raw_resp = curve_responses(raw)
-    meta = {
-        "config": config.name, "seed": sample.seed, "effect_seed": int(effect_seed),
-        "effects": [e.settings() for e in effects], "bond_limit_effects": n_limits,
-        "speed_m_s": v, "dt_s": dt, "record_every": every,
-        "pull_steps": int(sim.step_count) - step0, "stopped": stopped,
-        "failed": bool(resp.failed), "u_peak_mm": resp.u_peak,
-        "sample_u_peak_mm": raw_resp.u_peak, "breaks": breaks.counts(),
-        "fracture_x_mm": _fracture_x(breaks, raw_resp.u_peak),
-        "energies_end": {k: float(x) for k, x in sim.energies().items()},
-        **prepared.meta,
-        "pull_seconds": round(time.perf_counter() - t_wall, 3),
-    }
-    return EffectRun(curve, resp.as_dict(), meta)
+    resp = curve_responses(curve).as_dict() if curve is not r.curve else dict(r.responses)
+    meta = {**r.meta, "effects": [e.settings() for e in effects],
+            "effect_seed": int(effect_seed), "bond_limit_effects": counted.get("n", 0),
+            "sample_responses": dict(r.responses)}
+    return EffectRun(curve, resp, meta)
 
 
 def run_with_effects(params: Mapping[str, float], config="quick", seed: int = 0,

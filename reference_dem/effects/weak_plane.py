@@ -6,7 +6,7 @@ point x = ``position`` x L on the bar's axis (L the compacted length, from the g
 y = z = 0) with its normal in the x--y plane at ``angle_deg`` from the pull direction x. A
 particle--particle bond crosses it when its two particle centres lie strictly on opposite sides;
 the NSL and TSL of those bonds are multiplied by 1 - ``plane_reduction``. Grip bonds are not
-touched. The default position 0.4 L is off-centre, inside the waisted part of the standard bar
+touched. The default position 0.35 L is off-centre, inside the waisted part of the preset bar
 (which otherwise breaks near its middle), so a flaw moves the rupture as well as weakening it.
 """
 
@@ -52,7 +52,7 @@ class WeakPlane(Effect):
     parameters = (Parameter("plane_reduction", 0.0, 0.9, unit="-", description=(
         "fractional strength loss of the bonds crossing the weak plane")),)
     description = "a weak plane (flaw) across the sample"
-    position: float = 0.4
+    position: float = 0.35
     angle_deg: float = 0.0
 
     def _check_settings(self):

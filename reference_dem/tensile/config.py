@@ -84,7 +84,9 @@ class Geometry:
         _fraction("Geometry", True, True, waist=self.waist)
         _fraction("Geometry", True, False, waist_length=self.waist_length)
         if not (isinstance(self.notch_depth, int | float) and 0 < self.notch_depth < 0.5):
-            raise ValueError(f"Geometry.notch_depth = {self.notch_depth!r}; allowed: 0 < value < 0.5")
+            raise ValueError(
+                f"Geometry.notch_depth = {self.notch_depth!r}; allowed: 0 < value < 0.5"
+            )
         if self.length < 1.5 * max(self.width, self.height) and self.shape != "prism":
             raise ValueError(
                 f"Geometry.length = {self.length!r} mm is too short for a {self.shape} bar of "
@@ -223,16 +225,20 @@ class Pull:
     stop_points : int
         Consecutive records below ``stop_fraction * F_max`` that end the run (>= 1).
     max_strain : float
-        Hard stop: grip travel / length, in units of the estimated failure strain (> 1).
+        Hard stop: grip travel / length, in units of the estimated failure strain (> 1) ...
+    max_travel : float
+        ... but at most this grip travel / length (> 0), so that soft, strong bonds are not
+        stretched without end; such a run ends as "max_strain" and its curve is flagged unbroken.
     """
 
-    transits: float = 10.0
+    transits: float = 40.0
     ramp: float = 2.0
     damping: float = 0.1
     points: int = 400
     stop_fraction: float = 0.1
     stop_points: int = 20
     max_strain: float = 4.0
+    max_travel: float = 1.0
 
     def __post_init__(self):
         _positive("Pull", transits=self.transits)
@@ -244,6 +250,7 @@ class Pull:
             raise ValueError(f"Pull.points = {self.points!r}; allowed: an integer >= 20")
         if not (isinstance(self.stop_points, int) and self.stop_points >= 1):
             raise ValueError(f"Pull.stop_points = {self.stop_points!r}; allowed: an integer >= 1")
+        _positive("Pull", max_travel=self.max_travel)
         if not (isinstance(self.max_strain, int | float) and self.max_strain > 1):
             raise ValueError(f"Pull.max_strain = {self.max_strain!r}; allowed: a number > 1")
 

@@ -35,7 +35,9 @@ def _as_mapping(curves) -> dict[str, np.ndarray]:
         items = {"0": np.asarray(curves, dtype=float)}
     for k, c in items.items():
         if c.ndim != 2 or c.shape[1] != 2:
-            raise ValueError(f"curve {k!r} has shape {c.shape}; need (n, 2): displacement mm, force N")
+            raise ValueError(
+                f"curve {k!r} has shape {c.shape}; need (n, 2): displacement mm, force N"
+            )
         if "," in k or "\n" in k:
             raise ValueError(f"replicate id {k!r} must not contain a comma or a newline")
     return items
@@ -70,11 +72,15 @@ def write_curves(path, curves, *, meta: Mapping[str, object] | None = None) -> P
 def _check_header(fields: list[str], where: str) -> bool:
     """True when the fields have a replicate column; raise on a wrong name or unit."""
     if len(fields) not in (2, 3):
-        raise ValueError(f"{where}: header has {len(fields)} columns; need 2 or 3 ({', '.join(HEADER)})")
+        raise ValueError(
+            f"{where}: header has {len(fields)} columns; need 2 or 3 ({', '.join(HEADER)})"
+        )
     for name, want in zip(fields[:2], ("displacement", "force"), strict=True):
         m = _UNIT.match(name.strip())
         if not m or m.group(1).lower() != want:
-            raise ValueError(f"{where}: column {name!r} should be {want!r} (header {', '.join(HEADER)})")
+            raise ValueError(
+                f"{where}: column {name!r} should be {want!r} (header {', '.join(HEADER)})"
+            )
         unit = m.group(2).lower()
         if unit and unit != _WANT_UNIT[want]:
             raise ValueError(

@@ -43,7 +43,7 @@ def plot_curve(curve, path, *, title: str = "", others: dict | None = None, **ru
     curve = np.asarray(curve, dtype=float)
     r = curve_responses(curve, **rules)
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
-    for name, c in (others or {}).items():
+    for c in (others or {}).values():
         ax.plot(c[:, 0], c[:, 1], color="0.7", lw=0.8, label=None)
     u, f = curve[:, 0], curve[:, 1]
     upto = u <= r.u_failure

@@ -58,8 +58,8 @@ class MicroParams(NamedTuple):
 
 
 PAPER_NAMES = ("YM", "NS", "NSL", "TS", "TSL")
-_LIMITS = {"YM": (0.1, 1e4, "MPa"), "NS": (1e5, 1e13, "N/m^3"), "NSL": (1e-3, 1e6, "kPa"),
-           "TS": (1e5, 1e13, "N/m^3"), "TSL": (1e-3, 1e6, "kPa")}
+_LIMITS = {"YM": (0.1, 1e4, "MPa"), "NS": (1e5, 1e13, "N/m^3"), "NSL": (1e-3, 1e5, "kPa"),
+           "TS": (1e5, 1e13, "N/m^3"), "TSL": (1e-3, 1e5, "kPa")}
 
 
 def micro_params(params) -> MicroParams:
@@ -70,7 +70,9 @@ def micro_params(params) -> MicroParams:
     """
     missing = [n for n in PAPER_NAMES if n not in params]
     if missing:
-        raise ValueError(f"missing parameter(s) {', '.join(missing)}; need {', '.join(PAPER_NAMES)}")
+        raise ValueError(
+            f"missing parameter(s) {', '.join(missing)}; need {', '.join(PAPER_NAMES)}"
+        )
     vals = {}
     for n in PAPER_NAMES:
         lo, hi, unit = _LIMITS[n]
@@ -136,7 +138,7 @@ def servo_grips(sim, target: float, area: float, *, chunk: int, v_max: float,
     ok = 0
     prev = None
     sigma = axial_compression(sim) / area
-    for it in range(1, max_chunks + 1):
+    for it in range(1, max_chunks + 1):  # noqa: B007 (it is reported below)
         sigma = axial_compression(sim) / area
         gap = _grip_x(sim, MOVING_GRIP) - _grip_x(sim, FIXED_GRIP)
         k_est = k_floor

@@ -15,7 +15,13 @@ from _exec_models import Counting, Flaky, Noisy, Suicidal, exact
 
 from cohesion_sa import designs
 from cohesion_sa.analytic import Ishigami
-from cohesion_sa.execution import design_status, plan_runs, replicate_seeds, run_design
+from cohesion_sa.execution import (
+    design_frame,
+    design_status,
+    plan_runs,
+    replicate_seeds,
+    run_design,
+)
 from cohesion_sa.models import Delayed, make_model
 from cohesion_sa.store import DirectoryStore, MemoryStore
 
@@ -58,6 +64,11 @@ def test_cache_hits_compute_only_missing_runs(tmp_path):
     assert len(model.calls) == 10 and again.cached.all()
     pd.testing.assert_frame_equal(first[SAME], again[SAME])
     bigger = d.concat(designs.lhs(SPACE, 4, seed=9))
+    partial = design_frame(model, bigger, store)  # reads the store, computes nothing
+    assert len(model.calls) == 10
+    assert list(partial.status) == ["ok"] * 10 + ["missing"] * 4
+    np.testing.assert_array_equal(partial.y[:10], first.y)
+    assert partial.y[10:].isna().all() and list(partial.cached) == [True] * 10 + [False] * 4
     grown = run_design(model, bigger, store, backend="serial", progress=False)
     assert len(model.calls) == 14 and grown.cached.sum() == 10
     assert design_status(model, bigger, store) == {"total": 14, "done": 14, "failed": 0,

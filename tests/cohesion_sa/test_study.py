@@ -81,7 +81,11 @@ def test_execute_and_status(tmp_path):
     assert s.status() == {"study": "small", "store": str(tmp_path / "store"), "total": 6,
                           "done": 0, "failed": 0, "missing": 6}
     assert not s.store_path.exists()  # asking for the status creates nothing
+    partial = s.results()
+    assert list(partial.status) == ["missing"] * 6 and partial.y.isna().all()
     frame = s.execute(progress=False)
+    pd.testing.assert_frame_equal(s.results().drop(columns="cached"),
+                                  frame.drop(columns="cached"))
     assert (frame.status == "ok").all() and len(frame) == 6
     np.testing.assert_array_equal(frame.y, s.model(frame[["x1", "x2", "x3"]].to_numpy()))
     back = pd.read_parquet(s.results_path)

@@ -28,9 +28,15 @@ def test_tangential_elastic_stiffness_below_limit():
     u = 50 * sim.dt * v
     f = sim.particle_forces()[1]
     assert 0.7 * kl * u < 0.7 * fn  # still below the static limit
-    # K_t = r_t K_nl; the axis turns by u/d ~ 1e-6 rad, so exact to ~1e-9 relative
-    assert f[1] == pytest.approx(-0.7 * kl * u, rel=1e-6)
-    assert f[0] == pytest.approx(-fn, rel=1e-6)
+    n = np.array([2 * R - OVERLAP, u, 0.0])
+    n /= np.linalg.norm(n)
+    f_n = f @ n  # particle 1 is pushed along +n
+    f_t = f - f_n * n
+    # K_t = r_t K_nl on the tangential displacement u (the normal turned by u/d = 3e-6 rad;
+    # the history is rotated with it, so the tangential part is exact to rounding)
+    assert np.linalg.norm(f_t) == pytest.approx(0.7 * kl * u, rel=1e-9)
+    assert f_t[1] < 0
+    assert f_n == pytest.approx(fn, rel=1e-6)
 
 
 def test_sliding_force_is_mu_d_times_normal_force():
@@ -49,8 +55,8 @@ def test_sliding_force_is_mu_d_times_normal_force():
     # the axis has turned by u/d: F_n measured along the current normal
     n = np.array([2 * R - OVERLAP, 100 * 5 * sim.dt * v, 0.0])
     n /= np.linalg.norm(n)
-    f_n = -f @ n
-    f_t = np.linalg.norm(f + f_n * n)
+    f_n = f @ n  # particle 1 is pushed along +n
+    f_t = np.linalg.norm(f - f_n * n)
     assert f_t == pytest.approx(0.4 * f_n, rel=1e-9)
     # before sliding it held up to the static limit (within one step increment K_t v dt)
     assert peak <= 0.7 * fn * (1 + 1e-9)

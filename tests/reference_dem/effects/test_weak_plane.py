@@ -43,7 +43,7 @@ def test_the_bonds_across_the_plane_and_only_they_break_first():
     nx, ny, nz = 8, 3, 2
     k_n, nsl, d = 1e9, 500e3, 0.5
     bond = BondParams(k_n=k_n, k_t=k_n, sigma_max=nsl, tau_max=nsl)
-    rate = 50.0  # 1/s
+    rate = 500.0  # 1/s; the spheres are fixed, so the rate only sets the step count
     sim, grid = lattice(nx, ny, nz, bond, strain_rate=rate)
     effect = make_effect("weak_plane", d, position=0.45)
     sigma, tau = effect.bond_limits(sim, np.random.default_rng(0))

@@ -47,7 +47,8 @@ def test_carve_waist_and_notch_against_the_profile():
     ])
     assert carve(pts, g, L).tolist() == [True, False, True, True]
     n = dataclasses.replace(g, shape="notched", notch_depth=0.2)  # 4 mm deep V at 25 mm
-    pts = np.array([[0.025, 0.0059, 0], [0.025, -0.0061, 0], [0.027, 0.0079, 0], [0.027, 0.0081, 0]])
+    pts = np.array([[0.025, 0.0059, 0], [0.025, -0.0061, 0],
+                    [0.027, 0.0079, 0], [0.027, 0.0081, 0]])
     assert carve(pts, n, L).tolist() == [True, False, True, False]
     # a prism keeps everything
     assert carve(pts, dataclasses.replace(g, shape="prism"), L).all()

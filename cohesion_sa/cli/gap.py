@@ -1,0 +1,56 @@
+"""``cohesion-sa synth``: write one synthetic lab case (replicate curves + hidden label)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def synth(
+    effect: Annotated[str, typer.Option("--effect", help="Effect name, or 'none'.")],
+    out: Annotated[Path, typer.Option("--out", help="CASE.csv; the label goes to CASE.json.")],
+    magnitude: Annotated[float, typer.Option("--magnitude", help="The effect's magnitude.")] = 0.0,
+    replicates: Annotated[int, typer.Option("--replicates", help="Replicates (2..50).")] = 5,
+    seed: Annotated[int, typer.Option("--seed", help="Case seed (packings seed..seed+K-1).")] = 0,
+    config: Annotated[str, typer.Option("--config", help="quick | standard | fine.")] = "quick",
+    YM: Annotated[float, typer.Option("--YM", help="Young's modulus (MPa).")] = 40.0,
+    NS: Annotated[float, typer.Option("--NS", help="Bond normal stiffness (N/m^3).")] = 1e9,
+    NSL: Annotated[float, typer.Option("--NSL", help="Bond normal stress limit (kPa).")] = 500.0,
+    TS: Annotated[float, typer.Option("--TS", help="Bond tangential stiffness (N/m^3).")] = 1e9,
+    TSL: Annotated[float, typer.Option("--TSL", help="Bond tangential limit (kPa).")] = 500.0,
+    setting: Annotated[list[str] | None, typer.Option(
+        "--setting", help="Effect setting KEY=VALUE (repeatable), e.g. position=0.3.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the label as JSON.")] = False,
+) -> None:
+    """Make replicate DEM curves with one effect (or none) and measurement noise."""
+    from cohesion_sa.gap import synth as S
+    from reference_dem.effects import EFFECTS
+
+    if effect != S.NO_EFFECT and effect not in EFFECTS:
+        raise ValueError(f"--effect {effect!r} is unknown; allowed: none, {', '.join(EFFECTS)}")
+    if Path(out).suffix.lower() != ".csv":
+        raise ValueError(f"--out {str(out)!r}; the case file must end in .csv")
+    settings = {}
+    for item in setting or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--setting {item!r}; need KEY=VALUE, e.g. position=0.3")
+        try:
+            settings[key.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--setting {item!r}: {value!r} is not a number") from None
+    params = {"YM": YM, "NS": NS, "NSL": NSL, "TS": TS, "TSL": TSL}
+    case = S.synth_case(effect, magnitude, replicates=replicates, seed=seed, config=config,
+                        params=params, settings=settings or None, runner=S.default_runner())
+    csv, lab = S.write_case(out, case)
+    if as_json:
+        typer.echo(json.dumps({"csv": str(csv), "label": str(lab), **case.label}, indent=2))
+        return
+    typer.echo(f"wrote {csv} ({len(case.curves)} replicates) and its label {lab}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command(name="synth")(synth)

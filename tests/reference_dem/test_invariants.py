@@ -1,0 +1,124 @@
+"""Invariants: momentum, angular momentum, Newton's third law, objectivity, energy balance,
+and identical results for 1 and 2 threads."""
+
+import numpy as np
+import pytest
+
+from reference_dem import BondParams, ContactParams, Simulation, make_particles
+
+from dem_helpers import RHO, R
+
+
+def _cluster(seed, n_side=4, **kw):
+    """A bonded, slightly overlapping polydisperse cubic cluster with random motion."""
+    rng = np.random.default_rng(seed)
+    g = np.arange(n_side) * 2.0 * R * 0.999
+    pos = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pos += rng.normal(0, 0.01 * R, pos.shape)
+    radii = R * rng.uniform(0.95, 1.05, len(pos))
+    vel = rng.normal(0, 0.05, pos.shape)
+    om = rng.normal(0, 50.0, pos.shape)
+    p = make_particles(pos, radii, RHO, velocities=vel, omega=om)
+    sim = Simulation(p, contact=ContactParams(E=40e6, restitution=0.5),
+                     bond=BondParams(k_n=1e10, k_t=1e10, sigma_max=2e5, tau_max=2e5), **kw)
+    sim.activate_bonds(0.05)
+    return sim
+
+
+def _momenta(sim):
+    p = sim.particles
+    lin = (p.mass[:, None] * p.velocities).sum(axis=0)
+    ang = (np.cross(p.positions, p.mass[:, None] * p.velocities)
+           + p.inertia[:, None] * p.omega).sum(axis=0)
+    return lin, ang
+
+
+def test_momentum_and_angular_momentum_conserved():
+    sim = _cluster(1)
+    lin0, ang0 = _momenta(sim)
+    sim.step(2000)
+    lin, ang = _momenta(sim)
+    snap = sim.snapshot()
+    # the run is violent enough to break bonds and make contacts (so every law is exercised)
+    assert snap.n_broken_tension + snap.n_broken_shear > 0
+    p_scale = np.abs(sim.particles.mass[:, None] * sim.particles.velocities).sum()
+    r_scale = 8 * R * p_scale
+    # pair forces are equal and opposite and a_i + a_j = d: conserved to rounding
+    assert np.allclose(lin, lin0, rtol=0, atol=1e-12 * p_scale)
+    assert np.allclose(ang, ang0, rtol=0, atol=1e-10 * r_scale)
+
+
+def test_newtons_third_law_forces_and_moments_sum_to_zero():
+    sim = _cluster(2)
+    sim.step(300)
+    f = sim.particle_forces()
+    t = sim.particle_torques()
+    x = sim.particles.positions
+    fs = np.abs(f).sum()
+    assert np.allclose(f.sum(axis=0), 0.0, atol=1e-12 * fs)
+    assert np.allclose((np.cross(x, f) + t).sum(axis=0), 0.0, atol=1e-10 * fs * 8 * R)
+
+
+def test_energy_balance_closes():
+    sim = _cluster(3)
+    e0 = sim.energies()["balance"]
+    sim.step(3000)
+    e = sim.energies()
+    assert e["hysteresis"] > 0 and e["friction"] > 0
+    # stored + dissipated + released - work stays constant up to the Verlet error (1 %)
+    assert e["balance"] == pytest.approx(e0, rel=1e-2)
+
+
+def test_same_input_same_numbers_and_threads_agree():
+    a = _cluster(4, threads=1)
+    b = _cluster(4, threads=1)
+    c = _cluster(4, threads=2)
+    for s in (a, b, c):
+        s.step(50)
+    # deterministic: a fixed chunking orders every sum the same way on every run
+    assert np.array_equal(a.particles.positions, b.particles.positions)
+    assert np.array_equal(a.particle_forces(), b.particle_forces())
+    # the serial and parallel drivers are compiled separately (fastmath may contract
+    # differently): they agree to rounding, amplified over 50 steps of a chaotic collision
+    assert np.allclose(a.particles.positions, c.particles.positions, rtol=0, atol=1e-12)
+    assert np.array_equal(a.bonds().intact, c.bonds().intact)
+
+
+def test_rigid_rotation_gives_no_bond_force():
+    """Objectivity: a pre-sheared bonded pair turned rigidly by 90 degrees keeps its bond force
+    magnitudes and the force turns with the pair."""
+    gap = 2e-5
+    pos = np.array([[0.0, 0.0, 0.0], [2 * R + gap, 0.0, 0.0]])
+    p = make_particles(pos, [R, R], RHO, fixed=[True, True])
+    sim = Simulation(p, bond=BondParams(sigma_max=1e12, tau_max=1e12))
+    sim.activate_bonds(0.05)
+    # shear the bond a little (particle 1 moves along y), then stop
+    sim.set_particle_velocity([1], velocity=(0, 1e-3, 0))
+    sim.step(100)
+    sim.set_particle_velocity([1], velocity=(0, 0, 0))
+    sim.step(1)
+    b0 = sim.bonds()
+    f0 = sim.particle_forces()[1].copy()
+    assert b0.shear_force[0] > 0
+    # rotate both particles rigidly about the z axis through the centre by 90 degrees,
+    # prescribing the exact chord velocity each step (positions stay exactly rigid)
+    x = sim.particles.positions
+    c = x.mean(axis=0)
+    n_steps = 2000
+    dphi = 0.5 * np.pi / n_steps
+    # spin sin(dphi)/dt: the rigid chord motion then leaves the bond centre exactly at rest
+    w = np.sin(dphi) / sim.dt
+    rot = np.array([[np.cos(dphi), -np.sin(dphi), 0], [np.sin(dphi), np.cos(dphi), 0], [0, 0, 1]])
+    for _ in range(n_steps):
+        x = sim.particles.positions
+        target = (x - c) @ rot.T + c
+        sim.set_particle_velocity([0, 1], velocity=(target - x) / sim.dt, omega=(0, 0, w))
+        sim.step(1)
+    b1 = sim.bonds()
+    f1 = sim.particle_forces()[1]
+    # magnitudes unchanged to rounding over 2000 steps
+    assert b1.shear_force[0] == pytest.approx(b0.shear_force[0], rel=1e-6)
+    assert abs(b1.normal_force[0] - b0.normal_force[0]) < 1e-6 * b0.shear_force[0]
+    # and the force has turned with the pair: R(90 deg) f0
+    r90 = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    assert np.allclose(f1, r90 @ f0, rtol=0, atol=1e-5 * np.linalg.norm(f0))
