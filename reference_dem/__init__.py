@@ -10,6 +10,9 @@ import os
 
 # the OpenMP layer: TBB slowed down over long runs here and workqueue was slower than serial
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
+# GNU OpenMP's default spin-then-sleep made each parallel region cost ~1-8 ms on this shared
+# 2-core machine (a worker thread had to be rescheduled); passive waiting: ~40 us
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 _KERNEL_MODULES = ("arrays.py", "laws.py", "contacts.py", "bondforce.py", "integrator.py",

@@ -102,6 +102,7 @@ class StepParams(NamedTuple):
     mu_s_wall: float
     mu_d_wall: float
     lam: float
+    mu_r: float
     moments: int
     half_skin: float
     lo_x: float

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from .contacts import FASTMATH
@@ -82,9 +83,11 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     for b in range(lo, hi):
         if not intact[b]:
             continue
-        i = bi[b]
-        j = bj[b]
-        if j >= 0:
+        # unsigned indices: numba then skips the negative-index wrap-around on every access
+        i = np.uintp(bi[b])
+        jb = bj[b]
+        j = np.uintp(jb if jb >= 0 else 0)
+        if jb >= 0:
             dx = pos[0, j] - pos[0, i]
             dy = pos[1, j] - pos[1, i]
             dz = pos[2, j] - pos[2, i]
@@ -107,7 +110,7 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             spin = 0.5 * dt_inc * ((om[0, i] + wjx) * nx + (om[1, i] + wjy) * ny
                                    + (om[2, i] + wjz) * nz)
         else:
-            w = bwall[b]
+            w = np.uintp(bwall[b])
             if not w_active[w]:
                 for c in range(3):
                     out_f[c, b] = 0.0
@@ -247,7 +250,7 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             torque[0, i] += tix
             torque[1, i] += tiy
             torque[2, i] += tiz
-            if j >= 0:
+            if jb >= 0:
                 force[0, j] -= hx
                 force[1, j] -= hy
                 force[2, j] -= hz

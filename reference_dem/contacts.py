@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .laws import coulomb, rotate_tangential, series, walton_braun
+from .laws import coulomb, rolling_resistance, rotate_tangential, series, walton_braun
 
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: NaN flags must work
 
@@ -58,6 +58,8 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
     r_t = prm.r_t
     mu_s = prm.mu_s
     mu_d = prm.mu_d
+    mu_r = prm.mu_r
+    inv_inertia = P.inv_inertia
     e_h = 0.0
     e_f = 0.0
     for i in range(lo, hi):
@@ -129,6 +131,16 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
             cx = ny * fz - nz * fy
             cy = nz * fx - nx * fz
             cz = nx * fy - ny * fx
+            # optional rolling resistance (OptionalLaw.ROLLING_RESISTANCE): a pure couple
+            rx = 0.0
+            ry = 0.0
+            rz = 0.0
+            if mu_r > 0.0 and dt_inc > 0.0:
+                i_red = 1.0 / (inv_inertia[i] + inv_inertia[j])
+                rx, ry, rz, pw = rolling_resistance(om[0, i] - om[0, j], om[1, i] - om[1, j],
+                                                    om[2, i] - om[2, j], nx, ny, nz, fn, mu_r,
+                                                    ri * rj / rs, i_red, dt_inc)
+                e_f += pw * dt_inc
             if direct:
                 force[0, i] += gx
                 force[1, i] += gy
@@ -136,22 +148,22 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
                 force[0, j] -= gx
                 force[1, j] -= gy
                 force[2, j] -= gz
-                torque[0, i] += ai * cx
-                torque[1, i] += ai * cy
-                torque[2, i] += ai * cz
-                torque[0, j] += aj * cx
-                torque[1, j] += aj * cy
-                torque[2, j] += aj * cz
+                torque[0, i] += ai * cx + rx
+                torque[1, i] += ai * cy + ry
+                torque[2, i] += ai * cz + rz
+                torque[0, j] += aj * cx - rx
+                torque[1, j] += aj * cy - ry
+                torque[2, j] += aj * cz - rz
             else:
                 out_f[0, k] = gx
                 out_f[1, k] = gy
                 out_f[2, k] = gz
-                out_ti[0, k] = ai * cx
-                out_ti[1, k] = ai * cy
-                out_ti[2, k] = ai * cz
-                out_tj[0, k] = aj * cx
-                out_tj[1, k] = aj * cy
-                out_tj[2, k] = aj * cz
+                out_ti[0, k] = ai * cx + rx
+                out_ti[1, k] = ai * cy + ry
+                out_ti[2, k] = ai * cz + rz
+                out_tj[0, k] = aj * cx - rx
+                out_tj[1, k] = aj * cy - ry
+                out_tj[2, k] = aj * cz - rz
     ch_acc[slot, 0] += e_h
     ch_acc[slot, 1] += e_f
 

@@ -68,7 +68,6 @@ def kick_drift_chunk(lo, hi, slot, P, prm, ch_acc):
     inv_mass = P.inv_mass
     inv_inertia = P.inv_inertia
     fixed = P.fixed
-    n = P.radius.shape[0]
     dt = prm.dt
     h = 0.5 * dt
     alpha = prm.local_damping
@@ -158,7 +157,6 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
     w_sn = W.sn
     w_ft = W.ft
     w_slide = W.slide
-    n = radius.shape[0]
     nw = w_point.shape[1]
     dt = prm.dt
     h = 0.5 * dt
@@ -381,21 +379,19 @@ def _kick_par(P, prm, ch_acc):
 
 
 @njit(cache=True, parallel=True)
-def _contacts_par(P, C, prm, dt_inc, ch_acc):
+def _pairs_par(P, C, B, W, prm, dt_inc, time, ch_acc):
+    """Contacts and bonds in one parallel region (they write disjoint arrays): tasks
+    0..nch-1 are chunks of contact rows, nch..2nch-1 chunks of bonds."""
     n = P.radius.shape[0]
-    nch = ch_acc.shape[0]
-    for ch in prange(nch):
-        lo, hi = _bounds(n, nch, ch)
-        contact_chunk(lo, hi, ch, P, C, prm, dt_inc, ch_acc, False)
-
-
-@njit(cache=True, parallel=True)
-def _bonds_par(P, B, W, prm, dt_inc, time, ch_acc):
     nb = B.i.shape[0]
     nch = ch_acc.shape[0]
-    for ch in prange(nch):
-        lo, hi = _bounds(nb, nch, ch)
-        bond_chunk(lo, hi, ch, P, B, W, prm, dt_inc, time, ch_acc, False)
+    for t in prange(2 * nch):
+        if t < nch:
+            lo, hi = _bounds(n, nch, t)
+            contact_chunk(lo, hi, t, P, C, prm, dt_inc, ch_acc, False)
+        else:
+            lo, hi = _bounds(nb, nch, t - nch)
+            bond_chunk(lo, hi, t - nch, P, B, W, prm, dt_inc, time, ch_acc, False)
 
 
 @njit(cache=True, parallel=True)
@@ -467,8 +463,7 @@ def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
     wall_ch = np.zeros((nch, W.point.shape[1], 6))
     n = P.radius.shape[0]
     if par:
-        _contacts_par(P, C, prm, dt_inc, ch_acc)
-        _bonds_par(P, B, W, prm, dt_inc, time, ch_acc)
+        _pairs_par(P, C, B, W, prm, dt_inc, time, ch_acc)
         _gather_par(P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch)
     else:
         _init_forces(P, prm)

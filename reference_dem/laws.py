@@ -25,6 +25,12 @@ class BondLaw(IntEnum):
     POTYONDY_CUNDALL = 0
 
 
+class OptionalLaw(IntEnum):
+    """Optional effects, each off by default (its parameter 0) and dispatched in the pair loop."""
+
+    ROLLING_RESISTANCE = 0  # ContactParams.rolling_friction > 0
+
+
 @njit(cache=True)
 def walton_braun(s, ds, f_prev, k_load, k_unload, lam):
     """Walton & Braun (1986) hysteretic linear spring, paper eqs 1–4.
@@ -92,3 +98,27 @@ def coulomb(tx, ty, tz, fn, mu_s, mu_d, sliding):
         f = mu_d * fn / t
         return tx * f, ty * f, tz * f, 1
     return tx, ty, tz, 0
+
+
+@njit(cache=True)
+def rolling_resistance(wx, wy, wz, nx, ny, nz, fn, mu_r, r_eff, i_red, dt):
+    """Rolling resistance torque on i, Ai et al. (2011) model A (constant torque).
+
+    ω = ω_i - ω_j is the relative spin; its part normal to n is the rolling. The torque is
+    -μ_r R_eff F_n ω̂_roll, limited to |ω_roll| I_red/dt (I_red = I_i I_j/(I_i + I_j)) so that it
+    stops the relative rolling within a step instead of reversing it. Returns (tx, ty, tz,
+    dissipated power |M| |ω_roll|); j receives the opposite torque.
+    """
+    wn = wx * nx + wy * ny + wz * nz
+    rx = wx - wn * nx
+    ry = wy - wn * ny
+    rz = wz - wn * nz
+    w = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if w == 0.0 or fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    m = mu_r * r_eff * fn
+    cap = w * i_red / dt
+    if m > cap:
+        m = cap
+    f = -m / w
+    return rx * f, ry * f, rz * f, m * w

@@ -54,6 +54,10 @@ class ContactParams:
         Particle–wall static/dynamic friction, 0 <= mu_d_wall <= mu_s_wall.
     tension_floor : float
         λ in [0, 1]: while unloading the normal force never falls below λ·K_nl·s_n.
+    rolling_friction : float
+        μ_r >= 0, rolling resistance between particles (off at 0, the default): a torque
+        -μ_r R_eff F_n ω̂_roll opposing the relative rolling, R_eff = r_i r_j/(r_i + r_j)
+        (Ai et al. 2011, model A; see :func:`reference_dem.laws.rolling_resistance`).
     """
 
     E: float = 40e6
@@ -65,9 +69,12 @@ class ContactParams:
     mu_s_wall: float = 0.4
     mu_d_wall: float = 0.3
     tension_floor: float = 0.0
+    rolling_friction: float = 0.0
 
     def __post_init__(self):
         o = "ContactParams"
+        object.__setattr__(self, "rolling_friction",
+                           _nonneg(o, "rolling_friction", self.rolling_friction))
         object.__setattr__(self, "E", _positive(o, "E", self.E))
         eb = self.E if self.E_boundary is None else _positive(o, "E_boundary", self.E_boundary)
         object.__setattr__(self, "E_boundary", eb)

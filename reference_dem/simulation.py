@@ -251,6 +251,7 @@ class Simulation:
             float(self._dt), float(self._gravity[0]), float(self._gravity[1]),
             float(self._gravity[2]), self._local_damping, 1.0 / c.restitution**2,
             c.tangential_ratio, c.mu_s, c.mu_d, c.mu_s_wall, c.mu_d_wall, c.tension_floor,
+            c.rolling_friction,
             int(self._bond_params.moments), 0.5 * self._skin, float(lo[0]), float(lo[1]),
             float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2]), int(self._n_particle_bonds),
         )
@@ -583,7 +584,8 @@ class Simulation:
 
         Stored: ``kinetic`` (translation + rotation, all particles), ``bond_elastic`` (intact
         bonds), ``contact_elastic`` (recoverable energy of the contact springs, F_n²/2K_nu +
-        |F_t|²/2K_t). Dissipated (cumulative): ``hysteresis``, ``friction``, ``damping``
+        |F_t|²/2K_t). Dissipated (cumulative): ``hysteresis``, ``friction`` (sliding and
+        rolling), ``damping``
         (Cundall), ``bond_viscous``; ``bond_released``: elastic energy of bonds when they broke.
         Work done on the particles (cumulative): ``work_walls``, ``work_gravity``,
         ``work_driven`` (by fixed particles). ``balance`` = stored + dissipated + released -
@@ -591,7 +593,7 @@ class Simulation:
         """
         if not self._forces_valid:
             self._evaluate()
-        P, B, C, W = self._P, self._B, self._C, self._W
+        P, C, W = self._P, self._C, self._W
         v2 = (P.vel**2).sum(axis=0)
         w2 = (P.omega**2).sum(axis=0)
         kin = float(0.5 * (P.mass * v2).sum() + 0.5 * (self._inertia * w2).sum())

@@ -55,8 +55,12 @@ def main(argv=None) -> dict:
     for f in (float(x) for x in args.factors.split(",")):
         cfg = base.replace(pull__transits=base.pull.transits * f)
         speed.append({"transits": cfg.pull.transits, **_run(params, cfg, args.seed)})
-    res = [{"config": name, **_run(params, get_config(name), args.seed)}
-           for name in args.resolutions.split(",") if name]
+    res = []
+    for name in (n for n in args.resolutions.split(",") if n):
+        if name == base.name and speed and speed[0]["transits"] == base.pull.transits:
+            res.append({"config": name, **speed[0]})  # the same run: reuse it
+        else:
+            res.append({"config": name, **_run(params, get_config(name), args.seed)})
 
     ref = speed[0]
     half = speed[1] if len(speed) > 1 else None

@@ -37,10 +37,10 @@ CASES = (
     # name, effect, magnitude, params, settings; magnitudes chosen for a visible but not
     # absurd change of the quick bar's curve (see the PNGs)
     ("none_middle", "none", 0.0, PAPER_MIDDLE, None),
-    ("weibull", "weibull", 0.5, PAPER_MIDDLE, None),
+    ("weibull", "weibull", 0.35, PAPER_MIDDLE, None),
     ("weak_plane", "weak_plane", 0.5, PAPER_MIDDLE, None),
-    ("compliance", "compliance", 0.5, PAPER_MIDDLE, None),
-    ("viscosity", "viscosity", 3.0, PAPER_MIDDLE, None),
+    ("compliance", "compliance", 0.1, PAPER_MIDDLE, None),
+    ("viscosity", "viscosity", 2.0, PAPER_MIDDLE, None),
     ("particle_size", "particle_size", 0.25, PAPER_MIDDLE, None),
     ("none_other", "none", 0.0, OTHER_POINT, None),
 )

@@ -8,10 +8,15 @@ viscous force adds to the grip force in proportion to the rate of deformation (s
 depends on the pull speed) and dissipates energy (``energies()["bond_viscous"]``); breakage is
 judged on the elastic stress, so a faster pull carries more force at the same bond strain.
 
-The stability of the explicit step bounds beta: with dt omega = C (the time-step safety factor,
-0.2 by default) the central-difference scheme with a dashpot needs
-C <= 2 (sqrt(1 + beta^2) - beta), i.e. beta <= (4 - C^2) / (4 C) = 4.95 at C = 0.2; the
-parameter's upper bound is 4.
+The stability of the explicit step bounds beta. For one bond with dt omega = C (omega =
+sqrt(K A / m_eff)) the central-difference scheme with a dashpot needs
+C <= 2 (sqrt(1 + beta^2) - beta), beta <= 4.95 at C = 0.2. A bonded packing is stricter: its
+highest mode has a frequency and a damping ratio several times the single bond's (each sphere
+has ~6 bonds), so the admissible beta shrinks with the coordination. Measured on the quick bar at
+Table 1's middle levels (contact-limited step, dt omega ~ 0.02): beta = 3 ran clean, beta = 4
+went unstable (grip force ringing to 4-5 x the peak). The parameter's upper bound is therefore 2.
+At the quasi-static pull speed of the tensile test the effect is mild: beta = 3 raised the work to
+failure by ~13 % and left F_max and the stiffness within 1 % (data/synthetic).
 
 Magnitude ``bond_damping`` beta (-); 0 is the baseline (no viscous force, exactly).
 """
@@ -31,7 +36,7 @@ class BondViscosity(Effect):
     """Viscous bond damping at ``bond_damping`` times critical."""
 
     name = "viscosity"
-    parameters = (Parameter("bond_damping", 0.0, 4.0, unit="-", description=(
+    parameters = (Parameter("bond_damping", 0.0, 2.0, unit="-", description=(
         "viscous damping of the bonds as a fraction of critical")),)
     description = "bond viscosity (loading-rate dependence)"
 

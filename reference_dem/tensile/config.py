@@ -16,11 +16,12 @@ fine
 
 Why 20 x 20 mm: a bond of radius r_b = r_i r_j / (r_i + r_j) ~ r/2 carries NSL A_b ~ 0.4 N at
 NSL = 500 kPa and r = 1 mm; about 0.4 bonds cross each mm^2 of a section of this packing, and
-the bar's nominal strength comes out at some tens of kPa, so a 15 x 20 mm waist carries F_max of
-order 10 N at Table 1's middle levels (measured values: studies/convergence_tensile.py).
+the bar's nominal strength comes out at some tens of kPa, so an 11 x 20 mm waist carries F_max of
+order 10--20 N at Table 1's middle levels (a 15 x 20 mm waist gave 24.7 N on the standard
+preset; studies/convergence_tensile.py prints the current values).
 Strength per area is resolution-independent to first order (bonds per area ~ 1/r^2, bond area ~
-r^2), so F_max barely changes between the presets, while bond stiffness per length scales with r,
-so stiffness and energy depend on resolution (the paper's own suspicion about its energy).
+r^2), while bond stiffness per length scales with r, so stiffness and energy depend on
+resolution (the paper's own suspicion about its energy).
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class Geometry:
     width: float = 20.0
     height: float = 20.0
     shape: str = "waisted"
-    waist: float = 0.75
+    waist: float = 0.55
     waist_length: float = 0.6
     notch_depth: float = 0.15
 

@@ -62,11 +62,25 @@ class Frame(NamedTuple):
         return np.stack([a, b], axis=1)
 
 
-def frame_from_simulation(sim, grip_walls=(0, 1), label: str = "") -> Frame:
-    """Capture a :class:`Frame` from a simulation (bond forces signed tension-positive)."""
+def frame_from_simulation(sim, grip_walls=(0, 1), label: str = "", keep=None) -> Frame:
+    """Capture a :class:`Frame` from a simulation (bond forces signed tension-positive).
+
+    ``keep`` (bool per particle) selects the sample's particles; bonds with an end outside it
+    are left out and the particle indices renumbered.
+    """
     bonds = sim.bonds()
     pos = np.array(sim.particles.positions, dtype=float)
     rad = np.array(sim.particles.radius, dtype=float)
+    if keep is not None:
+        keep = np.asarray(keep, dtype=bool)
+        new = np.cumsum(keep) - 1
+        jj = np.maximum(bonds.j, 0)
+        sel = keep[bonds.i] & ((bonds.j < 0) | keep[jj])
+        bonds = bonds._replace(**{f: np.asarray(getattr(bonds, f))[sel]
+                                  for f in bonds._fields})
+        bonds = bonds._replace(i=new[bonds.i], j=np.where(bonds.j >= 0,
+                                                          new[np.maximum(bonds.j, 0)], -1))
+        pos, rad = pos[keep], rad[keep]
     wall = np.asarray(bonds.wall, dtype=np.int64)
     grip_index = np.full_like(wall, -1)
     for k, w in enumerate(grip_walls):

@@ -77,18 +77,22 @@ def plot_curve(curve, path, *, title: str = "", others: dict | None = None, **ru
 
 
 def _draw_frame(ax, frame: Frame, norm, cmap):
-    pos_mm = frame.positions * 1e3
-    d = 2 * frame.radii * 1e3
+    # a central slice |z| < 2.5 mean radii: the whole depth projected is an unreadable blob
+    half = 2.5 * float(np.mean(frame.radii))
+    zc = np.median(frame.positions[:, 2])
+    in_slice = np.abs(frame.positions[:, 2] - zc) < half
+    pos_mm = frame.positions[in_slice] * 1e3
+    d = 2 * frame.radii[in_slice] * 1e3
     ax.add_collection(EllipseCollection(d, d, np.zeros_like(d), units="xy",
                                         offsets=pos_mm[:, :2], offset_transform=ax.transData,
                                         facecolors="0.85", edgecolors="0.6", linewidths=0.3))
     seg = frame.bond_segments()[:, :, :2] * 1e3
-    ok = frame.intact
+    ok = frame.intact & in_slice[frame.bond_i]
     lines = LineCollection(seg[ok], cmap=cmap, norm=norm, linewidths=1.2)
     lines.set_array(frame.normal_force[ok])
     ax.add_collection(lines)
     for mode, color, name in ((1, "k", "broken: tension"), (2, "tab:orange", "broken: shear")):
-        sel = (~ok) & (frame.mode == mode)
+        sel = (~frame.intact) & (frame.mode == mode)
         if sel.any():
             bp = frame.break_position[sel] * 1e3
             ax.plot(bp[:, 0], bp[:, 1], "x", color=color, ms=4, mew=1.2,
@@ -97,9 +101,9 @@ def _draw_frame(ax, frame: Frame, norm, cmap):
         ax.axvline(gx, color="k", lw=2)
     ax.set_aspect("equal")
     ax.autoscale_view()
-    ax.set_title(frame.label, fontsize=10)
+    ax.set_title(f"{frame.label}  (slice |z| < {half * 1e3:.2g} mm; all breaks)", fontsize=9)
     ax.set_ylabel("y (mm)")
-    if (~ok).any():
+    if (~frame.intact).any():
         ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     return lines
 

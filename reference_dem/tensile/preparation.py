@@ -224,7 +224,7 @@ class Prepared(NamedTuple):
 
 def prepare(config: TensileConfig, micro: MicroParams, seed: int,
             cache: PackingCache | None = None) -> Prepared:
-    """Stages 2--4 for one run: carve, re-equilibrate at the run's E, bond, release."""
+    """Stages 2--4 for one run: re-equilibrate at the run's E, bond, carve, release."""
     from reference_dem import BondParams, ContactParams, Simulation, make_particles
 
     prep = config.preparation
@@ -233,7 +233,7 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
     packing, cached = cache.get(config, seed, compact)
     length = float(packing.box[0, 1] - packing.box[0, 0])
     keep = carve(packing.positions, config.geometry, length)
-    pos, rad = packing.positions[keep], packing.radii[keep]
+    pos, rad = packing.positions, packing.radii
     area = float((packing.box[1, 1] - packing.box[1, 0]) * (packing.box[2, 1] - packing.box[2, 0]))
     sim = Simulation(make_particles(pos, rad, prep.density), contact=ContactParams(E=micro.E),
                      bond=BondParams(k_n=micro.k_n, k_t=micro.k_t, sigma_max=micro.sigma_max,
@@ -242,17 +242,33 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
     chunk = servo_chunk(sim, length, micro.E, prep.density)
     equil = servo_grips(sim, prep.prestress * 1e3, area, chunk=chunk, v_max=0.05)
     t_ac = float(sim.time)
-    overlap = contact_overlaps(sim)
+    overlap = contact_overlaps(sim, keep)
     counts = sim.activate_bonds(f_ac=prep.f_ac, walls=(FIXED_GRIP, MOVING_GRIP))
+    # carving: the whole prism was equilibrated and bonded (a carved prism in the mould creeps
+    # into the cut-away space and the servo never settles); now the cut-away particles lose
+    # their bonds and are driven out sideways as fixed particles, like a trimmed lab sample
+    cut = np.flatnonzero(~keep)
+    b = sim.bonds()
+    cut_bonds = (~keep[b.i]) | ((b.j >= 0) & ~keep[np.maximum(b.j, 0)])
+    if cut.size:
+        sim.bond_limits(sigma_max=np.where(cut_bonds, 1e-9, b.sigma_max),
+                        tau_max=np.where(cut_bonds, 1e-9, b.tau_max))
+        sim.set_fixed(cut, True)
+        side = np.sign(pos[cut, 1])[:, None] * np.array([[0.0, 1.0, 0.0]])
+        sim.set_particle_velocity(cut, velocity=0.5 * side)
     for w in SIDE_WALLS:
         sim.set_wall(w, active=False)
     # unload axially with the fixed grip held: the sample leaves the mould stress-free
     release = servo_grips(sim, 0.0, area, chunk=chunk, v_max=0.05,
                           tol=0.02 * prep.prestress, move_fixed=False)
+    if cut.size:
+        sim.set_particle_velocity(cut, velocity=np.zeros(3))
+    counts = {"particle": int(np.sum(~cut_bonds & (b.j >= 0))),
+              "wall": int(np.sum(~cut_bonds & (b.j < 0)))}
     meta = {
         "packing": cache.path(config, seed).name,
         "packing_cached": cached,
-        "n_particles": int(len(rad)),
+        "n_particles": int(keep.sum()),
         "solid_fraction_mould": packing.meta.get("solid_fraction"),
         "length_m": length,
         "t_ac_s": t_ac,
@@ -266,12 +282,14 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
     return Prepared(sim, packing, keep, meta)
 
 
-def contact_overlaps(sim) -> np.ndarray:
-    """Overlaps (m) of all touching particle pairs (brute force over a k-d tree query)."""
+def contact_overlaps(sim, keep=None) -> np.ndarray:
+    """Overlaps (m) of all touching pairs among the ``keep`` particles (k-d tree query)."""
     from scipy.spatial import cKDTree
 
     pos = np.asarray(sim.particles.positions, dtype=float)
     rad = np.asarray(sim.particles.radius, dtype=float)
+    if keep is not None:
+        pos, rad = pos[keep], rad[keep]
     pairs = cKDTree(pos).query_pairs(2 * rad.max(), output_type="ndarray")
     if len(pairs) == 0:
         return np.zeros(0)

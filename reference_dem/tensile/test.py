@@ -174,7 +174,8 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
             peak = f_move
             below = 0
             if frames:
-                peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm")
+                peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm",
+                                                   keep=prepared.keep)
         elif f_move < pull.stop_fraction * peak:
             below += 1
             if below >= pull.stop_points:
@@ -188,8 +189,9 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     curve = data[:, :2].copy()
     resp = curve_responses(curve)
     breaks = _breaks(sim, t0, np.array(times), curve[:, 0])
-    end_frame = frame_from_simulation(sim, label="after rupture" if stopped == "rupture"
-                                      else "end (no rupture)") if frames else None
+    end_label = "after rupture" if stopped == "rupture" else "end (no rupture)"
+    end_frame = (frame_from_simulation(sim, label=end_label, keep=prepared.keep)
+                 if frames else None)
     work = float(np.sum(0.5 * (curve[1:, 1] + curve[:-1, 1]) * np.diff(curve[:, 0]))) * 1e-3
     meta = {
         "version": TENSILE_VERSION,

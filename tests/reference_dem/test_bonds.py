@@ -6,10 +6,9 @@ one and the closed forms hold to rounding, apart from the stated discretisation 
 
 import numpy as np
 import pytest
+from dem_helpers import R, bond_constants, bonded_pair
 
 from reference_dem import BondParams, ContactParams
-
-from dem_helpers import R, bond_constants, bonded_pair
 
 GAP = 2e-5  # m: bonded (gap < 0.05 * 2R) but not touching, so no contact force in parallel
 

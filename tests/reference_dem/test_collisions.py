@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from dem_helpers import RHO, R, pair
 
 from reference_dem import ContactParams, Simulation, Wall, make_particles
-
-from dem_helpers import RHO, R, pair
 
 
 def _collide(sim, steps=4000):

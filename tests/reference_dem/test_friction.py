@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
+from dem_helpers import RHO, R
 
 from reference_dem import ContactParams, Simulation, Wall, make_particles
-
-from dem_helpers import RHO, R
 
 OVERLAP = 2e-6  # m
 
@@ -74,3 +73,19 @@ def test_wall_friction_uses_wall_coefficients():
     assert f[0] == pytest.approx(-0.3 * f[2], rel=1e-9)
     # the wall feels the opposite force (Newton's third law)
     assert np.allclose(sim.wall_force(0), -f, rtol=1e-12, atol=0)
+
+
+def test_rolling_resistance_torque_and_off_by_default():
+    # pressed fixed pair, particle 1 spun about z (rolling): torque -mu_r R_eff F_n on it
+    for mu_r in (0.0, 0.05):
+        c = ContactParams(E=40e6, restitution=0.5, rolling_friction=mu_r, mu_s=0.0, mu_d=0.0)
+        sim = _pressed_pair(c)
+        sim.set_particle_velocity([1], omega=(0, 0, 2.0))
+        sim.step(3)
+        fn = np.linalg.norm(sim.particle_forces()[1])  # no friction: the normal force only
+        t = sim.particle_torques()
+        # R_eff = R/2; exact for a constant-torque law (the cap |w| I_red/dt is far higher)
+        assert t[1, 2] == pytest.approx(-mu_r * (R / 2) * fn, rel=1e-9, abs=1e-30)
+        assert t[0, 2] == pytest.approx(mu_r * (R / 2) * fn, rel=1e-9, abs=1e-30)
+    with pytest.raises(ValueError, match="rolling_friction = -1"):
+        ContactParams(rolling_friction=-1)

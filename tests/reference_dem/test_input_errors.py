@@ -3,6 +3,7 @@ flags turned into DEMError subclasses."""
 
 import numpy as np
 import pytest
+from dem_helpers import RHO, R, pair
 
 from reference_dem import (
     BondParams,
@@ -14,8 +15,6 @@ from reference_dem import (
     make_particles,
 )
 from reference_dem.errors import LostParticleError, NaNError
-
-from dem_helpers import RHO, R, pair
 
 
 @pytest.mark.parametrize("radius, match", [(0.0, r"radii\[1\] = 0.0"), (-1e-3, r"radii\[1\]"),

@@ -3,10 +3,9 @@ and identical results for 1 and 2 threads."""
 
 import numpy as np
 import pytest
+from dem_helpers import RHO, R
 
 from reference_dem import BondParams, ContactParams, Simulation, make_particles
-
-from dem_helpers import RHO, R
 
 
 def _cluster(seed, n_side=4, **kw):

@@ -72,7 +72,7 @@ def test_rate_dependence_appears_only_with_viscosity():
 
 
 def test_upper_bound_is_stable_and_overdamped():
-    """beta = 4 (the parameter's upper bound) with the bond setting the time step (soft
+    """beta at the parameter's upper bound with the bond setting the time step (soft
     contacts): a free sphere kicked away from a held one creeps back without oscillating, and
     viscosity takes up all the kinetic energy it was given (it comes to rest)."""
     beta = make_effect("viscosity", 4.0).parameters[0].high
