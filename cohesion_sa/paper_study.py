@@ -93,7 +93,7 @@ def quick_plan(config: str = "quick", *, seed: int = 0, n_training: int = 48,
 
 
 ANALYSES_KEYS = ("responses", "training", "validation", "saltelli", "gp_sobol_N", "gp_draws",
-                 "anova")
+                 "anova", "sobol")
 
 
 def _lhs_option(study, a: Mapping, key: str, size: int, seed: int) -> Design | None:
@@ -109,11 +109,15 @@ def plan_from_study(study, *, default_training: int = 48,
                     default_validation: int = 24) -> StudyPlan:
     """A plan from a loaded study file (:func:`cohesion_sa.study.load_study`).
 
-    ``[analyses]`` keys: ``responses`` (list), ``training`` and ``validation`` ({size, seed}:
-    Latin hypercubes; size 0 for none), ``saltelli`` ({N, seed}: a direct DEM Sobol design),
-    ``gp_sobol_N``, ``gp_draws``.
+    ``[analyses]`` keys: ``responses`` (list; default the model's), ``training`` and
+    ``validation`` ({size, seed}: Latin hypercubes; size 0 for none), ``saltelli`` ({N, seed}: a
+    direct Sobol design beside the main one), ``gp_sobol_N``, ``gp_draws``. A main design of
+    scheme ``saltelli`` gets direct Sobol indices too.
     """
     a = dict(study.analyses)
+    if "sobol" in a and "responses" not in a:  # [analyses] sobol = {responses = [...]}
+        a["responses"] = list(a["sobol"].get("responses", study.model.response_names))
+    a.setdefault("responses", list(study.model.response_names))
     unknown = sorted(set(a) - set(ANALYSES_KEYS))
     if unknown:
         raise ValueError(f"{study.path}: [analyses] has unknown key(s) {', '.join(unknown)}; "
@@ -177,14 +181,19 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
     fit_design = (plan.design if n_failed == 0 and len(good) == len(plan.design)
                   else designs.given(plan.space, X))
     paper_fits, quad_fits = {}, {}
-    for r in plan.responses:
-        try:
-            paper_fits[r] = fit_paper_polynomial(fit_design, Y[r], r)
-        except ValueError:
-            pass  # no paper form for a custom response
-        quad_fits[r] = fit_full_quadratic(fit_design, Y[r], r)
+    if set(paper_space().names) <= set(plan.space.names):
+        for r in plan.responses:
+            try:
+                paper_fits[r] = fit_paper_polynomial(fit_design, Y[r], r)
+            except ValueError:
+                pass  # no paper form for a custom response
+            quad_fits[r] = fit_full_quadratic(fit_design, Y[r], r)
 
-    X_fit, Y_fit, n_training = X, Y, 0
+    # The GPs learn from the main design's runs too, except from a Saltelli design: that one is
+    # for the direct estimator, and the GP route's point is to need a tenth of its runs (and a GP
+    # on thousands of points costs minutes to fit).
+    on_main = plan.design.scheme != "saltelli"
+    X_fit, Y_fit, n_training = (X, Y, 0) if on_main else (X[:0], {r: Y[r][:0] for r in Y}, 0)
     if plan.training is not None:
         tr_frame = run_design(plan.model, plan.training, store, seeds=plan.seeds, **run_opts)
         tr_frame.to_parquet(out / "training.parquet", index=False)
@@ -212,22 +221,28 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
                               n_draws=plan.gp_draws, n_train=len(X_fit), seed=seed)
                   for r in plan.responses}
     sobol += list(gp_results.values())
-    if plan.saltelli is not None:
+    direct_design, sal_frame = None, None
+    if plan.design.scheme == "saltelli" and not plan.design.options.get("calc_second_order"):
+        direct_design, sal_frame = plan.design, frame
+    elif plan.saltelli is not None:
+        direct_design = plan.saltelli
         sal_frame = run_design(plan.model, plan.saltelli, store, seeds=plan.seeds, **run_opts)
         sal_frame.to_parquet(out / "saltelli.parquet", index=False)
+    if direct_design is not None:
+        sal_frame = sal_frame[sal_frame["replicate"] == sal_frame["replicate"].min()]
         for r in plan.responses:
             y = sal_frame.sort_values("point")[r].to_numpy(dtype=float)
             if not np.all(np.isfinite(y)):
                 continue
-            direct = sobol_direct(plan.saltelli, y, response=r, seed=seed)
+            direct = sobol_direct(direct_design, y, response=r, seed=seed)
             sobol.append(direct)
-            comparisons[f"{r}: direct DEM Saltelli vs GP"] = compare_indices(direct, gp_results[r])
+            comparisons[f"{r}: direct Saltelli vs GP"] = compare_indices(direct, gp_results[r])
 
     notes = (f"Model {plan.model.name} v{plan.model.version}, config "
              f"{json.dumps(plan.model.config(), default=str)[:300]}",
              f"Main design: {plan.design.scheme}, {len(plan.design)} points; "
-             f"{len(good)} finished, {n_failed} failed; GPs fitted on these and "
-             f"{n_training} Latin-hypercube training runs.",
+             f"{len(good)} finished, {n_failed} failed; GPs fitted on "
+             f"{'these and ' if on_main else ''}{n_training} Latin-hypercube training runs.",
              f"Held-out design: {len(plan.validation) if plan.validation is not None else 0} "
              "Latin-hypercube points, never used in fitting.",
              *plan.extra_notes)
@@ -242,6 +257,10 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         "runs": len(frame), "failed": n_failed,
         "validation": validation_table(validation).to_dict(orient="records") if validation else [],
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
+        "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
+                   "S1": dict(zip(res.names, map(float, res.S1), strict=True)),
+                   "ST": dict(zip(res.names, map(float, res.ST), strict=True))}
+                  for res in sobol],
         "sobol_gp": {r: {"S1": dict(zip(res.names, map(float, res.S1), strict=True)),
                          "ST": dict(zip(res.names, map(float, res.ST), strict=True))}
                      for r, res in gp_results.items()},

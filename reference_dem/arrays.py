@@ -70,6 +70,10 @@ class BondArrays(NamedTuple):
     out_f: np.ndarray  # (3, B) N, force on i
     out_ti: np.ndarray  # (3, B) N m
     out_tj: np.ndarray  # (3, B) N m
+    residual: np.ndarray  # (B,) uint8, residual cohesion bridge active (broken bonds)
+    residual_force: np.ndarray  # (B,) N, attraction of the bridge (0: effect off)
+    residual_range: np.ndarray  # (B,) m, the bridge acts while d < d_break + range
+    residual_dmax: np.ndarray  # (B,) m, d_break + range (set at breakage)
     pstart: np.ndarray  # (N+1,) int64, CSR of bonds by particle
     pbond: np.ndarray  # int64
     pside: np.ndarray  # int8, +1 particle is i, -1 particle is j
@@ -128,7 +132,8 @@ A_WORK_DRIVEN = 9
 A_BROKEN_T = 10
 A_BROKEN_S = 11
 A_STEP = 12
-N_ACC = 13
+A_WORK_RESIDUAL = 13
+N_ACC = 14
 
 NCHUNK = 16  # chunks of the parallel drivers (fixed: sums are reproducible run to run)
 

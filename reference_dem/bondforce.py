@@ -33,6 +33,43 @@ PI = math.pi
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def _residual_bridge(b, i, j, pos, vel, residual, res_force, res_dmax, force, out_f, out_ti,
+                     out_tj, direct, dt_inc):
+    """Residual cohesion of broken bond b (optional law, off unless residual_stress > 0): a
+    constant attraction F_res along the axis while d < d_max, then gone for good. Returns the
+    work it did on the pair this step, F_res (v_i - v_j)·n dt."""
+    dx = pos[0, j] - pos[0, i]
+    dy = pos[1, j] - pos[1, i]
+    dz = pos[2, j] - pos[2, i]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d >= res_dmax[b]:
+        residual[b] = 0
+        for c in range(3):
+            out_f[c, b] = 0.0
+        return 0.0
+    f = res_force[b] / d
+    fx = f * dx
+    fy = f * dy
+    fz = f * dz
+    if direct:
+        force[0, i] += fx
+        force[1, i] += fy
+        force[2, i] += fz
+        force[0, j] -= fx
+        force[1, j] -= fy
+        force[2, j] -= fz
+    else:
+        out_f[0, b] = fx
+        out_f[1, b] = fy
+        out_f[2, b] = fz
+        for c in range(3):
+            out_ti[c, b] = 0.0
+            out_tj[c, b] = 0.0
+    return (fx * (vel[0, i] - vel[0, j]) + fy * (vel[1, i] - vel[1, j])
+            + fz * (vel[2, i] - vel[2, j])) * dt_inc
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     """Evaluate the intact bonds lo <= b < hi; energies into ``ch_acc[slot, 2:4]``, break
     counts into ``ch_acc[slot, 4:6]``.
@@ -71,6 +108,10 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     out_tj = B.out_tj
     force = P.force
     torque = P.torque
+    residual = B.residual
+    res_force = B.residual_force
+    res_range = B.residual_range
+    res_dmax = B.residual_dmax
     w_active = W.active
     w_normal = W.normal
     w_point = W.point
@@ -80,8 +121,13 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     e_r = 0.0
     n_t = 0.0
     n_s = 0.0
+    w_res = 0.0
     for b in range(lo, hi):
         if not intact[b]:
+            if residual[b]:
+                w_res += _residual_bridge(b, bi[b], bj[b], pos, vel, residual, res_force,
+                                          res_dmax, force, out_f, out_ti, out_tj, direct,
+                                          dt_inc)
             continue
         # unsigned indices: numba then skips the negative-index wrap-around on every access
         i = np.uintp(bi[b])
@@ -212,6 +258,9 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
                 out_ti[c, b] = 0.0
                 out_tj[c, b] = 0.0
             e_r += e_el
+            if res_force[b] > 0.0 and jb >= 0:
+                residual[b] = 1
+                res_dmax[b] = d + res_range[b]
             if mode == 1:
                 n_t += 1.0
             else:
@@ -271,3 +320,4 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     ch_acc[slot, 3] += e_r
     ch_acc[slot, 4] += n_t
     ch_acc[slot, 5] += n_s
+    ch_acc[slot, 12] += w_res

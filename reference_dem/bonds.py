@@ -69,7 +69,7 @@ def damping_coefficients(params: BondParams, k_n, k_t, r_b, mass, bi, bj):
     return c_n, c_t
 
 
-def make_bonds(n, params: BondParams, mass, bi, bj, bw, r_b, length0) -> BondArrays:
+def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0) -> BondArrays:
     """Bond arrays with every bond intact, undeformed and given ``params``."""
     nb = bi.shape[0]
     k_n = np.full(nb, params.k_n)
@@ -77,16 +77,20 @@ def make_bonds(n, params: BondParams, mass, bi, bj, bw, r_b, length0) -> BondArr
     c_n, c_t = damping_coefficients(params, k_n, k_t, r_b, mass, bi, bj)
     pstart, pbond, pside = _csr_by_particle(n, bi, bj)
     z = np.zeros
+    particle = bj >= 0
+    res_force = np.where(particle, params.residual_stress * np.pi * r_b**2, 0.0)
+    rsum = radius[bi] + np.where(particle, radius[np.maximum(bj, 0)], 0.0)
+    res_range = params.residual_range * rsum
     return BondArrays(
         bi, bj, bw, k_n, k_t, np.full(nb, params.sigma_max), np.full(nb, params.tau_max),
         c_n, c_t, np.ascontiguousarray(r_b, dtype=float), np.ascontiguousarray(length0, float),
         np.ones(nb, np.uint8), z(nb, np.int8), np.full(nb, np.nan), np.full((3, nb), np.nan),
         z((3, nb)), z(nb), z((3, nb)), z(nb), z(nb), z((3, nb)), z((3, nb)), z((3, nb)),
-        pstart, pbond, pside,
+        z(nb, np.uint8), res_force, res_range, z(nb), pstart, pbond, pside,
     )
 
 
 def empty_bonds(n) -> BondArrays:
     z = np.zeros
     i32 = np.zeros(0, np.int32)
-    return make_bonds(n, BondParams(), np.ones(n), i32, i32, i32, z(0), z(0))
+    return make_bonds(n, BondParams(), np.ones(n), np.ones(n), i32, i32, i32, z(0), z(0))

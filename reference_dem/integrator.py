@@ -32,6 +32,7 @@ from .arrays import (
     A_TIME,
     A_WORK_DRIVEN,
     A_WORK_GRAVITY,
+    A_WORK_RESIDUAL,
     A_WORK_WALLS,
     NCHUNK,
 )
@@ -44,9 +45,10 @@ F_LOST = 2
 F_REBUILD = 8
 F_TOO_FAST = 16
 
-N_CH_ACC = 12  # per-chunk accumulator columns
+N_CH_ACC = 13  # per-chunk accumulator columns
 # 0 hyst, 1 friction, 2 bond viscous, 3 released, 4 broken t, 5 broken s, 6 damping,
-# 7 work gravity, 8 work driven, 9 next disp (max), 10 nan count, 11 lost count
+# 7 work gravity, 8 work driven, 9 next disp (max), 10 nan count, 11 lost count,
+# 12 work of residual cohesion bridges
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -481,6 +483,7 @@ def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
     acc[A_DAMPING] += tot[6]
     acc[A_WORK_GRAVITY] += tot[7]
     acc[A_WORK_DRIVEN] += tot[8]
+    acc[A_WORK_RESIDUAL] += tot[12]
     acc[A_NEXT_DISP] = math.sqrt(ch_acc[:, 9].max())
     return F_NAN if tot[10] > 0 else 0
 

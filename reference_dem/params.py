@@ -112,6 +112,13 @@ class BondParams:
     damping : float
         Viscous bond damping as a fraction of critical damping of the bond spring, >= 0
         (c = 2·damping·sqrt(m_eff·K·A_b), m_eff = m_i m_j/(m_i+m_j)). 0 = off.
+    residual_stress : float
+        Residual (capillary) cohesion after breakage, Pa >= 0 (0, the default: off). A broken
+        particle bond leaves a bridge pulling the pair together with F = residual_stress·A_b
+        while the centre distance stays below d_break + residual_range·(r_i + r_j); once
+        stretched beyond, it is gone for good.
+    residual_range : float
+        Reach of the residual bridge as a fraction of r_i + r_j, > 0.
     """
 
     k_n: float = 1e9
@@ -120,9 +127,15 @@ class BondParams:
     tau_max: float = 500e3
     moments: bool = True
     damping: float = 0.0
+    residual_stress: float = 0.0
+    residual_range: float = 0.05
 
     def __post_init__(self):
         o = "BondParams"
+        object.__setattr__(self, "residual_stress",
+                           _nonneg(o, "residual_stress", self.residual_stress))
+        object.__setattr__(self, "residual_range",
+                           _positive(o, "residual_range", self.residual_range))
         for name in ("k_n", "k_t", "sigma_max", "tau_max"):
             object.__setattr__(self, name, _positive(o, name, getattr(self, name)))
         object.__setattr__(self, "damping", _nonneg(o, "damping", self.damping))

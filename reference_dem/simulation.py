@@ -417,7 +417,8 @@ class Simulation:
         P = self._P
         bi, bj, bw, rb, l0, npb = find_bonds(P.pos, P.radius, self._W.point, self._W.normal,
                                              walls, f)
-        B = make_bonds(P.radius.shape[0], self._bond_params, P.mass, bi, bj, bw, rb, l0)
+        B = make_bonds(P.radius.shape[0], self._bond_params, P.mass, P.radius, bi, bj, bw, rb,
+                       l0)
         old_B, old_n = self._B, self._n_particle_bonds
         self._B, self._n_particle_bonds = B, npb
         try:
@@ -588,8 +589,9 @@ class Simulation:
         rolling), ``damping``
         (Cundall), ``bond_viscous``; ``bond_released``: elastic energy of bonds when they broke.
         Work done on the particles (cumulative): ``work_walls``, ``work_gravity``,
-        ``work_driven`` (by fixed particles). ``balance`` = stored + dissipated + released -
-        work, constant up to the integration error.
+        ``work_driven`` (by fixed particles), ``work_residual`` (by residual cohesion
+        bridges). ``balance`` = stored + dissipated + released - work, constant up to the
+        integration error.
         """
         if not self._forces_valid:
             self._evaluate()
@@ -623,10 +625,11 @@ class Simulation:
             "work_walls": float(acc[A.A_WORK_WALLS]),
             "work_gravity": float(acc[A.A_WORK_GRAVITY]),
             "work_driven": float(acc[A.A_WORK_DRIVEN]),
+            "work_residual": float(acc[A.A_WORK_RESIDUAL]),
         }
         out["balance"] = (kin + eb + ec + out["hysteresis"] + out["friction"] + out["damping"]
                           + out["bond_viscous"] + out["bond_released"] - out["work_walls"]
-                          - out["work_gravity"] - out["work_driven"])
+                          - out["work_gravity"] - out["work_driven"] - out["work_residual"])
         return out
 
     def _bond_elastic(self) -> float:

@@ -86,6 +86,8 @@ def case(n_target: int, threads: int, steps: int, warmup: int) -> dict:
         "case": f"N{n_target}", "particles": n, "bonds": sim.n_bonds,
         "contacts": sim.n_contacts, "neighbour_pairs": sim.n_neighbour_pairs, "steps": steps,
         "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "particle_steps_per_s": rate,
+        # per CPU-second of this process: less sensitive to the other users of the machine
+        "particle_steps_per_cpu_s": n * steps / cpu,
         "ns_per_bond_update": round(ns_b, 2), "ns_per_contact_update": round(ns_c, 2),
         "threads": threads, "dt": sim.dt, "grip_force_N": float(sim.particle_forces()[
             sim.particles.fixed & (sim.particles.positions[:, 0] > sim.particles.positions[

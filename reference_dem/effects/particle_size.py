@@ -6,9 +6,9 @@ per area does not, see :mod:`reference_dem.tensile.config`). A lab curve is the 
 limit; a model calibrated at one resolution may carry a resolution gap. This effect scales the
 mean particle radius of the configuration by 1 + ``radius_change`` (spread, geometry and
 preparation unchanged), so it needs its own packings (the packing cache key includes the
-sizes). Negative values refine, positive coarsen; bounds -0.3..+0.3 keep at least two
-diameters across the narrowest section of the presets and the quick preset below ~1,300
-particles.
+sizes). Negative values refine, positive coarsen; bounds -0.3..+0.25 keep at least two
+diameters across the narrowest section of the quick preset (11 mm; the configuration refuses
+coarser) and the quick preset below ~1,300 particles.
 
 Magnitude ``radius_change`` (-); 0 returns the configuration unchanged (the same object).
 """
@@ -27,7 +27,7 @@ class ParticleSize(Effect):
     """Mean particle radius scaled by 1 + radius_change."""
 
     name = "particle_size"
-    parameters = (Parameter("radius_change", -0.3, 0.3, unit="-", description=(
+    parameters = (Parameter("radius_change", -0.3, 0.25, unit="-", description=(
         "relative change of the mean particle radius (resolution)")),)
     description = "particle size / resolution of the sample"
 

@@ -232,7 +232,7 @@ class Pull:
         stretched without end; such a run ends as "max_strain" and its curve is flagged unbroken.
     """
 
-    transits: float = 40.0
+    transits: float = 80.0
     ramp: float = 2.0
     damping: float = 0.1
     points: int = 400

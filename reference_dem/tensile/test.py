@@ -39,7 +39,7 @@ from .preparation import (
 )
 from .responses import curve_responses
 
-TENSILE_VERSION = "1"
+TENSILE_VERSION = "2"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
 
 

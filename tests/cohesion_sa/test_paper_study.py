@@ -66,3 +66,29 @@ def test_study_pipeline_on_an_analytic_stand_in(tmp_path):
     frame = __import__("pandas").read_parquet(tmp_path / "out2" / "runs.parquet")
     assert frame["cached"].all() and again["runs"] == 32
     np.testing.assert_allclose(again["sobol_gp"]["F_max"]["ST"]["NSL"], f["NSL"])
+
+
+def test_study_command_on_a_study_file_gives_direct_and_gp_indices(tmp_path, capsys):
+    """`cohesion-sa study FILE` on Sobol G (exact indices known): direct Saltelli indices from
+    the main design and GP indices from 40 training runs, both near the exact ones."""
+    from cohesion_sa.analytic import SobolG
+    from cohesion_sa.cli import main
+
+    toml = tmp_path / "g.toml"
+    toml.write_text(
+        'name = "g"\n[model]\nname = "sobol_g"\nconfig = { a = [0.0, 1.0, 9.0] }\n'
+        '[space]\npreset = "model"\n[design]\nscheme = "saltelli"\nsize = 512\nseed = 1\n'
+        '[run]\nseed = 0\nbackend = "serial"\n[store]\npath = "store"\n'
+        '[analyses]\nresponses = ["y"]\ntraining = { size = 40, seed = 2 }\n'
+        'validation = { size = 20, seed = 3 }\ngp_sobol_N = 256\ngp_draws = 16\n')
+    rc = main(["study", str(toml), "--out", str(tmp_path / "out"), "--backend", "serial",
+               "--no-progress", "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out)
+    exact = SobolG(a=(0.0, 1.0, 9.0)).exact_indices()
+    by_method = {s["method"]: s for s in summary["sobol"]}
+    for method, tol in (("direct", 0.06), ("gp", 0.1)):
+        # direct: N=512 Saltelli, bootstrap half-widths about 0.03-0.05; GP: the |x - 1/2| kink of
+        # G is hard for a smooth GP, so a looser 0.1
+        st = np.array([by_method[method]["ST"][n] for n in ("x1", "x2", "x3")])
+        np.testing.assert_allclose(st, exact["ST"], atol=tol, err_msg=method)

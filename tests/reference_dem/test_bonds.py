@@ -138,3 +138,32 @@ def test_viscous_bond_damping_dissipates():
     # energy balance holds (stored + dissipated = initial kinetic), O(dt) integration error
     ke0 = 0.5 * sim.particles.mass[1] * 1e-6
     assert e["balance"] == pytest.approx(ke0, rel=1e-2)
+
+
+def test_residual_cohesion_after_breakage_is_optional():
+    nsl, res = 500e3, 20e3
+    for residual in (0.0, res):
+        sim = bonded_pair(GAP, bond=BondParams(k_n=1e9, sigma_max=nsl, tau_max=1e12,
+                                               residual_stress=residual, residual_range=0.05))
+        _, area, _, _ = bond_constants()
+        v = 0.1
+        sim.set_particle_velocity([1], velocity=(v, 0, 0))
+        while sim.bonds().intact[0]:
+            sim.step(5)
+        d_break = sim.particles.positions[1, 0]
+        sim.step(1)
+        f = sim.particle_forces()[1, 0]
+        # the bridge pulls back with residual_stress * A_b exactly (0 when the effect is off)
+        assert f == pytest.approx(-residual * area, rel=1e-12, abs=1e-30)
+        # ... until the pair has separated by residual_range * (r_i + r_j) = 0.1 mm more
+        steps = int(np.ceil(0.05 * 2 * R / (v * sim.dt))) + 2
+        sim.step(steps)
+        assert sim.particles.positions[1, 0] > d_break + 0.1e-3
+        assert sim.particle_forces()[1, 0] == 0.0
+        sim.set_particle_velocity([1], velocity=(-v, 0, 0))
+        sim.step(steps // 2)  # back within reach: the bridge does not re-form
+        assert sim.particle_forces()[1, 0] == 0.0
+        e = sim.energies()
+        if residual:
+            # work of the bridge on the driven pair: -F * range (it resisted the separation)
+            assert e["work_residual"] == pytest.approx(-res * area * 0.05 * 2 * R, rel=0.02)

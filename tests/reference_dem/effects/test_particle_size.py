@@ -11,7 +11,7 @@ def test_zero_magnitude_returns_the_same_configuration():
     assert ParticleSize().adjust_config(cfg) is cfg
 
 
-@pytest.mark.parametrize("change", [-0.3, 0.25, 0.3])
+@pytest.mark.parametrize("change", [-0.3, 0.1, 0.25])
 def test_only_the_mean_radius_changes(change):
     cfg = CONFIGS["quick"]
     new = make_effect("particle_size", change).adjust_config(cfg)
@@ -26,4 +26,4 @@ def test_only_the_mean_radius_changes(change):
 
 def test_out_of_range_is_refused():
     with pytest.raises(ValueError, match="radius_change"):
-        make_effect("particle_size", 0.5)
+        make_effect("particle_size", 0.3)

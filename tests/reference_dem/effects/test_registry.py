@@ -82,8 +82,8 @@ def test_prepare_sample_hands_the_adjusted_bond_parameters_to_the_preparation(mo
 
     monkeypatch.setattr(preparation, "prepare", fake_prepare)
     original = reference_dem.BondParams
-    s = run.prepare_sample(PAPER, "quick", 3, [make_effect("viscosity", 2.5)])
-    assert seen["bond"].damping == 2.5 and seen["bond"].k_n == 1e9
+    s = run.prepare_sample(PAPER, "quick", 3, [make_effect("viscosity", 1.5)])
+    assert seen["bond"].damping == 1.5 and seen["bond"].k_n == 1e9
     assert s.bond == seen["bond"] and s.seed == 3 and s.params == PAPER
     assert reference_dem.BondParams is original
     run.prepare_sample(PAPER, "quick", 3)

@@ -26,7 +26,7 @@ def test_zero_magnitude_is_the_identity():
         bond, damping=2.0)
 
 
-@pytest.mark.parametrize("beta", [0.0, 1.0, 3.0])
+@pytest.mark.parametrize("beta", [0.0, 0.5, 2.0])
 def test_viscous_force_and_dissipation_in_closed_form(beta):
     """A bond stretched at constant speed v carries K A v t + c_n v, c_n = 2 beta sqrt(m_eff K A),
     and dissipates c_n v^2 t."""
@@ -75,7 +75,7 @@ def test_upper_bound_is_stable_and_overdamped():
     """beta at the parameter's upper bound with the bond setting the time step (soft
     contacts): a free sphere kicked away from a held one creeps back without oscillating, and
     viscosity takes up all the kinetic energy it was given (it comes to rest)."""
-    beta = make_effect("viscosity", 4.0).parameters[0].high
+    beta = make_effect("viscosity").parameters[0].high
     bond = BondParams(k_n=K_N, k_t=K_N, sigma_max=1e9, tau_max=1e9, damping=beta)
     p = make_particles([[0, 0, 0], [2 * R + 0.02 * R, 0, 0]], [R, R], RHO,
                        fixed=np.array([True, False]), velocities=[[0, 0, 0], [0.01, 0, 0]])
