@@ -199,8 +199,8 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         tr_frame.to_parquet(out / "training.parquet", index=False)
         Xt, goodt = _ok_rows(tr_frame, plan.training, plan.responses)
         n_training = len(goodt)
-        X_fit = np.vstack([X, Xt])
-        Y_fit = {r: np.concatenate([Y[r], goodt[r].to_numpy(dtype=float)]) for r in Y}
+        X_fit = np.vstack([X_fit, Xt])
+        Y_fit = {r: np.concatenate([Y_fit[r], goodt[r].to_numpy(dtype=float)]) for r in Y}
     surrogates = SurrogateSet.fit(plan.space, X_fit, Y_fit, log_y=True, random_state=seed,
                                   meta={"model": plan.model.name, "version": plan.model.version,
                                         "config": plan.model.config()})
