@@ -1,4 +1,5 @@
-"""``cohesion-sa synth``: write one synthetic lab case (replicate curves + hidden label)."""
+"""``cohesion-sa synth`` (one synthetic lab case: replicate curves + hidden label) and
+``cohesion-sa diagnose`` (the sim-to-real gap of a lab file)."""
 
 from __future__ import annotations
 
@@ -52,5 +53,62 @@ def synth(
     typer.echo(f"wrote {csv} ({len(case.curves)} replicates) and its label {lab}")
 
 
+def diagnose(
+    lab: Annotated[Path, typer.Argument(help="Lab CSV: displacement_mm, force_N, replicate.")],
+    effects: Annotated[str | None, typer.Option(
+        "--effects", help="Comma-separated candidate effects (default: all in the library).")]
+        = None,
+    library: Annotated[Path, typer.Option("--library", help="Emulator library file.")] = Path(
+        "runs/gap_library/library_quick.joblib"),
+    build: Annotated[bool, typer.Option(
+        "--build-library/--no-build-library",
+        help="Build the library (DEM runs, reused from the store) if it does not exist.")] = True,
+    config: Annotated[str, typer.Option("--config", help="DEM configuration of a new "
+                                        "library.")] = "quick",
+    workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
+    no_confirm: Annotated[bool, typer.Option(
+        "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
+    out: Annotated[Path | None, typer.Option("--out", help="Folder for diagnosis.json and "
+                                             "overlay.png.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Calibration seed.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the diagnosis as JSON.")] = False,
+) -> None:
+    """Where the model misses the lab curve, which effect explains it, and by how much."""
+    from cohesion_sa.gap.pipeline import DEFAULT_CANDIDATES, EmulatorLibrary, build_library
+    from cohesion_sa.gap.pipeline import diagnose_lab
+
+    names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
+    if library.is_file():
+        lib = EmulatorLibrary.load(library)
+    elif build:
+        typer.echo(f"building the emulator library {library} (DEM runs; once)", err=True)
+        lib = build_library(config, names or DEFAULT_CANDIDATES, store=library.parent,
+                            workers=workers)
+        lib.save(library)
+    else:
+        raise FileNotFoundError(f"emulator library {library} does not exist "
+                                "(drop --no-build-library to build it)")
+    result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
+                          out_dir=out or lab.with_suffix(""))
+    if as_json:
+        typer.echo(json.dumps(result, indent=2, default=float))
+        return
+    typer.echo(f"verdict: {result['verdict']}" + (f" ({result['best']})" if result["best"]
+                                                 else ""))
+    regions = result["baseline"]["gap"]["significant_regions"]
+    typer.echo(f"baseline gap: {result['gap_before']:.1%} of peak (RMS), significant in: "
+               f"{', '.join(regions) or 'no region'}")
+    for c in result["candidates"]:
+        typer.echo(f"  {c['name']:<12} dBIC {c['delta_bic']:8.1f}  closes gap: {c['closes_gap']}")
+    if "dem_confirmation" in result:
+        dc = result["dem_confirmation"]
+        after = dc["gap_after"]
+        typer.echo(f"DEM check: gap before {dc['gap_before']:.1%}" +
+                   (f", after {after:.1%} (shrink {dc['shrink']:.0%})" if after is not None
+                    else ""))
+    typer.echo(f"overlay: {result.get('overlay_png')}")
+
+
 def register(app: typer.Typer) -> None:
     app.command(name="synth")(synth)
+    app.command(name="diagnose")(diagnose)

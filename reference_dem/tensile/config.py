@@ -308,7 +308,11 @@ class TensileConfig:
 
 
 CONFIGS = {
-    "quick": TensileConfig(name="quick", sizes=Sizes(mean_radius=1.8)),
+    # quick loads in 40 transits, not 80: at Table 1's middle levels F_max differs by 1.3 % from
+    # 80 transits (16.08 vs 15.87 N) and the run is 1.6x faster -- the quick preset is for tests
+    # and the main job's demonstration; studies use standard (converged: 80 vs 160 transits
+    # change F_max by 0.2 %, studies/convergence_tensile.py).
+    "quick": TensileConfig(name="quick", sizes=Sizes(mean_radius=1.8), pull=Pull(transits=40.0)),
     "standard": TensileConfig(name="standard", sizes=Sizes(mean_radius=1.0)),
     "fine": TensileConfig(name="fine", sizes=Sizes(mean_radius=0.7)),
 }
