@@ -190,7 +190,11 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
                           f"{confirmation.extended_gap.relative_rms:.0%})")
     else:
         ax.plot(*diagnosis.baseline.curve.T, color="tab:red", lw=1.4, ls="--",
-                label="baseline (emulated)")
+                label=f"baseline (emulated, gap {diagnosis.gap_before:.0%})")
+        if diagnosis.best is not None:
+            best = next(c for c in diagnosis.candidates if c.name == diagnosis.best)
+            ax.plot(*best.calibration.curve.T, color="tab:blue", lw=1.4, ls="--",
+                    label=f"+ {diagnosis.best} (emulated, gap {diagnosis.gap_after:.0%})")
     ax.set_xlabel("grip displacement (mm)")
     ax.set_ylabel("force (N)")
     ax.set_title(f"diagnosis: {diagnosis.verdict}" + (f" — {diagnosis.best}"

@@ -1,0 +1,74 @@
+"""The diagnose command's path (lab CSV -> library -> diagnosis -> report) with the analytic
+family as the library's emulators; the DEM-trained library is exercised by the slow test."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cohesion_sa.cli import main
+from cohesion_sa.gap.pipeline import EmulatorLibrary, calibration_space, diagnose_lab
+from reference_dem.tensile.curves import write_curves
+
+from .test_diagnose import FamilyEmulator, lab
+
+
+@pytest.fixture
+def library(tmp_path):
+    lib = EmulatorLibrary("analytic", FamilyEmulator(),
+                          {"residual": FamilyEmulator("residual"),
+                           "rounding": FamilyEmulator("rounding")})
+    return lib.save(tmp_path / "lib.joblib")
+
+
+def test_diagnose_command_reads_a_lab_file_and_writes_its_report(tmp_path, library, capsys):
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    rc = main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+               "--out", str(tmp_path / "report"), "--json"])
+    assert rc == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["verdict"] == "explained" and result["best"] == "residual"
+    assert (tmp_path / "report" / "overlay.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "report" / "diagnosis.json").read_text())["best"] == "residual"
+    # --effects restricts the library: without the true effect the answer is "unexplained"
+    rc = main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+               "--effects", "rounding", "--out", str(tmp_path / "r2"), "--json"])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out)["verdict"] == "unexplained"
+
+
+def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
+    case = write_curves(tmp_path / "case.csv", lab(7))
+    assert main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+                 "--effects", "gravity"]) == 2
+    assert "not in the emulator library" in capsys.readouterr().err
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "none.joblib"),
+                 "--no-build-library"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("displacement_mm,force_N,replicate\n0,0,a\n0.1,x,a\n")
+    assert main(["diagnose", str(bad), "--library", str(library), "--no-confirm"]) == 2
+    assert "line 3" in capsys.readouterr().err
+
+
+def test_calibration_space_holds_tangential_parameters_fixed():
+    space = calibration_space()
+    assert space.names == ("YM", "NS", "NSL")
+    assert space.fixed == {"TS": 1e9, "TSL": 500.0}
+
+
+@pytest.mark.slow  # DEM runs: a tiny library (6 runs per model) and one confirmation
+def test_dem_library_round_trip_and_confirmation(tmp_path):
+    from cohesion_sa.gap.pipeline import build_library
+
+    lib = build_library("quick", ("compliance",), n_baseline=6, n_effect=6,
+                        store=tmp_path / "store", backend="serial", progress=False)
+    path = lib.save(tmp_path / "lib.joblib")
+    again = EmulatorLibrary.load(path)
+    grid = np.linspace(0, 3, 50)
+    X = calibration_space().to_physical(calibration_space().from_unit([[0.5, 0.5, 0.5]]))
+    np.testing.assert_allclose(again.baseline.predict_curves(X, grid)[0],
+                               lib.baseline.predict_curves(X, grid)[0])
+    case = write_curves(tmp_path / "case.csv", lab(1))
+    result = diagnose_lab(case, again, confirm_runs=True, out_dir=tmp_path / "out")
+    assert result["dem_confirmation"]["gap_before"] > 0
