@@ -26,6 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from reference_dem.errors import LostParticleError
+
 from .config import TensileConfig, get_config
 from .frames import frame_from_simulation
 from .packing import MM, PackingCache, _check_seed
@@ -162,34 +164,43 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     peak, peak_frame, below, stopped = -np.inf, None, 0, "max_strain"
     energies = []
     sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, 0.5 * every * dt, t_ramp), 0.0, 0.0))
-    for snap in sim.run(max_steps, every=every):
-        # velocity for the next interval: the ramp evaluated at the interval's midpoint
-        t_next = float(snap.time) - t0 + 0.5 * every * dt
-        sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
-        f_move, f_fix = _tension(snap)
-        u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
-        rows.append((u, f_move, f_fix))
-        times.append(float(snap.time) - t0)
-        if f_move > peak:
-            peak = f_move
-            below = 0
-            if frames:
-                peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm",
-                                                   keep=prepared.keep)
-        elif f_move < pull.stop_fraction * peak:
-            below += 1
-            if below >= pull.stop_points:
-                stopped = "rupture"
-                break
-        else:
-            below = 0
-        energies.append(dict(snap.energies))
+    try:
+        for snap in sim.run(max_steps, every=every):
+            # velocity for the next interval: the ramp evaluated at the interval's midpoint
+            t_next = float(snap.time) - t0 + 0.5 * every * dt
+            sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
+            f_move, f_fix = _tension(snap)
+            u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
+            rows.append((u, f_move, f_fix))
+            times.append(float(snap.time) - t0)
+            if f_move > peak:
+                peak = f_move
+                below = 0
+                if frames:
+                    peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm",
+                                                       keep=prepared.keep)
+            elif f_move < pull.stop_fraction * peak:
+                below += 1
+                if below >= pull.stop_points:
+                    stopped = "rupture"
+                    break
+            else:
+                below = 0
+            energies.append(dict(snap.energies))
+    except LostParticleError:
+        # After rupture the broken halves recoil; with soft, strong bonds (e.g. NS 1e8 N/m^3,
+        # NSL 1000 kPa: bonds stretch by about a diameter before they break) a recoiling particle
+        # can leave the domain. Once the force has fallen below half its peak that ends the test
+        # as a rupture; earlier it is a failed run.
+        if not (np.isfinite(peak) and rows[-1][1] < 0.5 * peak):
+            raise
+        stopped = "rupture (particle ejected)"
     sim.set_wall(MOVING_GRIP, velocity=(0.0, 0.0, 0.0))
     data = np.array(rows, dtype=float)
     curve = data[:, :2].copy()
     resp = curve_responses(curve)
     breaks = _breaks(sim, t0, np.array(times), curve[:, 0])
-    end_label = "after rupture" if stopped == "rupture" else "end (no rupture)"
+    end_label = "after rupture" if stopped.startswith("rupture") else "end (no rupture)"
     end_frame = (frame_from_simulation(sim, label=end_label, keep=prepared.keep)
                  if frames else None)
     work = float(np.sum(0.5 * (curve[1:, 1] + curve[:-1, 1]) * np.diff(curve[:, 0]))) * 1e-3
