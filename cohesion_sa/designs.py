@@ -110,7 +110,8 @@ def factorial(space: ParameterSpace) -> Design:
     if missing:
         raise ValueError(f"factorial design needs levels for: {', '.join(missing)}")
     X = np.array(list(itertools.product(*(p.levels for p in space.parameters))), dtype=float)
-    return Design(space, "factorial", X, None, {"levels": [list(p.levels) for p in space.parameters]})
+    levels = [list(p.levels) for p in space.parameters]
+    return Design(space, "factorial", X, None, {"levels": levels})
 
 
 def saltelli(space: ParameterSpace, N: int, *, calc_second_order: bool = False,

@@ -25,8 +25,13 @@ from cohesion_sa.queries import forward, inverse, inverse_curve
 from cohesion_sa.sensitivity import sobol_direct, sobol_gp
 from cohesion_sa.space import Parameter, ParameterSpace
 from cohesion_sa.surrogates import GPSurrogate, SurrogateSet
-from cohesion_sa.validation import (learning_curve, learning_curve_plot, parity_plot,
-                                    validate, validate_set)
+from cohesion_sa.validation import (
+    learning_curve,
+    learning_curve_plot,
+    parity_plot,
+    validate,
+    validate_set,
+)
 
 SPACE = ParameterSpace((Parameter("E", 10, 50, "MPa"),
                         Parameter("K", 1e8, 1e10, "N/m^3", scale="log10"),

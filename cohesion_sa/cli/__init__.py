@@ -28,7 +28,7 @@ app = typer.Typer(
 
 @app.callback()
 def _root() -> None:
-    """Sensitivity analysis, surrogates and gap diagnosis for bonded-particle DEM of cohesive soil."""
+    """Sensitivity, surrogates and gap diagnosis for bonded-particle DEM of cohesive soil."""
 
 
 for _name in COMMAND_MODULES:

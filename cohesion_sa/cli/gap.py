@@ -74,8 +74,12 @@ def diagnose(
     as_json: Annotated[bool, typer.Option("--json", help="Print the diagnosis as JSON.")] = False,
 ) -> None:
     """Where the model misses the lab curve, which effect explains it, and by how much."""
-    from cohesion_sa.gap.pipeline import DEFAULT_CANDIDATES, EmulatorLibrary, build_library
-    from cohesion_sa.gap.pipeline import diagnose_lab
+    from cohesion_sa.gap.pipeline import (
+        DEFAULT_CANDIDATES,
+        EmulatorLibrary,
+        build_library,
+        diagnose_lab,
+    )
 
     names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
     if library.is_file():

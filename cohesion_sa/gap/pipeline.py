@@ -102,7 +102,8 @@ def _train(config, effect, n, store, seed, run_opts) -> tuple[SurrogateEmulator,
     space = _space(effect)
     model = _model(config, effect)
     # a stable per-model design seed (str hash() is salted per process)
-    design = designs.lhs(space, n, seed=seed + (0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1))
+    offset = 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
+    design = designs.lhs(space, n, seed=seed + offset)
     frame = run_design(model, design, store, seeds=0, **run_opts)
     ok = frame[frame["status"] == "ok"]
     store = open_store(store)

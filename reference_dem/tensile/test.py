@@ -177,8 +177,8 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
                 peak = f_move
                 below = 0
                 if frames:
-                    peak_frame = frame_from_simulation(sim, label=f"peak: {f_move:.3g} N at {u:.3g} mm",
-                                                       keep=prepared.keep)
+                    label = f"peak: {f_move:.3g} N at {u:.3g} mm"
+                    peak_frame = frame_from_simulation(sim, label=label, keep=prepared.keep)
             elif f_move < pull.stop_fraction * peak:
                 below += 1
                 if below >= pull.stop_points:
