@@ -255,7 +255,8 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
     summary = {
         "report": str(report),
         "runs": len(frame), "failed": n_failed,
-        "validation": validation_table(validation).to_dict(orient="records") if validation else [],
+        "validation": (validation_table(validation).reset_index().to_dict(orient="records")
+                       if validation else []),
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
         "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
                    "S1": dict(zip(res.names, map(float, res.S1), strict=True)),

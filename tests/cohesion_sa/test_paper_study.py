@@ -49,6 +49,7 @@ def test_study_pipeline_on_an_analytic_stand_in(tmp_path):
     on_disk = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert on_disk["runs"] == 32
     # A smooth model: GPs trained on 32 factorial + 48 LHS runs predict held-out points well.
+    assert {row["response"] for row in summary["validation"]} == {"F_max", "energy", "stiffness"}
     for row in summary["validation"]:
         assert row["r2"] > 0.95, row
     st = summary["sobol_gp"]
