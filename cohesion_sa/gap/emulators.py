@@ -19,6 +19,18 @@ from ..space import ParameterSpace
 from .band import BROKEN_FRACTION
 
 
+def _from_zero(curve) -> np.ndarray:
+    """The curve with displacements below zero set to zero.
+
+    A released sample can start under a small residual compression, which a compliant rig (the
+    compliance effect) records as a slightly negative displacement (-0.03 mm seen); the curve
+    surrogate's normalised grid starts at zero displacement.
+    """
+    c = np.array(curve, dtype=float)
+    c[:, 0] = np.maximum(c[:, 0], 0.0)
+    return c
+
+
 @dataclass
 class SurrogateEmulator:
     """A curve surrogate over ``space`` (fitted on design coordinates) as a curve emulator."""
@@ -32,7 +44,8 @@ class SurrogateEmulator:
         """Fit a curve surrogate on physical points ``X`` and their (n_i, 2) curves (mm, N)."""
         X = space.to_design(space.check_matrix(X_physical))
         sur = CurveSurrogate(n_grid=n_grid, bounds=space.design_bounds,
-                             random_state=random_state, **options).fit(X, list(curves))
+                             random_state=random_state, **options)
+        sur.fit(X, [_from_zero(c) for c in curves])
         return cls(space, sur)
 
     def predict_curves(self, X_physical, grid) -> tuple[np.ndarray, np.ndarray]:
