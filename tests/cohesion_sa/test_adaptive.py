@@ -4,19 +4,10 @@ import warnings
 
 import numpy as np
 import pytest
-from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.adaptive import adaptive_design, one_shot_size
 from cohesion_sa.space import Parameter, ParameterSpace
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
-    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
-    with threadpool_limits(1):
-        yield
 
 SPACE = ParameterSpace((Parameter("a", 0.0, 1.0), Parameter("b", 0.0, 1.0),
                         Parameter("c", 0.0, 1.0)))

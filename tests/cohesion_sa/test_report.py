@@ -5,8 +5,6 @@ import re
 import warnings
 
 import numpy as np
-import pytest
-from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.analytic import Ishigami
@@ -15,14 +13,6 @@ from cohesion_sa.report import build_report
 from cohesion_sa.sensitivity import sobol_direct
 from cohesion_sa.space import paper_space
 from cohesion_sa.validation import scores
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
-    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
-    with threadpool_limits(1):
-        yield
 
 
 def test_report_is_self_contained_and_complete(tmp_path):

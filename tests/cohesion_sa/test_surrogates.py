@@ -5,21 +5,11 @@ import warnings
 import numpy as np
 import pytest
 from sklearn.utils.estimator_checks import parametrize_with_checks
-from threadpoolctl import threadpool_limits
 
 from cohesion_sa import designs
 from cohesion_sa.analytic import Ishigami
 from cohesion_sa.space import paper_space
 from cohesion_sa.surrogates import GPSurrogate, SurrogateSet
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_blas_thread():
-    # GP fits are small dense linear algebra: extra BLAS threads only contend on a shared box
-    # (measured: a 200-point fit took 1.5 s on one thread, 20-30 s with two under load).
-    with threadpool_limits(1):
-        yield
-
 
 _CHECKS = parametrize_with_checks([GPSurrogate(n_restarts_optimizer=0, random_state=0)])
 _SLOW_CHECKS = ("check_regressor_data_not_an_array", "check_regressors_train")  # 2-7 s each
