@@ -11,10 +11,9 @@ weak_plane      plane_reduction     weaker bonds across a plane (a flaw)
 compliance      compliance (mm/N)   testing-machine spring in series with the sample
 viscosity       bond_damping (-)    viscous bonds (loading-rate dependence)
 particle_size   radius_change (-)   a different particle radius (resolution)
+residual        residual_fraction   capillary bridges left by broken bonds (x NSL)
+rolling         rolling_friction    rolling resistance at grain contacts (mu_r)
 ==============  ==================  =====================================================
-
-Not in the library: residual capillary cohesion after bond breakage and rolling resistance
-would need new force laws in the engine's compiled kernels, which it does not have.
 
 ``make_effect("weibull", 0.3)`` builds one; ``run_with_effects`` (:mod:`.run`) runs the tensile
 test with a sequence of them.
@@ -27,13 +26,16 @@ from dataclasses import fields
 from .base import Effect
 from .compliance import MachineCompliance
 from .particle_size import ParticleSize
+from .residual import ResidualCohesion
+from .rolling import RollingResistance
 from .viscosity import BondViscosity
 from .weak_plane import WeakPlane
 from .weibull import WeibullStrength
 
 EFFECTS: dict[str, type[Effect]] = {
     cls.name: cls
-    for cls in (WeibullStrength, WeakPlane, MachineCompliance, BondViscosity, ParticleSize)
+    for cls in (WeibullStrength, WeakPlane, MachineCompliance, BondViscosity, ParticleSize,
+                ResidualCohesion, RollingResistance)
 }
 """Registry: effect name -> class."""
 
@@ -59,4 +61,5 @@ def effect_parameter(name: str):
 
 
 __all__ = ["EFFECTS", "BondViscosity", "Effect", "MachineCompliance", "ParticleSize",
-           "WeakPlane", "WeibullStrength", "effect_parameter", "make_effect"]
+           "ResidualCohesion", "RollingResistance", "WeakPlane", "WeibullStrength",
+           "effect_parameter", "make_effect"]

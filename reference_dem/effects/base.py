@@ -17,6 +17,8 @@ does not. Each effect is a small frozen dataclass with
       the five micro-parameters (SI, :class:`~reference_dem.tensile.preparation.MicroParams`);
   ``adjust_bond_params(bond) -> bond``
       the engine's :class:`~reference_dem.BondParams` given to every bond at activation;
+  ``adjust_contact_params(contact) -> contact``
+      the engine's :class:`~reference_dem.ContactParams` (from preparation on);
   ``bond_limits(sim, rng) -> (sigma_max, tau_max) or None``
       per-bond stress limits (Pa, arrays of length ``sim.n_bonds``) set right after activation
       through ``sim.bond_limits``; ``rng`` is a ``numpy.random.Generator`` seeded explicitly by
@@ -100,6 +102,9 @@ class Effect:
 
     def adjust_bond_params(self, bond):
         return bond
+
+    def adjust_contact_params(self, contact):
+        return contact
 
     def bond_limits(self, sim, rng: np.random.Generator):
         return None

@@ -5,8 +5,7 @@ effect's magnitude parameter (``weibull_cov``, ...) by name, so a design over th
 extended by the effects' parameters (:func:`effect_space`) runs the extended model directly --
 what the gap diagnosis needs to emulate and to confirm a candidate effect. Its ``config()``
 names the effects and their settings, so its runs never share a store key with the baseline
-model's. (Interim home: once the tensile test takes ``effects=``, ``TensileModel`` itself can
-take them.)
+model's.
 """
 
 from __future__ import annotations
@@ -25,7 +24,7 @@ def effect_space(space, effects: Sequence[str]):
 
 
 class EffectTensileModel:
-    """Model protocol wrapper of :func:`reference_dem.effects.run.run_with_effects`.
+    """Model protocol wrapper of ``run_tensile_test(..., effects=...)``.
 
     Parameters
     ----------
@@ -89,9 +88,8 @@ class EffectTensileModel:
 
     def evaluate(self, params: Mapping[str, float], seed: int):
         from cohesion_sa.model import ModelResult
+        from reference_dem.tensile import test as tensile_test
         from reference_dem.tensile.packing import PackingCache
-
-        from .run import run_with_effects
 
         extra = sorted(set(params) - set(self.parameters))
         if extra:
@@ -100,7 +98,8 @@ class EffectTensileModel:
         effects = self.make_effects(params)
         base = {k: params[k] for k in PAPER_PARAMETERS if k in params}
         cache = PackingCache(self.packings) if self.packings else None
-        r = run_with_effects(base, self._config, seed, effects, cache=cache)
+        r = tensile_test.run_tensile_test(base, self._config, seed, cache=cache, frames=False,
+                                          effects=effects)
         return ModelResult(responses=dict(r.responses), curve=r.curve, meta=r.meta)
 
 

@@ -1,34 +1,20 @@
-"""The tensile test with effects: prepare, apply the effects' hooks, pull, transform.
+"""The tensile test with effects: the hooks' order, the effects' random stream.
 
-``run_with_effects(params, config, seed, effects)`` is ``run_tensile_test`` with the hooks of
-:mod:`.base` called in order: ``adjust_config`` and ``adjust_micro`` before preparation,
-``adjust_bond_params`` for the bonds made at activation, ``bond_limits`` right after
-preparation (before the pull), ``transform_curve`` on the recorded curve; the responses are
-computed on the transformed curve by the same rules as every curve
-(:func:`reference_dem.tensile.responses.curve_responses`).
-
-Two stages, so that a study can prepare a sample once and pull it with several effects:
-:func:`prepare_sample` (the expensive part: re-equilibration, bonding, release) and
-:func:`pull_sample` (which pulls a deep copy, so the prepared sample can be reused). Effects
-that act after activation (``bond_limits``, ``transform_curve``) share the baseline's prepared
-sample; those that change the configuration, the micro-parameters or the bond parameters get
-their own (:func:`preparation_key`).
-
-Interim composition: until the tensile test takes ``effects=`` itself, the stages call the
-tensile engineer's own code so that nothing of the preparation or the pull is repeated here:
-:func:`prepare_sample` calls :func:`reference_dem.tensile.preparation.prepare` (with the bond
-parameters of ``adjust_bond_params`` substituted for the engine's ``BondParams`` during the
-call), and :func:`pull_sample` calls :func:`reference_dem.tensile.test.run_tensile_test` with
-its ``prepare`` substituted by one that hands over a deep copy of the prepared sample with the
-bond limits applied. Both substitutions last for the call only (not thread-safe).
+The tensile test itself takes the effects (``run_tensile_test(..., effects=...)``, and its two
+stages :func:`reference_dem.tensile.test.prepare_sample` / ``pull_sample``); this module holds
+what the stages share: the order of the hooks of :mod:`.base` -- ``adjust_config`` and
+``adjust_micro`` before preparation, ``adjust_bond_params`` for the bonds made at activation
+(:func:`effective_setup`), ``bond_limits`` right after preparation, before the pull
+(:func:`apply_bond_limits`), ``transform_curve`` on the recorded curve -- the key that says when two
+runs can share a prepared sample (:func:`preparation_key`), and the effects' random stream
+(:func:`effect_rng`). The responses are computed on the transformed curve by the same rules as
+every curve (:func:`reference_dem.tensile.responses.curve_responses`).
 """
 
 from __future__ import annotations
 
-import copy
 import json
 from collections.abc import Mapping, Sequence
-from contextlib import contextmanager
 from typing import NamedTuple
 
 import numpy as np
@@ -39,30 +25,7 @@ EFFECT_STREAM = 0x5EFFEC7
 """Fixed entropy word of the effects' random stream (independent of the packing's)."""
 
 
-class EffectRun(NamedTuple):
-    """Result of :func:`run_with_effects` / :func:`pull_sample`.
-
-    curve : (n, 2) mm, N (transformed); responses : dict (F_max N, energy J, stiffness N/mm);
-    meta : JSON-able dict (as the tensile test's, plus ``effects``).
-    """
-
-    curve: np.ndarray
-    responses: dict
-    meta: dict
-
-
-class PreparedSample(NamedTuple):
-    """A bonded, released sample and what it was prepared with."""
-
-    prepared: object  # reference_dem.tensile.preparation.Prepared
-    config: object  # TensileConfig after adjust_config
-    micro: object  # MicroParams after adjust_micro
-    bond: object  # BondParams after adjust_bond_params
-    seed: int
-    params: dict  # the paper-unit parameters (YM MPa, NS, NSL kPa, TS, TSL kPa)
-
-
-def _check_effects(effects) -> tuple[Effect, ...]:
+def check_effects(effects) -> tuple[Effect, ...]:
     effects = tuple(effects)
     for k, e in enumerate(effects):
         if not isinstance(e, Effect):
@@ -75,13 +38,23 @@ def _check_effects(effects) -> tuple[Effect, ...]:
     return effects
 
 
-def effective_setup(params: Mapping[str, float], config, effects: Sequence[Effect] = ()):
-    """(config, micro, bond params) after the pre-preparation hooks, in the order given."""
-    from reference_dem import BondParams
+class Setup(NamedTuple):
+    """What a run is prepared with, after the effects' pre-preparation hooks."""
+
+    config: object  # TensileConfig
+    micro: object  # MicroParams
+    bond: object  # reference_dem.BondParams
+    contact: object  # reference_dem.ContactParams
+
+
+def effective_setup(params: Mapping[str, float], config, effects: Sequence[Effect] = ()) -> Setup:
+    """(config, micro, bond params, contact params) after the pre-preparation hooks, in the
+    order given."""
+    from reference_dem import BondParams, ContactParams
     from reference_dem.tensile.config import get_config
     from reference_dem.tensile.preparation import micro_params
 
-    effects = _check_effects(effects)
+    effects = check_effects(effects)
     config = get_config(config)
     micro = micro_params(params)
     for e in effects:
@@ -89,49 +62,20 @@ def effective_setup(params: Mapping[str, float], config, effects: Sequence[Effec
         micro = e.adjust_micro(micro)
     bond = BondParams(k_n=micro.k_n, k_t=micro.k_t, sigma_max=micro.sigma_max,
                       tau_max=micro.tau_max)
+    contact = ContactParams(E=micro.E)
     for e in effects:
         bond = e.adjust_bond_params(bond)
-    return config, micro, bond
+        contact = e.adjust_contact_params(contact)
+    return Setup(config, micro, bond, contact)
 
 
 def preparation_key(params, config, seed: int, effects: Sequence[Effect] = ()) -> str:
     """A string that is equal for two runs exactly when they can share a prepared sample."""
-    cfg, micro, bond = effective_setup(params, config, effects)
-    return json.dumps({"config": cfg.to_dict(), "micro": list(micro), "seed": int(seed),
-                       "bond": [bond.k_n, bond.k_t, bond.sigma_max, bond.tau_max,
-                                bond.moments, bond.damping]}, sort_keys=True)
+    from dataclasses import asdict
 
-
-def prepare_sample(params: Mapping[str, float], config="quick", seed: int = 0,
-                   effects: Sequence[Effect] = (), *, cache=None) -> PreparedSample:
-    """Prepare the sample of ``seed`` for ``params`` with the pre-preparation hooks applied."""
-    import reference_dem
-    from reference_dem.tensile.packing import _check_seed
-    from reference_dem.tensile.preparation import prepare
-
-    seed = _check_seed(seed)
-    effects = _check_effects(effects)
-    cfg, micro, bond = effective_setup(params, config, effects)
-
-    def bond_params(**kw):
-        b = reference_dem.params.BondParams(**kw)
-        for e in effects:
-            b = e.adjust_bond_params(b)
-        return b
-
-    with _substitute(reference_dem, "BondParams", bond_params):
-        prepared = prepare(cfg, micro, seed, cache)
-    return PreparedSample(prepared, cfg, micro, bond, seed, dict(params))
-
-
-@contextmanager
-def _substitute(owner, name, value):
-    old = getattr(owner, name)
-    setattr(owner, name, value)
-    try:
-        yield
-    finally:
-        setattr(owner, name, old)
+    s = effective_setup(params, config, effects)
+    return json.dumps({"config": s.config.to_dict(), "micro": list(s.micro), "seed": int(seed),
+                       "bond": asdict(s.bond), "contact": asdict(s.contact)}, sort_keys=True)
 
 
 def effect_rng(seed: int, effect_seed: int = 0) -> np.random.Generator:
@@ -150,41 +94,29 @@ def apply_bond_limits(sim, effects: Sequence[Effect], rng: np.random.Generator) 
     return n
 
 
-def pull_sample(sample: PreparedSample, effects: Sequence[Effect] = (), *,
-                effect_seed: int = 0, frames: bool = False) -> EffectRun:
-    """Pull a deep copy of a prepared sample with the post-activation hooks applied."""
-    from reference_dem.tensile import test as tensile_test
-    from reference_dem.tensile.preparation import micro_params
-    from reference_dem.tensile.responses import curve_responses
-
-    effects = _check_effects(effects)
-    if micro_params(sample.params) != sample.micro:
-        raise ValueError("an effect changed the micro-parameters; the tensile test needs its "
-                         "effects hook for that")
-    counted = {}
-
-    def prepared_copy(config, micro, seed, cache=None):
-        p = sample.prepared
-        sim = copy.deepcopy(p.sim)
-        counted["n"] = apply_bond_limits(sim, effects, effect_rng(sample.seed, effect_seed))
-        return p._replace(sim=sim)
-
-    with _substitute(tensile_test, "prepare", prepared_copy):
-        r = tensile_test.run_tensile_test(sample.params, sample.config, sample.seed,
-                                          frames=frames)
-    curve = r.curve
-    for e in effects:
-        curve = e.transform_curve(curve)
-    resp = curve_responses(curve).as_dict() if curve is not r.curve else dict(r.responses)
-    meta = {**r.meta, "effects": [e.settings() for e in effects],
-            "effect_seed": int(effect_seed), "bond_limit_effects": counted.get("n", 0),
-            "sample_responses": dict(r.responses)}
-    return EffectRun(curve, resp, meta)
-
-
 def run_with_effects(params: Mapping[str, float], config="quick", seed: int = 0,
-                     effects: Sequence[Effect] = (), *, cache=None,
-                     effect_seed: int = 0) -> EffectRun:
-    """Prepare and pull one sample with ``effects`` (see the module docstring)."""
-    sample = prepare_sample(params, config, seed, effects, cache=cache)
-    return pull_sample(sample, effects, effect_seed=effect_seed)
+                     effects: Sequence[Effect] = (), *, cache=None, effect_seed: int = 0,
+                     frames: bool = False):
+    """``run_tensile_test`` with ``effects`` (kept for callers of the effects package)."""
+    from reference_dem.tensile.test import run_tensile_test
+
+    return run_tensile_test(params, config, seed, cache=cache, frames=frames,
+                            effects=effects, effect_seed=effect_seed)
+
+
+def prepare_sample(*args, **kwargs):
+    """:func:`reference_dem.tensile.test.prepare_sample`."""
+    from reference_dem.tensile.test import prepare_sample as _prepare
+
+    return _prepare(*args, **kwargs)
+
+
+def pull_sample(sample, effects: Sequence[Effect] = (), *, effect_seed: int = 0,
+                frames: bool = False):
+    """:func:`reference_dem.tensile.test.pull_sample` on a deep copy of ``sample``."""
+    from reference_dem.tensile.test import pull_sample as _pull
+
+    return _pull(sample, effects, effect_seed=effect_seed, frames=frames, copy=True)
+
+
+_check_effects = check_effects  # the name the tests used first

@@ -225,6 +225,15 @@ class Pull:
         for ``stop_points`` records; in (0, 1).
     stop_points : int
         Consecutive records below ``stop_fraction * F_max`` that end the run (>= 1).
+    post_failure_damping : float
+        Local damping from the moment the force first falls below the failure fraction
+        (0.2 F_max, :data:`reference_dem.tensile.responses.FAILURE_FRACTION`) after the peak,
+        in [0, 1). The DEM loads in tens of bar-wave transits where a lab test takes ~1e5, so
+        the broken halves recoil and ring at the bar's frequency -- a grip force swinging to
+        -0.8 F_max that no lab record shows, because there the ringing is over within one
+        sample of the load cell. Damping the recoil once the sample has failed leaves every
+        response (all three end by the failure point) untouched and gives the tail the lab's
+        shape: the force decays to zero. 0 keeps ``damping`` to the end.
     max_strain : float
         Hard stop: grip travel / length, in units of the estimated failure strain (> 1) ...
     max_travel : float
@@ -238,6 +247,7 @@ class Pull:
     points: int = 400
     stop_fraction: float = 0.1
     stop_points: int = 20
+    post_failure_damping: float = 0.7
     max_strain: float = 4.0
     max_travel: float = 1.0
 
@@ -246,6 +256,7 @@ class Pull:
         if not (isinstance(self.ramp, int | float) and math.isfinite(self.ramp) and self.ramp >= 0):
             raise ValueError(f"Pull.ramp = {self.ramp!r}; allowed: a finite number >= 0")
         _fraction("Pull", False, True, damping=self.damping)
+        _fraction("Pull", False, True, post_failure_damping=self.post_failure_damping)
         _fraction("Pull", True, True, stop_fraction=self.stop_fraction)
         if not (isinstance(self.points, int) and self.points >= 20):
             raise ValueError(f"Pull.points = {self.points!r}; allowed: an integer >= 20")

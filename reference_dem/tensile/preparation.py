@@ -223,8 +223,14 @@ class Prepared(NamedTuple):
 
 
 def prepare(config: TensileConfig, micro: MicroParams, seed: int,
-            cache: PackingCache | None = None) -> Prepared:
-    """Stages 2--4 for one run: re-equilibrate at the run's E, bond, carve, release."""
+            cache: PackingCache | None = None, *, bond=None, contact=None) -> Prepared:
+    """Stages 2--4 for one run: re-equilibrate at the run's E, bond, carve, release.
+
+    ``bond`` (a :class:`reference_dem.BondParams`) replaces the bond parameters made from
+    ``micro`` (NS, TS, NSL, TSL) -- how an effect gives the bonds e.g. viscous damping -- and
+    ``contact`` (a :class:`reference_dem.ContactParams`) the contact law made from ``micro.E``
+    (its ``E`` must be ``micro.E``).
+    """
     from reference_dem import BondParams, ContactParams, Simulation, make_particles
 
     prep = config.preparation
@@ -235,9 +241,13 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
     keep = carve(packing.positions, config.geometry, length)
     pos, rad = packing.positions, packing.radii
     area = float((packing.box[1, 1] - packing.box[1, 0]) * (packing.box[2, 1] - packing.box[2, 0]))
-    sim = Simulation(make_particles(pos, rad, prep.density), contact=ContactParams(E=micro.E),
-                     bond=BondParams(k_n=micro.k_n, k_t=micro.k_t, sigma_max=micro.sigma_max,
-                                     tau_max=micro.tau_max),
+    contact = contact or ContactParams(E=micro.E)
+    if contact.E != micro.E:
+        raise ValueError(f"contact.E = {contact.E!r} Pa differs from the run's YM "
+                         f"({micro.E!r} Pa); the modulus is set by YM")
+    sim = Simulation(make_particles(pos, rad, prep.density), contact=contact,
+                     bond=bond or BondParams(k_n=micro.k_n, k_t=micro.k_t,
+                                             sigma_max=micro.sigma_max, tau_max=micro.tau_max),
                      walls=mould_walls(packing.box), local_damping=prep.damping)
     chunk = servo_chunk(sim, length, micro.E, prep.density)
     equil = servo_grips(sim, prep.prestress * 1e3, area, chunk=chunk, v_max=0.05)

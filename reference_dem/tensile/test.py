@@ -1,6 +1,8 @@
 """The tensile test: pull a prepared sample, record the curve, compute the responses.
 
-``run_tensile_test(params, config, seed) -> TensileResult``.
+``run_tensile_test(params, config, seed[, effects=...]) -> TensileResult``; in two stages,
+``prepare_sample`` (re-equilibration, bonding, release) and ``pull_sample`` (the pull, on a deep
+copy, so that one prepared sample serves several pulls -- e.g. effects that act after bonding).
 
 The pull speed rule (:func:`pull_speed`). Quasi-static loading means that the loading time is
 many elastic-wave transits of the bar. In tension only the bonds carry load, so the bar's wave
@@ -21,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -35,13 +37,12 @@ from .preparation import (
     FIXED_GRIP,
     MOVING_GRIP,
     MicroParams,
-    micro_params,
     prepare,
     set_local_damping,
 )
-from .responses import curve_responses
+from .responses import FAILURE_FRACTION, curve_responses
 
-TENSILE_VERSION = "2"
+TENSILE_VERSION = "3"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
 
 
@@ -118,9 +119,43 @@ def _tension(snap) -> tuple[float, float]:
     return float(-wf[MOVING_GRIP, 0]), float(wf[FIXED_GRIP, 0])
 
 
+class PreparedSample(NamedTuple):
+    """A bonded, released sample (:func:`prepare_sample`) and what it was prepared with.
+
+    ``config``, ``micro``, ``bond`` and ``contact`` are after the effects' pre-preparation hooks;
+    ``base_config`` and ``params`` (paper units) as given.
+    """
+
+    prepared: object  # reference_dem.tensile.preparation.Prepared
+    config: TensileConfig
+    micro: MicroParams
+    bond: object  # reference_dem.BondParams
+    seed: int
+    params: dict
+    base_config: TensileConfig
+    contact: object  # reference_dem.ContactParams
+
+
+def prepare_sample(params: Mapping[str, float], config: str | TensileConfig = "quick",
+                   seed: int = 0, effects: Sequence = (), *,
+                   cache: PackingCache | None = None) -> PreparedSample:
+    """Prepare the sample of ``seed`` for ``params`` with the effects' pre-preparation hooks
+    (``adjust_config``, ``adjust_micro``, ``adjust_bond_params``; :mod:`reference_dem.effects`)."""
+    from reference_dem.effects.run import effective_setup
+
+    seed = _check_seed(seed)
+    base = get_config(config)
+    setup = effective_setup(params, base, effects)
+    prepared = prepare(setup.config, setup.micro, seed, cache, bond=setup.bond,
+                       contact=setup.contact)
+    return PreparedSample(prepared, setup.config, setup.micro, setup.bond, seed, dict(params),
+                          base, setup.contact)
+
+
 def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = "quick",
                      seed: int = 0, *, cache: PackingCache | None = None,
-                     frames: bool = True) -> TensileResult:
+                     frames: bool = True, effects: Sequence = (),
+                     effect_seed: int = 0) -> TensileResult:
     """Prepare a sample and pull it to rupture.
 
     Parameters
@@ -135,12 +170,61 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
         Where packings are cached (default ``data/packings``).
     frames : bool
         Capture the sample at the peak and at the end.
+    effects : sequence of reference_dem.effects.Effect
+        Physics the baseline lacks (:func:`reference_dem.effects.make_effect`), applied in
+        order: pre-preparation hooks, per-bond limits after the release, the curve transform
+        of the recorded curve; the responses are those of the transformed curve.
+    effect_seed : int
+        Seed of the effects' random stream (with ``seed``), e.g. Weibull bond strengths.
     """
-    config = get_config(config)
-    seed = _check_seed(seed)
-    micro = micro_params(params)
-    t_wall = time.perf_counter()
-    prepared = prepare(config, micro, seed, cache)
+    sample = prepare_sample(params, config, seed, effects, cache=cache)
+    return pull_sample(sample, effects, effect_seed=effect_seed, frames=frames, copy=False)
+
+
+def pull_sample(sample: PreparedSample, effects: Sequence = (), *, effect_seed: int = 0,
+                frames: bool = True, copy: bool = True) -> TensileResult:
+    """Pull a prepared sample (a deep copy unless ``copy=False``) with ``effects``.
+
+    ``effects`` must be the ones the sample was prepared with, up to effects that act after
+    bonding only (bond limits, curve transforms): one prepared sample serves those.
+    """
+    import copy as _copy
+
+    from reference_dem.effects.run import (
+        apply_bond_limits,
+        check_effects,
+        effect_rng,
+        effective_setup,
+    )
+
+    effects = check_effects(effects)
+    if tuple(effective_setup(sample.params, sample.base_config, effects)) != (
+            sample.config, sample.micro, sample.bond, sample.contact):
+        raise ValueError("effects change the preparation of this sample (configuration, "
+                         "micro-parameters or bond parameters): prepare it with them")
+    prepared = sample.prepared
+    if copy:
+        prepared = prepared._replace(sim=_copy.deepcopy(prepared.sim))
+    n_limits = apply_bond_limits(prepared.sim, effects, effect_rng(sample.seed, effect_seed))
+    r = _pull(prepared, sample.micro, sample.config, sample.seed, frames)
+    curve = r.curve
+    for e in effects:
+        curve = e.transform_curve(curve)
+    if curve is r.curve:
+        resp = r.responses
+    else:
+        resp = curve_responses(curve).as_dict()
+    meta = r.meta
+    if effects:
+        meta = {**meta, "effects": [e.settings() for e in effects],
+                "effect_seed": int(effect_seed), "bond_limit_effects": n_limits,
+                "sample_responses": dict(r.responses)}
+    return TensileResult(curve, resp, r.breaks, meta, r.frames)
+
+
+def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
+          frames: bool) -> TensileResult:
+    """Pull ``prepared`` to rupture (the tensile test proper, see the module docstring)."""
     sim = prepared.sim
     pull = config.pull
     set_local_damping(sim, pull.damping)
@@ -157,11 +241,13 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
     x0 = float(sim.wall_displacement(MOVING_GRIP)[0])
     t_ramp = pull.ramp * length / wave_speed(micro, config)
     max_steps += int(math.ceil(0.5 * t_ramp / dt))  # the ramp loses half its duration
+    t_wall = time.perf_counter()
 
     e_start = sim.energies()
     rows = [(0.0, *_tension_now(sim))]
     times = [0.0]
     peak, peak_frame, below, stopped = -np.inf, None, 0, "max_strain"
+    u_damped = None
     energies = []
     sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, 0.5 * every * dt, t_ramp), 0.0, 0.0))
     try:
@@ -179,13 +265,19 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
                 if frames:
                     label = f"peak: {f_move:.3g} N at {u:.3g} mm"
                     peak_frame = frame_from_simulation(sim, label=label, keep=prepared.keep)
-            elif f_move < pull.stop_fraction * peak:
-                below += 1
-                if below >= pull.stop_points:
-                    stopped = "rupture"
-                    break
             else:
-                below = 0
+                if u_damped is None and f_move < FAILURE_FRACTION * peak:
+                    # failed: damp the recoil of the broken halves (Pull.post_failure_damping)
+                    u_damped = u
+                    if pull.post_failure_damping > pull.damping:
+                        set_local_damping(sim, pull.post_failure_damping)
+                if f_move < pull.stop_fraction * peak:
+                    below += 1
+                    if below >= pull.stop_points:
+                        stopped = "rupture"
+                        break
+                else:
+                    below = 0
             energies.append(dict(snap.energies))
     except LostParticleError:
         # After rupture the broken halves recoil; with soft, strong bonds (e.g. NS 1e8 N/m^3,
@@ -219,6 +311,7 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
         "failed": bool(resp.failed),
         "u_peak_mm": resp.u_peak,
         "u_failure_mm": resp.u_failure,
+        "u_post_failure_damping_mm": u_damped,
         "fixed_grip_peak_N": float(np.max(data[:, 2])),
         "breaks": breaks.counts(),
         "fracture_x_mm": _fracture_x(breaks, resp.u_peak),
@@ -227,8 +320,9 @@ def run_tensile_test(params: Mapping[str, float], config: str | TensileConfig = 
                           (energies[-1] if energies else e_start).items()},
         "notes": resp.notes,
         **prepared.meta,
-        "wall_seconds": round(time.perf_counter() - t_wall, 3),
+        "pull_seconds": round(time.perf_counter() - t_wall, 3),
     }
+    meta["wall_seconds"] = round(meta["pull_seconds"] + prepared.meta["preparation_seconds"], 3)
     kept = tuple(f for f in (peak_frame, end_frame) if f is not None)
     return TensileResult(curve, resp.as_dict(), breaks, meta, kept)
 

@@ -6,7 +6,7 @@ import pytest
 from cohesion_sa.model import Model
 from cohesion_sa.space import paper_space
 from reference_dem.effects import model as M
-from reference_dem.effects import run as R
+from reference_dem.tensile import test as T
 
 PAPER = {"YM": 40.0, "NS": 1e9, "NSL": 500.0, "TS": 1e9, "TSL": 500.0}
 
@@ -25,17 +25,18 @@ def test_parameters_space_and_config():
     with pytest.raises(ValueError, match="not among effects"):
         M.EffectTensileModel("quick", effects=("weibull",), settings={"weak_plane": {}})
     with pytest.raises(ValueError, match="unknown"):
-        M.EffectTensileModel("quick", effects=("rolling",))
+        M.EffectTensileModel("quick", effects=("capillary",))
 
 
 def test_evaluate_builds_the_effects_from_the_parameters(monkeypatch):
     seen = {}
 
-    def fake_run(params, config, seed, effects, cache=None):
+    def fake_run(params, config, seed, *, cache=None, frames=True, effects=()):
         seen.update(params=params, seed=seed, effects=effects)
-        return R.EffectRun(np.zeros((3, 2)), {"F_max": 1.0, "energy": 0.0, "stiffness": 1.0}, {})
+        return T.TensileResult(np.zeros((3, 2)), {"F_max": 1.0, "energy": 0.0, "stiffness": 1.0},
+                               None, {})
 
-    monkeypatch.setattr(R, "run_with_effects", fake_run)
+    monkeypatch.setattr(T, "run_tensile_test", fake_run)
     m = M.EffectTensileModel("quick", effects=("compliance",))
     res = m.evaluate({**PAPER, "compliance": 0.2}, seed=5)
     assert res.responses["F_max"] == 1.0
