@@ -167,8 +167,16 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
     if address:
         run_opts["address"] = address
 
+    stages: dict[str, float] = {}
+
+    def lap(name: str, since: list = [t0]) -> None:  # noqa: B006 (a clock kept between calls)
+        now = time.perf_counter()
+        stages[name] = round(now - since[0], 2)
+        since[0] = now
+
     frame = run_design(plan.model, plan.design, store, seeds=plan.seeds, **run_opts)
     frame.to_parquet(out / "runs.parquet", index=False)
+    lap("main_design_runs")
     X, good = _ok_rows(frame, plan.design, plan.responses)
     n_failed = int(len(frame) - len(good))
     if len(good) < 2 * plan.space.dim + 2:
@@ -188,6 +196,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
             except ValueError:
                 pass  # no paper form for a custom response
             quad_fits[r] = fit_full_quadratic(fit_design, Y[r], r)
+    lap("polynomials")
 
     # The GPs learn from the main design's runs too, except from a Saltelli design: that one is
     # for the direct estimator, and the GP route's point is to need a tenth of its runs (and a GP
@@ -201,26 +210,31 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         n_training = len(goodt)
         X_fit = np.vstack([X_fit, Xt])
         Y_fit = {r: np.concatenate([Y_fit[r], goodt[r].to_numpy(dtype=float)]) for r in Y}
+        lap("training_runs")
     surrogates = SurrogateSet.fit(plan.space, X_fit, Y_fit, log_y=True, random_state=seed,
                                   meta={"model": plan.model.name, "version": plan.model.version,
                                         "config": plan.model.config()})
     surrogates.save(out / "surrogates.pkl")
+    lap("gp_fit")
 
     validation, val_frame = [], None
     if plan.validation is not None:
         val_frame = run_design(plan.model, plan.validation, store, seeds=plan.seeds, **run_opts)
         val_frame.to_parquet(out / "validation.parquet", index=False)
+        lap("validation_runs")
         Xv, goodv = _ok_rows(val_frame, plan.validation, plan.responses)
         if len(goodv):
             validation = validate_set(surrogates, Xv,
                                       {r: goodv[r].to_numpy(dtype=float) for r in plan.responses})
             parity_plot(validation, out / "parity.png")
+        lap("validation")
 
     sobol, comparisons = [], {}
     gp_results = {r: sobol_gp(surrogates.models[r], plan.space, response=r, N=plan.gp_sobol_N,
                               n_draws=plan.gp_draws, n_train=len(X_fit), seed=seed)
                   for r in plan.responses}
     sobol += list(gp_results.values())
+    lap("sobol_gp")
     direct_design, sal_frame = None, None
     if plan.design.scheme == "saltelli" and not plan.design.options.get("calc_second_order"):
         direct_design, sal_frame = plan.design, frame
@@ -237,6 +251,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
             direct = sobol_direct(direct_design, y, response=r, seed=seed)
             sobol.append(direct)
             comparisons[f"{r}: direct Saltelli vs GP"] = compare_indices(direct, gp_results[r])
+        lap("sobol_direct")
 
     notes = (f"Model {plan.model.name} v{plan.model.version}, config "
              f"{json.dumps(plan.model.config(), default=str)[:300]}",
@@ -252,6 +267,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
                           main_effects=(plan.design, frame, list(plan.responses))
                           if plan.design.scheme == "factorial" else None,
                           notes=notes)
+    lap("report")
     summary = {
         "report": str(report),
         "runs": len(frame), "failed": n_failed,
@@ -266,6 +282,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
                          "ST": dict(zip(res.names, map(float, res.ST), strict=True))}
                      for r, res in gp_results.items()},
         "wall_seconds": round(time.perf_counter() - t0, 1),
+        "stage_seconds": stages,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary

@@ -16,7 +16,9 @@ ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffne
 the diagnosis calibrates YM, NS and NSL over Table 1's ranges and holds TS and TSL at Table 1's
 middle levels (:data:`CALIBRATED`). ``particle_size`` is not a default candidate: every value of
 its magnitude is a new packing to compact, too costly for an emulator's training design; name it
-with ``effects=`` to include it.
+with ``effects=`` to include it. Nor is ``rolling``: in tension the bonds, not the contacts,
+carry the load, and mu_r = 0.2 moved F_max, energy and stiffness of the quick bar by < 0.4 %
+(Table 1's middle levels, seed 0) -- a tensile curve cannot tell it from the baseline.
 """
 
 from __future__ import annotations
@@ -41,10 +43,10 @@ from .locate import leave_one_out_thresholds, locate_gap
 CALIBRATED = ("YM", "NS", "NSL")
 """Parameters the diagnosis calibrates; the others are held at Table 1's middle levels."""
 
-DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity")
+DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 """Candidate effects tried when none are named (see the module docstring)."""
 
-LIBRARY_VERSION = "1"
+LIBRARY_VERSION = "2"
 
 
 def calibration_space() -> ParameterSpace:

@@ -125,3 +125,29 @@ def test_one_packing_serves_every_modulus():
     assert max(ov) < 1.1 * min(ov)
     gap = FAST.preparation.f_ac * 2 * FAST.sizes.mean_radius * 1e-3
     assert max(ov) < 0.1 * gap
+
+
+def test_post_failure_damping_leaves_the_responses_and_quiets_the_recoil():
+    """Damping starts at the first record below 0.2 F_max, after which no response looks: the
+    responses are identical with and without it, the curve up to that record is bit-identical,
+    and the recoil after it (the force's swing about zero) is smaller."""
+    damped = run()
+    plain = run_tensile_test(dict(PAPER_MIDDLE), FAST.replace(pull__post_failure_damping=0.0),
+                             seed=0, frames=False)
+    assert damped.responses == plain.responses
+    u0 = damped.meta["u_post_failure_damping_mm"]
+    assert u0 is not None and u0 > damped.meta["u_peak_mm"]
+    k = int(np.searchsorted(damped.curve[:, 0], u0))
+    np.testing.assert_array_equal(damped.curve[: k + 1], plain.curve[: k + 1])
+
+    def swing(r):  # RMS force over the records after the damping starts (N)
+        return float(np.sqrt(np.mean(r.curve[k + 1:, 1] ** 2)))
+
+    assert swing(damped) < swing(plain)
+
+
+def test_post_failure_damping_is_checked():
+    from reference_dem.tensile.config import Pull
+
+    with pytest.raises(ValueError, match="post_failure_damping = 1"):
+        Pull(post_failure_damping=1.0)

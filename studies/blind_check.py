@@ -1,0 +1,288 @@
+"""The blind check of the gap diagnosis (issue #6): fresh synthetic cases, hidden labels, scores.
+
+Every case is drawn from a seeded stream and made by the DEM (:func:`cohesion_sa.gap.synth.
+synth_case`: K replicates of different packings plus rig noise), written as a lab CSV with its
+label in a JSON file beside it; the diagnosis (:func:`cohesion_sa.gap.pipeline.diagnose_lab`)
+reads the CSV only. Three kinds of case:
+
+* **effect-free** -- the baseline at a drawn parameter point: the right answer is ``no_gap``;
+* **in-library** -- one candidate effect at a drawn magnitude: the right answer is that effect
+  (verdict ``explained``, top-ranked); the DEM confirmation gives the gap before and after;
+* **outside the library** -- the same in-library cases diagnosed again with the true effect
+  removed from the candidates: the right answer is ``unexplained`` (or ``no_gap`` when the
+  effect left no significant gap in the first place, which is counted separately).
+
+Draws. Parameter points: YM, NS, NSL uniform in the central 60 % of Table 1's ranges (NS on its
+log scale; the emulators are least certain at the edges, and a lab soil is calibrated inside the
+space, not at its corners), TS and TSL at the middle levels (what the diagnosis holds them at).
+Magnitudes: uniform over the upper part of each effect's range (:data:`MAGNITUDES`): the check
+asks whether a clear effect is found, not where the detection limit lies (the scores list each
+case's magnitude, so the limit can be read off). Packing seeds: case c uses seeds 1000 + 10 c ..,
+never seed 0 (the seed of the emulators' training runs), so no replicate is a training run.
+
+Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
+"unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
+one diagnosis < 30 min on this machine.
+
+    python studies/blind_check.py [--cases 18] [--seed 2026] [--replicates 5] [--workers 2]
+                                  [--out out/blind] [--library runs/gap_library/...]
+
+Prints one JSON object (the scores); writes ``scores.json``, ``cases.csv`` (one row per
+diagnosis), ``confusion.png`` and each case's CSV/JSON/overlay under ``--out``. Finished cases
+and diagnoses on disk are reused, so an interrupted check resumes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+MAGNITUDES = {
+    "weibull": (0.4, 0.8),
+    "weak_plane": (0.4, 0.8),
+    "compliance": (0.05, 0.3),
+    "viscosity": (1.0, 2.0),
+    "residual": (0.15, 0.4),
+}
+"""Range each effect's magnitude is drawn from (the upper part of its parameter range)."""
+
+CENTRAL = (0.2, 0.8)
+"""Parameter points are drawn in this part of the unit cube of the calibration space."""
+
+
+def draw_cases(n: int, seed: int, effects) -> list[dict]:
+    """``n`` case specifications: a third effect-free, the rest spread evenly over ``effects``
+    (in a shuffled order), each with a drawn parameter point and magnitude."""
+    from cohesion_sa.gap.pipeline import calibration_space
+
+    rng = np.random.default_rng([0xB11D, int(seed)])
+    space = calibration_space()
+    n_none = max(1, n // 3)
+    kinds = ["none"] * n_none + [effects[k % len(effects)] for k in range(n - n_none)]
+    kinds = [kinds[k] for k in rng.permutation(len(kinds))]
+    cases = []
+    for c, kind in enumerate(kinds):
+        u = rng.uniform(*CENTRAL, size=(1, space.dim))
+        params = space.point(space.to_physical(space.from_unit(u))[0])
+        if kind == "none":
+            mag = 0.0
+        else:
+            lo, hi = MAGNITUDES[kind]
+            mag = float(rng.uniform(lo, hi))
+        cases.append({"name": f"case{c:03d}", "effect": kind, "magnitude": mag,
+                      "params": {k: float(v) for k, v in params.items()},
+                      "seed": 1000 + 10 * c})
+    return cases
+
+
+def _make_case(spec, out_dir, replicates, config):
+    from cohesion_sa.gap.synth import DEMRunner, synth_case, write_case
+    from reference_dem.tensile.packing import PackingCache
+
+    path = Path(out_dir) / "cases" / f"{spec['name']}.csv"
+    if path.is_file():
+        return str(path), 0.0
+    t0 = time.perf_counter()
+    # the cases' packings (fresh seeds) are cached beside them, not in data/packings
+    runner = DEMRunner(cache=PackingCache(Path(out_dir) / "packings"))
+    case = synth_case(spec["effect"], spec["magnitude"], replicates=replicates,
+                      seed=spec["seed"], config=config, params=spec["params"], runner=runner)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_case(path, case)
+    return str(path), time.perf_counter() - t0
+
+
+def _diagnose(spec, out_dir, library_path, variant, effects):
+    """One diagnosis: ``variant`` "full" (all candidates, DEM confirmation) or "removed"."""
+    from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
+
+    out = Path(out_dir) / "diagnoses" / f"{spec['name']}_{variant}"
+    done = out / "diagnosis.json"
+    if done.is_file():
+        return json.loads(done.read_text())
+    lib = EmulatorLibrary.load(library_path)
+    t0 = time.perf_counter()
+    result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
+                          effects=effects, confirm_runs=(variant == "full"), out_dir=out)
+    result["seconds"] = time.perf_counter() - t0
+    done.write_text(json.dumps(result, indent=2, default=float))
+    return result
+
+
+def _row(spec, variant, res) -> dict:
+    conf = res.get("dem_confirmation") or {}
+    ranked = [c["name"] for c in res.get("candidates", [])]
+    return {
+        "case": spec["name"], "variant": variant, "effect": spec["effect"],
+        "magnitude": spec["magnitude"], **{k: spec["params"][k] for k in ("YM", "NS", "NSL")},
+        "verdict": res["verdict"], "best": res["best"],
+        "top_ranked": ranked[0] if ranked else None,
+        "delta_bic_top": res["candidates"][0]["delta_bic"] if ranked else None,
+        "gap_before_emulated": res["gap_before"], "gap_after_emulated": res["gap_after"],
+        "gap_before_dem": conf.get("gap_before"), "gap_after_dem": conf.get("gap_after"),
+        "shrink_dem": conf.get("shrink"), "seconds": res.get("seconds"),
+        "effects_tried": ",".join(res["effects_tried"]),
+    }
+
+
+def score(rows) -> dict:
+    """The four scores of the issue from the per-diagnosis rows."""
+    full = [r for r in rows if r["variant"] == "full"]
+    none = [r for r in full if r["effect"] == "none"]
+    eff = [r for r in full if r["effect"] != "none"]
+    removed = [r for r in rows if r["variant"] == "removed"]
+    gap_found = [r for r in eff if r["verdict"] != "no_gap"]
+    explained_right = [r for r in eff if r["verdict"] == "explained" and r["best"] == r["effect"]]
+    ranked_right = [r for r in eff if r["top_ranked"] == r["effect"]]
+    shrinks = [r["shrink_dem"] for r in explained_right if r["shrink_dem"] is not None]
+    removed_gap = [r for r in removed if r["verdict"] != "no_gap"]
+
+    def frac(a, b):
+        return (len(a) / len(b)) if b else None
+
+    by_effect = {}
+    for name in sorted({r["effect"] for r in eff}):
+        sel = [r for r in eff if r["effect"] == name]
+        by_effect[name] = {"cases": len(sel),
+                           "gap_found": sum(r["verdict"] != "no_gap" for r in sel),
+                           "explained_right": sum(r in explained_right for r in sel),
+                           "ranked_first": sum(r["top_ranked"] == name for r in sel),
+                           "verdicts": [r["verdict"] + (f":{r['best']}" if r["best"] else "")
+                                        for r in sel]}
+    return {
+        "cases": len(full), "effect_free": len(none), "in_library": len(eff),
+        "top1_accuracy": frac(explained_right, eff),
+        "top1_accuracy_target": 0.9,
+        "top_ranked_by_evidence": frac(ranked_right, eff),
+        "gap_detected": frac(gap_found, eff),
+        "top1_accuracy_where_gap_detected": frac([r for r in explained_right], gap_found),
+        "no_false_alarm": frac([r for r in none if r["verdict"] == "no_gap"], none),
+        "no_false_alarm_target": 0.9,
+        "unexplained_when_removed": frac([r for r in removed if r["verdict"] == "unexplained"],
+                                         removed),
+        "unexplained_when_removed_target": 0.8,
+        "unexplained_when_removed_where_gap": frac(
+            [r for r in removed_gap if r["verdict"] == "unexplained"], removed_gap),
+        "median_shrink_dem": float(np.median(shrinks)) if shrinks else None,
+        "median_shrink_target": 0.8,
+        "shrink_cases": len(shrinks),
+        "max_diagnosis_seconds": max((r["seconds"] or 0.0) for r in rows) if rows else None,
+        "median_diagnosis_seconds": float(np.median([r["seconds"] or 0.0 for r in full]))
+        if full else None,
+        "by_effect": by_effect,
+    }
+
+
+def confusion_png(path, rows, effects):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    truth = ["none", *effects]
+    answers = ["no_gap", "unexplained", *effects]
+    full = [r for r in rows if r["variant"] == "full"]
+    m = np.zeros((len(truth), len(answers)), dtype=int)
+    for r in full:
+        a = r["best"] if r["verdict"] == "explained" else r["verdict"]
+        if a in answers and r["effect"] in truth:
+            m[truth.index(r["effect"]), answers.index(a)] += 1
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(answers), 1.0 + 0.6 * len(truth)))
+    ax.imshow(m, cmap="Blues")
+    for i in range(len(truth)):
+        for j in range(len(answers)):
+            ax.text(j, i, str(m[i, j]), ha="center", va="center",
+                    color="white" if m[i, j] > m.max() / 2 else "black")
+    ax.set_xticks(range(len(answers)), answers, rotation=30, ha="right")
+    ax.set_yticks(range(len(truth)), truth)
+    ax.set_xlabel("diagnosis (all candidates)")
+    ax.set_ylabel("hidden truth")
+    ax.set_title("blind check: truth vs diagnosis")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=18)
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--config", default="quick")
+    ap.add_argument("--out", default="out/blind")
+    ap.add_argument("--library", default=None,
+                    help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
+                         "built from DEM runs if missing)")
+    args = ap.parse_args(argv)
+
+    from cohesion_sa.gap.pipeline import DEFAULT_CANDIDATES, EmulatorLibrary, build_library
+
+    effects = [e for e in DEFAULT_CANDIDATES if e in MAGNITUDES]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    lib_path = Path(args.library or f"runs/gap_library/library_{args.config}.joblib")
+    t0 = time.perf_counter()
+    if lib_path.is_file():
+        lib = EmulatorLibrary.load(lib_path)
+    else:
+        print(f"building the emulator library {lib_path} (DEM runs; once)", file=sys.stderr)
+        lib = build_library(args.config, DEFAULT_CANDIDATES, store=lib_path.parent,
+                            workers=args.workers)
+        lib.save(lib_path)
+    library_seconds = time.perf_counter() - t0
+    missing = [e for e in effects if e not in lib.candidates]
+    if missing:
+        raise SystemExit(f"the library {lib_path} lacks candidates {', '.join(missing)}; "
+                         "delete it to rebuild")
+
+    specs = draw_cases(args.cases, args.seed, effects)
+    (out / "specs.json").write_text(json.dumps(specs, indent=2))
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        made = list(pool.map(_make_case, specs, [out] * len(specs),
+                             [args.replicates] * len(specs), [args.config] * len(specs)))
+    synth_seconds = time.perf_counter() - t0
+
+    jobs = [(s, "full", list(lib.candidates)) for s in specs]
+    jobs += [(s, "removed", [e for e in lib.candidates if e != s["effect"]])
+             for s in specs if s["effect"] != "none"]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(_diagnose, [j[0] for j in jobs], [out] * len(jobs),
+                                [lib_path] * len(jobs), [j[1] for j in jobs],
+                                [j[2] for j in jobs]))
+    diagnose_seconds = time.perf_counter() - t0
+    rows = [_row(s, v, r) for (s, v, _), r in zip(jobs, results, strict=True)]
+    import pandas as pd
+
+    pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)
+    scores = score(rows)
+    scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
+                   "library": str(lib_path), "candidates": list(lib.candidates),
+                   "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
+                   "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,
+                   "synth_seconds_per_case": [m[1] for m in made],
+                   "total_seconds": time.perf_counter() - t_start,
+                   "confusion_png": str(confusion_png(out / "confusion.png", rows,
+                                                      list(lib.candidates)))})
+    (out / "scores.json").write_text(json.dumps(scores, indent=2, default=float))
+    print(json.dumps(scores, default=float))
+    return scores
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,61 @@
+"""The blind check's case draws and scores (studies/blind_check.py), on hand-made rows."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+_PATH = Path(__file__).parents[3] / "studies" / "blind_check.py"
+_spec = importlib.util.spec_from_file_location("blind_check", _PATH)
+blind = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(blind)
+
+EFFECTS = ["weibull", "compliance"]
+
+
+def test_draws_are_seeded_balanced_and_inside_the_space():
+    a = blind.draw_cases(9, 7, EFFECTS)
+    assert a == blind.draw_cases(9, 7, EFFECTS)
+    assert a != blind.draw_cases(9, 8, EFFECTS)
+    kinds = [c["effect"] for c in a]
+    assert kinds.count("none") == 3 and kinds.count("weibull") == 3
+    for c in a:
+        assert 20 <= c["params"]["YM"] <= 60 and 1e8 <= c["params"]["NS"] <= 1e10
+        assert c["params"]["TS"] == 1e9 and c["params"]["TSL"] == 500.0
+        assert c["seed"] >= 1000  # never the emulators' training seed 0
+        if c["effect"] != "none":
+            lo, hi = blind.MAGNITUDES[c["effect"]]
+            assert lo <= c["magnitude"] <= hi
+    assert len({c["seed"] for c in a}) == 9
+
+
+def _row(case, variant, effect, verdict, best=None, top=None, shrink=None):
+    return {"case": case, "variant": variant, "effect": effect, "magnitude": 0.5,
+            "verdict": verdict, "best": best, "top_ranked": top, "shrink_dem": shrink,
+            "seconds": 10.0}
+
+
+def test_scores_count_what_the_issue_asks():
+    rows = [
+        _row("a", "full", "none", "no_gap"),
+        _row("b", "full", "none", "unexplained", top="weibull"),
+        _row("c", "full", "weibull", "explained", "weibull", "weibull", 0.9),
+        _row("d", "full", "weibull", "explained", "compliance", "compliance", 0.5),
+        _row("e", "full", "compliance", "no_gap", top="compliance"),
+        _row("f", "full", "compliance", "explained", "compliance", "compliance", 0.7),
+        _row("c", "removed", "weibull", "unexplained"),
+        _row("d", "removed", "weibull", "explained", "compliance"),
+        _row("e", "removed", "compliance", "no_gap"),
+        _row("f", "removed", "compliance", "unexplained"),
+    ]
+    s = blind.score(rows)
+    assert s["no_false_alarm"] == pytest.approx(0.5)
+    assert s["top1_accuracy"] == pytest.approx(2 / 4)
+    assert s["top_ranked_by_evidence"] == pytest.approx(3 / 4)
+    assert s["gap_detected"] == pytest.approx(3 / 4)
+    assert s["top1_accuracy_where_gap_detected"] == pytest.approx(2 / 3)
+    assert s["unexplained_when_removed"] == pytest.approx(2 / 4)
+    assert s["unexplained_when_removed_where_gap"] == pytest.approx(2 / 3)
+    # the median shrink is over the correctly explained cases only
+    assert s["median_shrink_dem"] == pytest.approx(0.8) and s["shrink_cases"] == 2
+    assert s["by_effect"]["compliance"]["verdicts"] == ["no_gap", "explained:compliance"]
