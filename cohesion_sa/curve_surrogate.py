@@ -54,14 +54,10 @@ def resample_curve(curve, n_grid: int) -> tuple[float, np.ndarray]:
 
     Displacement must start at or above 0, be non-decreasing and end above 0.
     """
-    c = np.asarray(curve, dtype=float)
-    if c.ndim != 2 or c.shape[1] != 2 or len(c) < 2:
-        raise ValueError(f"a curve must be an (n, 2) array with n >= 2; got shape {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise ValueError("curve contains non-finite values")
+    from reference_dem.tensile.responses import check_curve
+
+    c = check_curve(curve, min_points=2)
     u, f = c[:, 0], c[:, 1]
-    if np.any(np.diff(u) < 0):
-        raise ValueError("curve displacement must be non-decreasing")
     if u[-1] <= 0 or u[0] < 0:
         raise ValueError(f"curve displacement spans [{u[0]:g}, {u[-1]:g}] mm; need 0 <= u, "
                          "u_end > 0")

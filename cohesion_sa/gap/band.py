@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reference_dem.tensile.responses import check_curve
+
 BROKEN_FRACTION = 0.1
 """A record whose last force is below this fraction of its own peak ended broken."""
 
@@ -33,14 +35,7 @@ typical soil tensile rig's load cell at this range and above the noise of a simu
 
 
 def _as_curve(name: str, curve) -> np.ndarray:
-    c = np.asarray(curve, dtype=float)
-    if c.ndim != 2 or c.shape[1] != 2 or c.shape[0] < 3:
-        raise ValueError(f"curve {name!r}: need an (n, 2) array with n >= 3, got shape {c.shape}")
-    if not np.all(np.isfinite(c)):
-        raise ValueError(f"curve {name!r}: contains NaN or infinite values")
-    if np.any(np.diff(c[:, 0]) < 0):
-        raise ValueError(f"curve {name!r}: displacement must be non-decreasing")
-    return c
+    return check_curve(curve, f"curve {name!r}", min_points=3)
 
 
 def resample(curve, grid: np.ndarray, *, broken_fraction: float = BROKEN_FRACTION) -> np.ndarray:

@@ -35,9 +35,9 @@ def series_curve(curve, compliance: float) -> np.ndarray:
 
     curve : (n, 2) array, displacement mm (non-decreasing), force N.
     """
-    c = np.asarray(curve, dtype=float)
-    if c.ndim != 2 or c.shape[1] != 2:
-        raise ValueError(f"curve has shape {c.shape}; need (n, 2): displacement mm, force N")
+    from reference_dem.tensile.responses import check_curve
+
+    c = check_curve(curve, min_points=1)
     u_rec = np.maximum.accumulate(c[:, 0] + compliance * c[:, 1])
     return np.column_stack([u_rec, c[:, 1]])
 

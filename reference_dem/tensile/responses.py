@@ -80,26 +80,38 @@ class CurveResponses(NamedTuple):
         return {"F_max": self.F_max, "energy": self.energy, "stiffness": self.stiffness}
 
 
-def _check_curve(curve) -> tuple[np.ndarray, np.ndarray]:
+def check_curve(curve, name: str = "curve", min_points: int = 3) -> np.ndarray:
+    """The one check of a force--displacement curve, for every module that takes one.
+
+    Returns ``curve`` as an (n, 2) float array (displacement mm, force N) with n >= ``min_points``,
+    finite, and with non-decreasing displacement; otherwise raises ValueError naming ``name``
+    and the first offending point.
+    """
     c = np.asarray(curve, dtype=float)
-    if c.ndim != 2 or c.shape[1] < 2:
+    if c.ndim != 2 or c.shape[1] != 2:
         raise ValueError(
-            f"curve has shape {c.shape}; need (n, 2) with columns displacement (mm), force (N)"
+            f"{name} has shape {c.shape}; need (n, 2) with columns displacement (mm), force (N)"
         )
-    if c.shape[0] < 3:
-        raise ValueError(f"curve has {c.shape[0]} points; need at least 3")
+    if c.shape[0] < min_points:
+        raise ValueError(f"{name} has {c.shape[0]} points; need at least {min_points}")
     u, f = c[:, 0], c[:, 1]
     bad = np.flatnonzero(~(np.isfinite(u) & np.isfinite(f)))
     if bad.size:
-        raise ValueError(f"curve point {bad[0]} is not finite: u={u[bad[0]]!r}, F={f[bad[0]]!r}")
+        raise ValueError(f"{name} point {bad[0]} is not finite: u={u[bad[0]]!r}, "
+                         f"F={f[bad[0]]!r}")
     back = np.flatnonzero(np.diff(u) < 0)
     if back.size:
         k = back[0] + 1
         raise ValueError(
-            f"curve displacement decreases at point {k} ({u[k - 1]!r} -> {u[k]!r} mm); "
+            f"{name} displacement decreases at point {k} ({u[k - 1]!r} -> {u[k]!r} mm); "
             "need non-decreasing displacement"
         )
-    return u, f
+    return c
+
+
+def _check_curve(curve) -> tuple[np.ndarray, np.ndarray]:
+    c = check_curve(curve)
+    return c[:, 0], c[:, 1]
 
 
 def _moving_average(f: np.ndarray, window: int) -> np.ndarray:

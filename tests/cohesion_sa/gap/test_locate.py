@@ -87,5 +87,5 @@ def test_bad_curves_are_refused_with_their_name():
         Band.from_curves({"a": tensile_curve()})
     bad = tensile_curve()
     bad[5, 1] = np.nan
-    with pytest.raises(ValueError, match="curve 'b': contains NaN"):
+    with pytest.raises(ValueError, match="curve 'b' point 5 is not finite"):
         Band.from_curves({"a": tensile_curve(), "b": bad})

@@ -98,7 +98,7 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="effect 'none' takes no magnitude"):
         S.synth_case("none", 0.2, runner=fake)
     with pytest.raises(ValueError, match="unknown"):
-        S.synth_case("rolling", 0.2, runner=fake)
+        S.synth_case("capillary", 0.2, runner=fake)
     with pytest.raises(ValueError, match="replicates"):
         S.synth_case("none", replicates=1, runner=fake)
     with pytest.raises(ValueError, match="compliance"):
@@ -150,8 +150,8 @@ def test_command_writes_a_case(tmp_path, monkeypatch, capsys):
     curves, label = S.read_case(out)
     assert len(curves) == 3 and label["effect"] == "compliance" and label["magnitude"] == 0.1
     assert fake.calls[0][0]["NSL"] == 300.0 and fake.calls[0][1] == "quick"
-    assert main(["synth", "--effect", "rolling", "--out", str(out)]) == 2
-    assert "error: --effect 'rolling' is unknown" in capsys.readouterr().err
+    assert main(["synth", "--effect", "capillary", "--out", str(out)]) == 2
+    assert "error: --effect 'capillary' is unknown" in capsys.readouterr().err
     assert main(["synth", "--effect", "none", "--magnitude", "1", "--out", str(out)]) == 2
     assert "error: effect 'none' takes no magnitude" in capsys.readouterr().err
 
