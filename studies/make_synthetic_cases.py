@@ -7,9 +7,10 @@ replicates against the effect-free replicates of the same packings) and ``index.
 cases, their labels and the replicate-mean responses) are written too. Cases already on disk are
 kept (delete a file to remake it), so an interrupted run resumes. All cases share the packing
 seeds seed..seed+K-1, so the DEM prepares each sample once and the effects differ from the
-baseline by the effect alone, not by other packings. Prints one JSON object.
+baseline by the effect alone, not by other packings. The default seed 100 keeps every replicate
+off packing seed 0, on which the diagnosis's emulators are trained. Prints one JSON object.
 
-    python studies/make_synthetic_cases.py [--out data/synthetic] [--replicates 4] [--seed 0]
+    python studies/make_synthetic_cases.py [--out data/synthetic] [--replicates 5] [--seed 100]
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ CASES = (
     ("compliance", "compliance", 0.1, PAPER_MIDDLE, None),
     ("viscosity", "viscosity", 2.0, PAPER_MIDDLE, None),
     ("particle_size", "particle_size", 0.25, PAPER_MIDDLE, None),
+    ("residual", "residual", 0.3, PAPER_MIDDLE, None),
+    ("rolling", "rolling", 0.2, PAPER_MIDDLE, None),
     ("none_other", "none", 0.0, OTHER_POINT, None),
 )
 
@@ -72,8 +75,8 @@ def _mean_responses(curves) -> dict:
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="data/synthetic")
-    ap.add_argument("--replicates", type=int, default=4)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--replicates", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--config", default="quick")
     ap.add_argument("--cases", default=",".join(c[0] for c in CASES),
                     help="comma-separated subset of the case names")
