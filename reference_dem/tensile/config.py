@@ -224,16 +224,18 @@ class Pull:
         The run stops once the force stays below this fraction of the peak (after the peak)
         for ``stop_points`` records; in (0, 1).
     stop_points : int
-        Consecutive records below ``stop_fraction * F_max`` that end the run (>= 1).
-    post_failure_damping : float
-        Local damping from the moment the force first falls below the failure fraction
-        (0.2 F_max, :data:`reference_dem.tensile.responses.FAILURE_FRACTION`) after the peak,
-        in [0, 1). The DEM loads in tens of bar-wave transits where a lab test takes ~1e5, so
-        the broken halves recoil and ring at the bar's frequency -- a grip force swinging to
-        -0.8 F_max that no lab record shows, because there the ringing is over within one
-        sample of the load cell. Damping the recoil once the sample has failed leaves every
-        response (all three end by the failure point) untouched and gives the tail the lab's
-        shape: the force decays to zero. 0 keeps ``damping`` to the end.
+        Consecutive records below ``stop_fraction * F_max`` that end the run (>= 1). The default
+        1 is a testing machine's break detection: the test ends as the force has dropped, before
+        the recoil of the broken halves swings the grip force
+        negative -- after a brittle rupture of soft bonds to 1.5 x -F_max within ten steps of
+        passing zero (seen at NS 3e8, NSL 650 kPa), a dynamic transient that no lab record of a
+        quasi-static test contains, because there it is over within one sample.
+    drop_fraction, drop_refine : float, int
+        Once the force is below ``drop_fraction`` x the peak so far (after it), the force is
+        recorded ``drop_refine`` times as often, until it recovers: a brittle drop lasts about
+        one wave transit, a few records at the loading rate, and the break detection
+        (``stop_points``) must see the force pass ``stop_fraction`` x F_max on its way down, not
+        land on the recoil after it. drop_fraction in (0, 1), drop_refine an integer >= 1.
     max_strain : float
         Hard stop: grip travel / length, in units of the estimated failure strain (> 1) ...
     max_travel : float
@@ -246,8 +248,9 @@ class Pull:
     damping: float = 0.1
     points: int = 400
     stop_fraction: float = 0.1
-    stop_points: int = 20
-    post_failure_damping: float = 0.7
+    stop_points: int = 1
+    drop_fraction: float = 0.8
+    drop_refine: int = 16
     max_strain: float = 4.0
     max_travel: float = 1.0
 
@@ -256,7 +259,9 @@ class Pull:
         if not (isinstance(self.ramp, int | float) and math.isfinite(self.ramp) and self.ramp >= 0):
             raise ValueError(f"Pull.ramp = {self.ramp!r}; allowed: a finite number >= 0")
         _fraction("Pull", False, True, damping=self.damping)
-        _fraction("Pull", False, True, post_failure_damping=self.post_failure_damping)
+        _fraction("Pull", True, True, drop_fraction=self.drop_fraction)
+        if not (isinstance(self.drop_refine, int) and self.drop_refine >= 1):
+            raise ValueError(f"Pull.drop_refine = {self.drop_refine!r}; allowed: an integer >= 1")
         _fraction("Pull", True, True, stop_fraction=self.stop_fraction)
         if not (isinstance(self.points, int) and self.points >= 20):
             raise ValueError(f"Pull.points = {self.points!r}; allowed: an integer >= 20")

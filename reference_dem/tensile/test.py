@@ -40,7 +40,7 @@ from .preparation import (
     prepare,
     set_local_damping,
 )
-from .responses import FAILURE_FRACTION, curve_responses
+from .responses import curve_responses
 
 TENSILE_VERSION = "3"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
@@ -247,15 +247,22 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
     rows = [(0.0, *_tension_now(sim))]
     times = [0.0]
     peak, peak_frame, below, stopped = -np.inf, None, 0, "max_strain"
-    u_damped = None
     energies = []
     sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, 0.5 * every * dt, t_ramp), 0.0, 0.0))
+    fine_every = max(1, every // pull.drop_refine)
+    interval, done = every, 0
     try:
-        for snap in sim.run(max_steps, every=every):
-            # velocity for the next interval: the ramp evaluated at the interval's midpoint
-            t_next = float(snap.time) - t0 + 0.5 * every * dt
-            sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
+        while done < max_steps:
+            k = min(interval, max_steps - done)
+            sim.step(k)
+            done += k
+            snap = sim.snapshot()
             f_move, f_fix = _tension(snap)
+            # the next interval: fine while the force is down from its peak (Pull.drop_fraction)
+            interval = fine_every if f_move < pull.drop_fraction * peak else every
+            # velocity for the next interval: the ramp evaluated at the interval's midpoint
+            t_next = float(snap.time) - t0 + 0.5 * interval * dt
+            sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
             u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
             rows.append((u, f_move, f_fix))
             times.append(float(snap.time) - t0)
@@ -265,19 +272,13 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
                 if frames:
                     label = f"peak: {f_move:.3g} N at {u:.3g} mm"
                     peak_frame = frame_from_simulation(sim, label=label, keep=prepared.keep)
+            elif f_move < pull.stop_fraction * peak:
+                below += 1
+                if below >= pull.stop_points:
+                    stopped = "rupture"
+                    break
             else:
-                if u_damped is None and f_move < FAILURE_FRACTION * peak:
-                    # failed: damp the recoil of the broken halves (Pull.post_failure_damping)
-                    u_damped = u
-                    if pull.post_failure_damping > pull.damping:
-                        set_local_damping(sim, pull.post_failure_damping)
-                if f_move < pull.stop_fraction * peak:
-                    below += 1
-                    if below >= pull.stop_points:
-                        stopped = "rupture"
-                        break
-                else:
-                    below = 0
+                below = 0
             energies.append(dict(snap.energies))
     except LostParticleError:
         # After rupture the broken halves recoil; with soft, strong bonds (e.g. NS 1e8 N/m^3,
@@ -311,7 +312,6 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
         "failed": bool(resp.failed),
         "u_peak_mm": resp.u_peak,
         "u_failure_mm": resp.u_failure,
-        "u_post_failure_damping_mm": u_damped,
         "fixed_grip_peak_N": float(np.max(data[:, 2])),
         "breaks": breaks.counts(),
         "fracture_x_mm": _fracture_x(breaks, resp.u_peak),

@@ -127,27 +127,21 @@ def test_one_packing_serves_every_modulus():
     assert max(ov) < 0.1 * gap
 
 
-def test_post_failure_damping_leaves_the_responses_and_quiets_the_recoil():
-    """Damping starts at the first record below 0.2 F_max, after which no response looks: the
-    responses are identical with and without it, the curve up to that record is bit-identical,
-    and the recoil after it (the force's swing about zero) is smaller."""
-    damped = run()
-    plain = run_tensile_test(dict(PAPER_MIDDLE), FAST.replace(pull__post_failure_damping=0.0),
-                             seed=0, frames=False)
-    assert damped.responses == plain.responses
-    u0 = damped.meta["u_post_failure_damping_mm"]
-    assert u0 is not None and u0 > damped.meta["u_peak_mm"]
-    k = int(np.searchsorted(damped.curve[:, 0], u0))
-    np.testing.assert_array_equal(damped.curve[: k + 1], plain.curve[: k + 1])
-
-    def swing(r):  # RMS force over the records after the damping starts (N)
-        return float(np.sqrt(np.mean(r.curve[k + 1:, 1] ** 2)))
-
-    assert swing(damped) < swing(plain)
-
-
-def test_post_failure_damping_is_checked():
+def test_drop_recording_settings_are_checked():
     from reference_dem.tensile.config import Pull
 
-    with pytest.raises(ValueError, match="post_failure_damping = 1"):
-        Pull(post_failure_damping=1.0)
+    with pytest.raises(ValueError, match="drop_fraction = 1"):
+        Pull(drop_fraction=1.0)
+    with pytest.raises(ValueError, match="drop_refine = 0"):
+        Pull(drop_refine=0)
+
+
+def test_break_detection_ends_the_record_before_the_recoil():
+    """The record ends at the first point below stop_fraction x F_max, reached on the way down:
+    no record of the recoil's negative swing (the fine recording of the drop sees it coming)."""
+    r = run()
+    f = r.curve[:, 1]
+    peak = f.max()
+    below = np.flatnonzero(f[int(np.argmax(f)):] < FAST.pull.stop_fraction * peak)
+    assert below.size == 1 and below[0] == len(f) - 1 - int(np.argmax(f))
+    assert f[-1] > -0.25 * peak
