@@ -11,7 +11,8 @@ Steps (DESIGN.md §4):
 3. Decide:
 
    ``no_gap``       the calibrated baseline is within the replicate scatter in every region and
-                    every response;
+                    every response, and no candidate has ΔBIC ≥ :data:`EVIDENCE_MIN` (the
+                    likelihood pools the whole curve: small misfits everywhere are a gap too);
    ``explained``    the best candidate has ΔBIC ≥ :data:`EVIDENCE_MIN` and, recalibrated, leaves
                     no significant gap;
    ``unexplained``  otherwise: there is a gap and no candidate in the library closes it.
@@ -182,7 +183,12 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: CurveEmulator,
                                        response_gaps(cal.curve, lab_curves)))
     results.sort(key=lambda c: c.delta_bic, reverse=True)
 
-    has_gap = base_gap.significant or any(g.significant for g in base_resp.values())
+    # a gap is there when the calibrated baseline leaves a region or a response outside the
+    # replicate scatter, or when a candidate's evidence says the baseline is inadequate: the
+    # likelihood pools the whole curve, so many small misfits that no region shows on its own
+    # still add up to a significant one (a nested-model test, penalised for the extra parameter)
+    strong = bool(results) and results[0].delta_bic >= evidence_min
+    has_gap = base_gap.significant or any(g.significant for g in base_resp.values()) or strong
     if not has_gap:
         verdict, best = "no_gap", None
     elif results and results[0].delta_bic >= evidence_min and results[0].closes_gap:
