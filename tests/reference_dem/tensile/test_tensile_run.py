@@ -145,3 +145,18 @@ def test_break_detection_ends_the_record_before_the_recoil():
     below = np.flatnonzero(f[int(np.argmax(f)):] < FAST.pull.stop_fraction * peak)
     assert below.size == 1 and below[0] == len(f) - 1 - int(np.argmax(f))
     assert f[-1] > -0.25 * peak
+
+
+def test_notched_bar_breaks_at_the_notch_and_below_the_prism():
+    """Two V notches at mid-length (15 % of the width each, < 1 diameter at the quick
+    resolution) localise the fracture: it runs within two particle diameters (7.2 mm) of the
+    middle and the peak falls below the unnotched prism's."""
+    notched = FAST.replace(geometry__shape="notched")
+    r = run_tensile_test(dict(PAPER_MIDDLE), notched, seed=0, frames=False)
+    prism = run_tensile_test(dict(PAPER_MIDDLE), FAST.replace(geometry__shape="prism"), seed=0,
+                             frames=False)
+    assert r.meta["stopped"] == "rupture" and r.meta["breaks"]["grip"] == 0
+    middle = 0.5 * r.meta["length_m"] * 1e3
+    assert abs(r.meta["fracture_x_mm"] - middle) < 2 * 3.6
+    assert r.responses["F_max"] < prism.responses["F_max"]
+    assert r.meta["n_particles"] < prism.meta["n_particles"]
