@@ -230,6 +230,11 @@ class Pull:
         negative -- after a brittle rupture of soft bonds to 1.5 x -F_max within ten steps of
         passing zero (seen at NS 3e8, NSL 650 kPa), a dynamic transient that no lab record of a
         quasi-static test contains, because there it is over within one sample.
+    detect_from : float
+        The break detection is armed once the grip has travelled this fraction of the estimated
+        failure displacement, in (0, 1): before that the force is the noise of a released,
+        unloaded sample, whose first wiggle would otherwise count as a peak and the next as a
+        rupture (a lab machine arms its break detection above a load threshold likewise).
     drop_fraction, drop_refine : float, int
         Once the force is below ``drop_fraction`` x the peak so far (after it), the force is
         recorded ``drop_refine`` times as often, until it recovers: a brittle drop lasts about
@@ -249,6 +254,7 @@ class Pull:
     points: int = 400
     stop_fraction: float = 0.1
     stop_points: int = 1
+    detect_from: float = 0.1
     drop_fraction: float = 0.8
     drop_refine: int = 16
     max_strain: float = 4.0
@@ -259,7 +265,8 @@ class Pull:
         if not (isinstance(self.ramp, int | float) and math.isfinite(self.ramp) and self.ramp >= 0):
             raise ValueError(f"Pull.ramp = {self.ramp!r}; allowed: a finite number >= 0")
         _fraction("Pull", False, True, damping=self.damping)
-        _fraction("Pull", True, True, drop_fraction=self.drop_fraction)
+        _fraction("Pull", True, True, drop_fraction=self.drop_fraction,
+                  detect_from=self.detect_from)
         if not (isinstance(self.drop_refine, int) and self.drop_refine >= 1):
             raise ValueError(f"Pull.drop_refine = {self.drop_refine!r}; allowed: an integer >= 1")
         _fraction("Pull", True, True, stop_fraction=self.stop_fraction)

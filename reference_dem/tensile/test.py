@@ -250,6 +250,7 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
     energies = []
     sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, 0.5 * every * dt, t_ramp), 0.0, 0.0))
     fine_every = max(1, every // pull.drop_refine)
+    u_armed = pull.detect_from * u_est / MM  # mm: the break detection's arming travel
     interval, done = every, 0
     try:
         while done < max_steps:
@@ -258,12 +259,13 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
             done += k
             snap = sim.snapshot()
             f_move, f_fix = _tension(snap)
+            u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
             # the next interval: fine while the force is down from its peak (Pull.drop_fraction)
-            interval = fine_every if f_move < pull.drop_fraction * peak else every
+            dropping = u >= u_armed and f_move < pull.drop_fraction * peak
+            interval = fine_every if dropping else every
             # velocity for the next interval: the ramp evaluated at the interval's midpoint
             t_next = float(snap.time) - t0 + 0.5 * interval * dt
             sim.set_wall(MOVING_GRIP, velocity=(_ramped(v, t_next, t_ramp), 0.0, 0.0))
-            u = (float(np.asarray(snap.wall_displacement)[MOVING_GRIP, 0]) - x0) / MM
             rows.append((u, f_move, f_fix))
             times.append(float(snap.time) - t0)
             if f_move > peak:
@@ -272,7 +274,7 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
                 if frames:
                     label = f"peak: {f_move:.3g} N at {u:.3g} mm"
                     peak_frame = frame_from_simulation(sim, label=label, keep=prepared.keep)
-            elif f_move < pull.stop_fraction * peak:
+            elif u >= u_armed and f_move < pull.stop_fraction * peak:
                 below += 1
                 if below >= pull.stop_points:
                     stopped = "rupture"

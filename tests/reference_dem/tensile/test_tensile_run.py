@@ -160,3 +160,17 @@ def test_notched_bar_breaks_at_the_notch_and_below_the_prism():
     assert abs(r.meta["fracture_x_mm"] - middle) < 2 * 3.6
     assert r.responses["F_max"] < prism.responses["F_max"]
     assert r.meta["n_particles"] < prism.meta["n_particles"]
+
+
+def test_release_noise_is_not_a_rupture():
+    """Before the arming travel the force is the noise of the released sample: at this point of
+    the space its first record (0.19 N at u = 0) once counted as the peak and the next as the
+    rupture; armed at 10 % of the estimated failure displacement, the bar is pulled to its real
+    peak (quick preset, seed 0)."""
+    p = {"YM": 47.9762351885438, "NS": 1173233697.6999676, "NSL": 478.2897346653044,
+         "TS": 595783143.4559892, "TSL": 493.71645310893655}  # a Saltelli point that failed
+    r = run_tensile_test(p, get_config("quick"), seed=0, frames=False)
+    assert r.meta["stopped"] == "rupture" and r.responses["F_max"] > 10.0
+    assert np.isfinite(r.responses["stiffness"])
+    u_est = r.meta["estimated_failure_strain"] * r.meta["length_m"] * 1e3
+    assert r.meta["u_peak_mm"] > 0.1 * u_est
