@@ -1,6 +1,14 @@
 """Data handed to compiled code: NamedTuples of arrays (structure of arrays, SI units).
 
 Vector quantities are stored as (3, n) C-contiguous arrays so each component is contiguous.
+Particles are held in the engine's internal (spatially sorted) order; the Python shell maps the
+user's indices onto it.
+
+Chunks: the compiled step splits the particles into ``nch`` contiguous ranges (one per thread;
+one for the serial driver). A pair or bond belongs to the chunk of its first particle ``i``; its
+force on ``i`` (and on ``j`` when ``j`` lies in the same chunk) is added in place. When ``j``
+lies in a later chunk its share is *deferred*: stored per pair/bond and added by ``j``'s chunk
+afterwards. So threads never write the same particle, and every sum has a fixed order.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ class ParticleArrays(NamedTuple):
     fixed: np.ndarray  # (N,) uint8, prescribed motion
     k_particle: np.ndarray  # (N,) N/m, E_p * 2r
     k_boundary: np.ndarray  # (N,) N/m, E_b * 2r
+    inv_k_particle: np.ndarray  # (N,) m/N, 1/(E_p * 2r): K_nl = 1/(1/K_i + 1/K_j)
     x_ref: np.ndarray  # (3, N) m, positions at the last neighbour-list build
 
 
@@ -32,20 +41,20 @@ class ContactArrays(NamedTuple):
     start: np.ndarray  # (N+1,) int64
     pi: np.ndarray  # (M,) int32
     pj: np.ndarray  # (M,) int32
-    tstart: np.ndarray  # (N+1,) int64, CSR of the pairs by j
-    tpair: np.ndarray  # (M,) int64
+    dstart: np.ndarray  # (N+1,) int64, CSR by j of the deferred pairs (j in a later chunk)
+    dpair: np.ndarray  # int64, pair indices, ascending within each j
     touch: np.ndarray  # (M,) uint8, in contact at the last evaluation
     fn: np.ndarray  # (M,) N, normal force (compressive > 0)
     sn: np.ndarray  # (M,) m, overlap
     ft: np.ndarray  # (3, M) N, tangential force on i
     slide: np.ndarray  # (M,) uint8
-    out_f: np.ndarray  # (3, M) N, total force on i
-    out_ti: np.ndarray  # (3, M) N m, torque on i
-    out_tj: np.ndarray  # (3, M) N m, torque on j
+    out_f: np.ndarray  # (3, M) N, total force on i (written for deferred pairs only)
+    out_tj: np.ndarray  # (3, M) N m, torque on j (deferred pairs only)
 
 
 class BondArrays(NamedTuple):
-    """All bonds: particle bonds first (``j >= 0``), then wall bonds (``j = -1``)."""
+    """All bonds: particle bonds first (``j >= 0``, sorted by (i, j)), then wall bonds
+    (``j = -1``, sorted by (i, wall))."""
 
     i: np.ndarray  # (B,) int32
     j: np.ndarray  # (B,) int32, -1 for wall bonds
@@ -58,6 +67,16 @@ class BondArrays(NamedTuple):
     c_t: np.ndarray  # (B,) N s/m
     radius: np.ndarray  # (B,) m
     length0: np.ndarray  # (B,) m, centre distance (or distance to the wall) at activation
+    # derived per-bond constants (bonds.bond_constants, refreshed when k_n/k_t change)
+    ratio: np.ndarray  # (B,) r_i/(r_i + r_j): bond centre at x_i + ratio d n (1 for walls)
+    kna: np.ndarray  # (B,) N/m, K_n A
+    kta: np.ndarray  # (B,) N/m, K_t A
+    ktj: np.ndarray  # (B,) N m/rad, K_t J (twist)
+    kni: np.ndarray  # (B,) N m/rad, K_n I (bending)
+    area: np.ndarray  # (B,) m2, A = pi r_b^2
+    inv_area: np.ndarray  # (B,) 1/m2
+    r_over_i: np.ndarray  # (B,) 1/m3, r_b/I (= 2 r_b/J)
+    i_over_r: np.ndarray  # (B,) m3, I/r_b
     intact: np.ndarray  # (B,) uint8
     mode: np.ndarray  # (B,) int8: 0 intact, 1 tension, 2 shear
     break_time: np.ndarray  # (B,) s, NaN while intact
@@ -65,18 +84,18 @@ class BondArrays(NamedTuple):
     s_t: np.ndarray  # (3, B) m, tangential deformation
     theta_n: np.ndarray  # (B,) rad, twist
     theta_t: np.ndarray  # (3, B) rad, bending
-    normal_force: np.ndarray  # (B,) N, elastic normal force, tension > 0
-    shear_force: np.ndarray  # (B,) N, |elastic tangential force|
-    out_f: np.ndarray  # (3, B) N, force on i
+    out_f: np.ndarray  # (3, B) N, force on i (wall bonds and deferred bonds)
     out_ti: np.ndarray  # (3, B) N m
     out_tj: np.ndarray  # (3, B) N m
     residual: np.ndarray  # (B,) uint8, residual cohesion bridge active (broken bonds)
     residual_force: np.ndarray  # (B,) N, attraction of the bridge (0: effect off)
     residual_range: np.ndarray  # (B,) m, the bridge acts while d < d_break + range
     residual_dmax: np.ndarray  # (B,) m, d_break + range (set at breakage)
-    pstart: np.ndarray  # (N+1,) int64, CSR of bonds by particle
-    pbond: np.ndarray  # int64
-    pside: np.ndarray  # int8, +1 particle is i, -1 particle is j
+    consts: np.ndarray  # (NK, B + BOND_BLOCK): rows K_* below; ratio..c_t above are its views
+    prow: np.ndarray  # (N+1,) int64, particle bonds of i: prow[i]:prow[i+1]
+    wrow: np.ndarray  # (N+1,) int64, wall bonds of i: n_particle_bonds + wrow[i]:wrow[i+1]
+    dstart: np.ndarray  # (N+1,) int64, CSR by j of the deferred particle bonds
+    dbond: np.ndarray  # int64, bond indices, ascending within each j
 
 
 class WallArrays(NamedTuple):
@@ -116,11 +135,12 @@ class StepParams(NamedTuple):
     hi_y: float
     hi_z: float
     n_particle_bonds: int
+    damped: int  # 1 if any bond has viscous damping (c_n or c_t > 0)
 
 
 # indices into the float64 accumulator array
 A_TIME = 0
-A_NEXT_DISP = 1  # largest |x + dt v_half - x_ref| predicted for the next drift
+A_PHASE = 1  # 1: the next step's drift is done, its forces are pending (see run_steps)
 A_HYST = 2
 A_FRICTION = 3
 A_DAMPING = 4
@@ -133,13 +153,31 @@ A_BROKEN_T = 10
 A_BROKEN_S = 11
 A_STEP = 12
 A_WORK_RESIDUAL = 13
-N_ACC = 14
+A_DRIFTS = 14  # drifts since the last neighbour-list build
+N_ACC = 15
 
-NCHUNK = 16  # chunks of the parallel drivers (fixed: sums are reproducible run to run)
+
+# rows of BondArrays.consts (read by the blocked bond kernel through one base pointer)
+K_RATIO = 0
+K_KNA = 1
+K_KTA = 2
+K_KTJ = 3
+K_KNI = 4
+K_AREA = 5
+K_INV_AREA = 6
+K_R_OVER_I = 7
+K_I_OVER_R = 8
+K_LENGTH0 = 9
+K_SIGMA_MAX = 10
+K_TAU_MAX = 11
+K_C_N = 12
+K_C_T = 13
+NK = 14
+BOND_BLOCK = 64  # bonds per block of the vectorised bond kernel; consts has this many spare
 
 
-def empty_contacts(n: int) -> ContactArrays:
-    z = np.zeros
-    return ContactArrays(z(n + 1, np.int64), z(0, np.int32), z(0, np.int32), z(n + 1, np.int64),
-                         z(0, np.int64), z(0, np.uint8), z(0), z(0), z((3, 0)), z(0, np.uint8),
-                         z((3, 0)), z((3, 0)), z((3, 0)))
+def chunk_bounds(n: int, nch: int, ch: int) -> tuple[int, int]:
+    """Particle range [lo, hi) of chunk ``ch`` of ``nch`` (the compiled twin is in
+    :mod:`reference_dem.integrator`)."""
+    size = (n + nch - 1) // nch
+    return min(n, ch * size), min(n, (ch + 1) * size)

@@ -15,8 +15,10 @@ Per bond b between i and j (unit normal n from i to j, centre distance d):
   σ > σ_max (mode 1, tension) or τ > τ_max (mode 2, shear) - the larger ratio names the mode.
 
 Wall bonds (j = -1) use the wall as the j side: n = -n_wall, d = distance to the plane, c on the
-plane, no spin of the wall. Each bond writes its force and torques into per-bond arrays
-(race-free); the integrator gathers them per particle.
+plane, no spin of the wall. A bond adds its force and torques to i, and to j when j lies in the
+same chunk; otherwise j's share is stored per bond and gathered by j's chunk (race-free, see
+:mod:`reference_dem.arrays`). The elastic forces reported by ``Simulation.bonds`` are computed
+there from the state (F_n = K_n A s_n, |F_t| = K_t A |s_t|), not stored each step.
 """
 
 from __future__ import annotations
@@ -26,15 +28,29 @@ import math
 import numpy as np
 from numba import njit
 
-from .contacts import FASTMATH
-from .laws import rotate_tangential
+from .arrays import (
+    BOND_BLOCK,
+    K_AREA,
+    K_C_N,
+    K_C_T,
+    K_I_OVER_R,
+    K_INV_AREA,
+    K_KNA,
+    K_KNI,
+    K_KTA,
+    K_KTJ,
+    K_LENGTH0,
+    K_R_OVER_I,
+    K_RATIO,
+    K_SIGMA_MAX,
+    K_TAU_MAX,
+)
+from .laws import FASTMATH, rotate_tangential, rotate_tangential_select
 
-PI = math.pi
 
-
-@njit(cache=True, fastmath=FASTMATH)
-def _residual_bridge(b, i, j, pos, vel, residual, res_force, res_dmax, force, out_f, out_ti,
-                     out_tj, direct, dt_inc):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _residual_bridge(b, i, j, own, pos, vel, residual, res_force, res_dmax, force, out_f,
+                     out_tj, dt_inc):
     """Residual cohesion of broken bond b (optional law, off unless residual_stress > 0): a
     constant attraction F_res along the axis while d < d_max, then gone for good. Returns the
     work it did on the pair this step, F_res (v_i - v_j)·n dt."""
@@ -46,15 +62,16 @@ def _residual_bridge(b, i, j, pos, vel, residual, res_force, res_dmax, force, ou
         residual[b] = 0
         for c in range(3):
             out_f[c, b] = 0.0
+            out_tj[c, b] = 0.0
         return 0.0
     f = res_force[b] / d
     fx = f * dx
     fy = f * dy
     fz = f * dz
-    if direct:
-        force[0, i] += fx
-        force[1, i] += fy
-        force[2, i] += fz
+    force[0, i] += fx
+    force[1, i] += fy
+    force[2, i] += fz
+    if j < own:
         force[0, j] -= fx
         force[1, j] -= fy
         force[2, j] -= fz
@@ -63,36 +80,46 @@ def _residual_bridge(b, i, j, pos, vel, residual, res_force, res_dmax, force, ou
         out_f[1, b] = fy
         out_f[2, b] = fz
         for c in range(3):
-            out_ti[c, b] = 0.0
             out_tj[c, b] = 0.0
     return (fx * (vel[0, i] - vel[0, j]) + fy * (vel[1, i] - vel[1, j])
             + fz * (vel[2, i] - vel[2, j])) * dt_inc
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
-    """Evaluate the intact bonds lo <= b < hi; energies into ``ch_acc[slot, 2:4]``, break
-    counts into ``ch_acc[slot, 4:6]``.
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
+    """Evaluate the bonds lo <= b < hi (all of one chunk's particles i); energies into
+    ``ch_acc[slot, 2:4]``, break counts into ``ch_acc[slot, 4:6]``.
 
-    The arrays are taken out of the NamedTuples once, here: passing the tuples to a function
-    called per bond copied them by value on every call (about 20x slower, numba 0.68).
-    ``direct`` (serial only): add particle-bond forces straight into ``P.force``/``P.torque``
-    (wall bonds always fill the per-bond arrays too: the wall reactions are summed from them).
+    Forces are added into ``P.force``/``P.torque`` of i, and of j when j < ``own_hi``;
+    otherwise j's share is stored per bond (``out_f`` = force on i, ``out_tj``) for the gather.
+    Wall bonds also store their force and couple on i (``out_f``, ``out_ti``): the wall
+    reactions are summed from them.
+
+    The break test compares squares (σ > σ_max ⟺ |M_t| > (σ_max - F_n/A) I/r_b, and
+    τ > τ_max ⟺ |F_t| > (τ_max - |M_n| r_b/J) A), so the two square roots are taken only for a
+    bond that breaks (its mode). The arrays are taken out of the NamedTuples once, here: passing
+    the tuples to a function called per bond copied them by value on every call (about 20x
+    slower, numba 0.68).
     """
     pos = P.pos
     om = P.omega
     vel = P.vel
-    radius = P.radius
     bi = B.i
     bj = B.j
     bwall = B.wall
-    k_n = B.k_n
-    k_t = B.k_t
+    ratio = B.ratio
+    kna_a = B.kna
+    kta_a = B.kta
+    ktj_a = B.ktj
+    kni_a = B.kni
+    area_a = B.area
+    inv_area_a = B.inv_area
+    r_over_i_a = B.r_over_i
+    i_over_r_a = B.i_over_r
     sig_max = B.sigma_max
     tau_max = B.tau_max
     c_n = B.c_n
     c_t = B.c_t
-    b_rad = B.radius
     length0 = B.length0
     intact = B.intact
     bmode = B.mode
@@ -101,8 +128,6 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     s_t = B.s_t
     theta_n = B.theta_n
     theta_t = B.theta_t
-    normal_force = B.normal_force
-    shear_force = B.shear_force
     out_f = B.out_f
     out_ti = B.out_ti
     out_tj = B.out_tj
@@ -117,22 +142,27 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
     w_point = W.point
     w_vel = W.vel
     moments = prm.moments
+    damped = prm.damped
+    own = np.uintp(own_hi)
     e_v = 0.0
     e_r = 0.0
     n_t = 0.0
     n_s = 0.0
     w_res = 0.0
-    for b in range(lo, hi):
-        if not intact[b]:
-            if residual[b]:
-                w_res += _residual_bridge(b, bi[b], bj[b], pos, vel, residual, res_force,
-                                          res_dmax, force, out_f, out_ti, out_tj, direct,
-                                          dt_inc)
-            continue
+    for b_ in range(lo, hi):
+        b = np.uintp(b_)
         # unsigned indices: numba then skips the negative-index wrap-around on every access
         i = np.uintp(bi[b])
         jb = bj[b]
         j = np.uintp(jb if jb >= 0 else 0)
+        if not intact[b]:
+            if residual[b]:
+                w_res += _residual_bridge(b, i, j, own, pos, vel, residual, res_force, res_dmax,
+                                          force, out_f, out_tj, dt_inc)
+            continue
+        wix = om[0, i]
+        wiy = om[1, i]
+        wiz = om[2, i]
         if jb >= 0:
             dx = pos[0, j] - pos[0, i]
             dy = pos[1, j] - pos[1, i]
@@ -142,19 +172,18 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             nx = dx * inv
             ny = dy * inv
             nz = dz * inv
-            ai = d * radius[i] / (radius[i] + radius[j])
+            ai = d * ratio[b]
             aj = d - ai
             wjx = om[0, j]
             wjy = om[1, j]
             wjz = om[2, j]
-            sx = ai * om[0, i] + aj * wjx
-            sy = ai * om[1, i] + aj * wjy
-            sz = ai * om[2, i] + aj * wjz
+            sx = ai * wix + aj * wjx
+            sy = ai * wiy + aj * wjy
+            sz = ai * wiz + aj * wjz
             vx = vel[0, i] - vel[0, j] + (sy * nz - sz * ny)
             vy = vel[1, i] - vel[1, j] + (sz * nx - sx * nz)
             vz = vel[2, i] - vel[2, j] + (sx * ny - sy * nx)
-            spin = 0.5 * dt_inc * ((om[0, i] + wjx) * nx + (om[1, i] + wjy) * ny
-                                   + (om[2, i] + wjz) * nz)
+            spin = 0.5 * dt_inc * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
         else:
             w = np.uintp(bwall[b])
             if not w_active[w]:
@@ -172,9 +201,9 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             wjx = 0.0
             wjy = 0.0
             wjz = 0.0
-            sx = ai * om[0, i]
-            sy = ai * om[1, i]
-            sz = ai * om[2, i]
+            sx = ai * wix
+            sy = ai * wiy
+            sz = ai * wiz
             vx = vel[0, i] - w_vel[0, w] + (sy * nz - sz * ny)
             vy = vel[1, i] - w_vel[1, w] + (sz * nx - sx * nz)
             vz = vel[2, i] - w_vel[2, w] + (sx * ny - sy * nx)
@@ -187,37 +216,27 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
         stx += vtx * dt_inc
         sty += vty * dt_inc
         stz += vtz * dt_inc
-        rb = b_rad[b]
-        area = PI * rb * rb
-        inv_area = 1.0 / area
-        kna = k_n[b] * area
-        kta = k_t[b] * area
+        kna = kna_a[b]
+        kta = kta_a[b]
         sn = d - length0[b]
         f_n = kna * sn
         ftx = -kta * stx
         fty = -kta * sty
         ftz = -kta * stz
-        f_t = math.sqrt(ftx * ftx + fty * fty + ftz * ftz)
-        sigma = f_n * inv_area
-        tau = f_t * inv_area
-        mnx = 0.0
-        mny = 0.0
-        mnz = 0.0
-        mtx = 0.0
-        mty = 0.0
-        mtz = 0.0
+        ft2 = ftx * ftx + fty * fty + ftz * ftz
+        mx = 0.0  # total bond couple on i, M_n + M_t
+        my = 0.0
+        mz = 0.0
+        m_n = 0.0
+        mt2 = 0.0
         th_n = 0.0
         thx = 0.0
         thy = 0.0
         thz = 0.0
-        ktj = 0.0
-        kni = 0.0
         if moments:
-            ine = 0.25 * area * rb * rb  # I = pi rb^4/4, J = 2 I
-            jp = 2.0 * ine
-            dox = (om[0, i] - wjx) * dt_inc
-            doy = (om[1, i] - wjy) * dt_inc
-            doz = (om[2, i] - wjz) * dt_inc
+            dox = (wix - wjx) * dt_inc
+            doy = (wiy - wjy) * dt_inc
+            doz = (wiz - wjz) * dt_inc
             don = dox * nx + doy * ny + doz * nz
             th_n = theta_n[b] + don
             thx, thy, thz = rotate_tangential(theta_t[0, b], theta_t[1, b], theta_t[2, b],
@@ -225,25 +244,28 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             thx += dox - don * nx
             thy += doy - don * ny
             thz += doz - don * nz
-            ktj = k_t[b] * jp
-            kni = k_n[b] * ine
-            m_n = -ktj * th_n
-            mnx = m_n * nx
-            mny = m_n * ny
-            mnz = m_n * nz
+            kni = kni_a[b]
+            m_n = -ktj_a[b] * th_n
             mtx = -kni * thx
             mty = -kni * thy
             mtz = -kni * thz
-            m_t = math.sqrt(mtx * mtx + mty * mty + mtz * mtz)
-            # |M_t| rb/I and |M_n| rb/J, with rb/I = 4/(area rb) = 2 rb/J
-            r_over_i = 4.0 * inv_area / rb
-            sigma += m_t * r_over_i
-            tau += 0.5 * abs(m_n) * r_over_i
+            mt2 = mtx * mtx + mty * mty + mtz * mtz
+            mx = m_n * nx + mtx
+            my = m_n * ny + mty
+            mz = m_n * nz + mtz
+        # sigma = F_n/A + |M_t| r_b/I > sigma_max, tau = |F_t|/A + |M_n| r_b/J > tau_max
+        # (r_b/J = r_b/2I), compared on squares
         smax = sig_max[b]
         tmax = tau_max[b]
-        if sigma > smax or tau > tmax:
+        q = (smax - f_n * inv_area_a[b]) * i_over_r_a[b]
+        rr = (tmax - 0.5 * abs(m_n) * r_over_i_a[b]) * area_a[b]
+        if q < 0.0 or mt2 > q * q or rr < 0.0 or ft2 > rr * rr:
+            inv_area = inv_area_a[b]
+            sigma = f_n * inv_area + math.sqrt(mt2) * r_over_i_a[b]
+            tau = math.sqrt(ft2) * inv_area + 0.5 * abs(m_n) * r_over_i_a[b]
             e_el = 0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
-            e_el += 0.5 * ktj * th_n * th_n + 0.5 * kni * (thx * thx + thy * thy + thz * thz)
+            e_el += 0.5 * ktj_a[b] * th_n * th_n + 0.5 * kni_a[b] * (thx * thx + thy * thy
+                                                                     + thz * thz)
             mode = 1 if sigma * tmax >= tau * smax else 2  # the larger of sigma/NSL, tau/TSL
             intact[b] = 0
             bmode[b] = mode
@@ -251,8 +273,6 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
             break_pos[0, b] = pos[0, i] + ai * nx
             break_pos[1, b] = pos[1, i] + ai * ny
             break_pos[2, b] = pos[2, i] + ai * nz
-            normal_force[b] = 0.0
-            shear_force[b] = 0.0
             for c in range(3):
                 out_f[c, b] = 0.0
                 out_ti[c, b] = 0.0
@@ -273,49 +293,322 @@ def bond_chunk(lo, hi, slot, P, B, W, prm, dt_inc, time, ch_acc, direct):
         theta_t[0, b] = thx
         theta_t[1, b] = thy
         theta_t[2, b] = thz
-        normal_force[b] = f_n
-        shear_force[b] = f_t
-        cn = c_n[b]
-        ct = c_t[b]
-        e_v += (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
-        # force on i: elastic normal (along n in tension) + tangential + viscous
-        gx = ftx - ct * vtx
-        gy = fty - ct * vty
-        gz = ftz - ct * vtz
-        fnn = f_n - cn * vn
+        # force on i: elastic normal (along n in tension) + tangential (+ viscous)
+        gx = ftx
+        gy = fty
+        gz = ftz
+        fnn = f_n
+        if damped:
+            cn = c_n[b]
+            ct = c_t[b]
+            e_v += (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+            gx -= ct * vtx
+            gy -= ct * vty
+            gz -= ct * vtz
+            fnn -= cn * vn
         hx = fnn * nx + gx
         hy = fnn * ny + gy
         hz = fnn * nz + gz
         cx = ny * gz - nz * gy
         cy = nz * gx - nx * gz
         cz = nx * gy - ny * gx
-        tix = ai * cx + mnx + mtx
-        tiy = ai * cy + mny + mty
-        tiz = ai * cz + mnz + mtz
-        if direct:
+        tix = ai * cx + mx
+        tiy = ai * cy + my
+        tiz = ai * cz + mz
+        force[0, i] += hx
+        force[1, i] += hy
+        force[2, i] += hz
+        torque[0, i] += tix
+        torque[1, i] += tiy
+        torque[2, i] += tiz
+        if jb >= 0 and j < own:
+            force[0, j] -= hx
+            force[1, j] -= hy
+            force[2, j] -= hz
+            torque[0, j] += aj * cx - mx
+            torque[1, j] += aj * cy - my
+            torque[2, j] += aj * cz - mz
+        else:
+            out_f[0, b] = hx
+            out_f[1, b] = hy
+            out_f[2, b] = hz
+            out_ti[0, b] = tix
+            out_ti[1, b] = tiy
+            out_ti[2, b] = tiz
+            out_tj[0, b] = aj * cx - mx
+            out_tj[1, b] = aj * cy - my
+            out_tj[2, b] = aj * cz - mz
+    ch_acc[slot, 2] += e_v
+    ch_acc[slot, 3] += e_r
+    ch_acc[slot, 4] += n_t
+    ch_acc[slot, 5] += n_s
+    ch_acc[slot, 12] += w_res
+
+
+# The vectorised particle-bond kernel. Bonds are taken in blocks of BLK: a scalar pass gathers
+# each bond's particle data and state into the scratch S, a branch-free pass over the block
+# (which LLVM turns into SIMD code: every array it reads or writes has one base pointer and
+# compile-time row offsets, so no aliasing check defeats the vectoriser) computes forces, new
+# state and the break test into the scratch Q, and a scalar pass scatters the forces, stores
+# the state and handles breakage. Same law and formulas as :func:`bond_chunk`.
+BLK = BOND_BLOCK
+# rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0), 13-15 s_t,
+# 16-18 θ_t, 19 θ_n
+N_S = 20
+# rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-12 s_t,
+# 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 σ, 19 τ
+N_O = 20
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _bond_block_math(S, Q, K, b0, dt_inc, mom):
+    """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
+    ``BondArrays.consts``, read from column b0); returns the viscous work of the unbroken
+    active bonds. ``mom`` is 1.0 with bond moments, 0.0 without. Lanes with S active = 0 give
+    zero forces."""
+    e_v = 0.0
+    for k in range(BLK):
+        b = np.uintp(b0 + k)
+        dx = S[k]
+        dy = S[BLK + k]
+        dz = S[2 * BLK + k]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = d * K[K_RATIO, b]
+        aj = d - ai
+        wix = S[6 * BLK + k]
+        wiy = S[7 * BLK + k]
+        wiz = S[8 * BLK + k]
+        wjx = S[9 * BLK + k]
+        wjy = S[10 * BLK + k]
+        wjz = S[11 * BLK + k]
+        sx = ai * wix + aj * wjx
+        sy = ai * wiy + aj * wjy
+        sz = ai * wiz + aj * wjz
+        vx = S[3 * BLK + k] + (sy * nz - sz * ny)
+        vy = S[4 * BLK + k] + (sz * nx - sx * nz)
+        vz = S[5 * BLK + k] + (sx * ny - sy * nx)
+        spin = 0.5 * dt_inc * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
+        vn = vx * nx + vy * ny + vz * nz
+        vtx = vx - vn * nx
+        vty = vy - vn * ny
+        vtz = vz - vn * nz
+        stx, sty, stz = rotate_tangential_select(S[13 * BLK + k], S[14 * BLK + k],
+                                                 S[15 * BLK + k], nx, ny, nz, spin)
+        stx += vtx * dt_inc
+        sty += vty * dt_inc
+        stz += vtz * dt_inc
+        kna = K[K_KNA, b]
+        kta = K[K_KTA, b]
+        sn = d - K[K_LENGTH0, b]
+        f_n = kna * sn
+        ftx = -kta * stx
+        fty = -kta * sty
+        ftz = -kta * stz
+        ft2 = ftx * ftx + fty * fty + ftz * ftz
+        dox = (wix - wjx) * (dt_inc * mom)
+        doy = (wiy - wjy) * (dt_inc * mom)
+        doz = (wiz - wjz) * (dt_inc * mom)
+        don = dox * nx + doy * ny + doz * nz
+        th_n = S[19 * BLK + k] + don
+        thx, thy, thz = rotate_tangential_select(S[16 * BLK + k], S[17 * BLK + k],
+                                                 S[18 * BLK + k], nx, ny, nz, spin)
+        thx += dox - don * nx
+        thy += doy - don * ny
+        thz += doz - don * nz
+        ktj = K[K_KTJ, b] * mom
+        kni = K[K_KNI, b] * mom
+        m_n = -ktj * th_n
+        mtx = -kni * thx
+        mty = -kni * thy
+        mtz = -kni * thz
+        mt2 = mtx * mtx + mty * mty + mtz * mtz
+        mx = m_n * nx + mtx
+        my = m_n * ny + mty
+        mz = m_n * nz + mtz
+        inv_area = K[K_INV_AREA, b]
+        r_over_i = K[K_R_OVER_I, b]
+        q = (K[K_SIGMA_MAX, b] - f_n * inv_area) * K[K_I_OVER_R, b]
+        rr = (K[K_TAU_MAX, b] - 0.5 * abs(m_n) * r_over_i) * K[K_AREA, b]
+        act = S[12 * BLK + k] > 0.0
+        ok = (q >= 0.0) & (mt2 <= q * q) & (rr >= 0.0) & (ft2 <= rr * rr)
+        live = act & ok
+        cn = K[K_C_N, b]
+        ct = K[K_C_T, b]
+        ev = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+        e_v += ev if live else 0.0
+        gx = ftx - ct * vtx
+        gy = fty - ct * vty
+        gz = ftz - ct * vtz
+        fnn = f_n - cn * vn
+        cx = ny * gz - nz * gy
+        cy = nz * gx - nx * gz
+        cz = nx * gy - ny * gx
+        Q[k] = fnn * nx + gx if live else 0.0
+        Q[BLK + k] = fnn * ny + gy if live else 0.0
+        Q[2 * BLK + k] = fnn * nz + gz if live else 0.0
+        Q[3 * BLK + k] = ai * cx + mx if live else 0.0
+        Q[4 * BLK + k] = ai * cy + my if live else 0.0
+        Q[5 * BLK + k] = ai * cz + mz if live else 0.0
+        Q[6 * BLK + k] = aj * cx - mx if live else 0.0
+        Q[7 * BLK + k] = aj * cy - my if live else 0.0
+        Q[8 * BLK + k] = aj * cz - mz if live else 0.0
+        Q[9 * BLK + k] = 1.0 if (act & ~ok) else 0.0
+        Q[10 * BLK + k] = stx
+        Q[11 * BLK + k] = sty
+        Q[12 * BLK + k] = stz
+        Q[13 * BLK + k] = thx
+        Q[14 * BLK + k] = thy
+        Q[15 * BLK + k] = thz
+        Q[16 * BLK + k] = th_n
+        Q[17 * BLK + k] = (0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
+                           + 0.5 * ktj * th_n * th_n
+                           + 0.5 * kni * (thx * thx + thy * thy + thz * thz))
+        Q[18 * BLK + k] = f_n * inv_area + math.sqrt(mt2) * r_over_i
+        Q[19 * BLK + k] = math.sqrt(ft2) * inv_area + 0.5 * abs(m_n) * r_over_i
+    return e_v
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
+    """Particle bonds lo <= b < hi, vectorised in blocks (see above): the same contract as
+    :func:`bond_chunk` (forces into ``P.force``/``P.torque`` of i, and of j when j <
+    ``own_hi``; otherwise j's share per bond; energies and break counts into ``ch_acc[slot]``)."""
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    bi = B.i
+    bj = B.j
+    K = B.consts
+    intact = B.intact
+    bmode = B.mode
+    break_time = B.break_time
+    break_pos = B.break_pos
+    s_t = B.s_t
+    theta_n = B.theta_n
+    theta_t = B.theta_t
+    out_f = B.out_f
+    out_ti = B.out_ti
+    out_tj = B.out_tj
+    residual = B.residual
+    res_force = B.residual_force
+    res_range = B.residual_range
+    res_dmax = B.residual_dmax
+    mom = 1.0 if prm.moments else 0.0
+    own = np.uintp(own_hi)
+    S = np.zeros(N_S * BLK)
+    Q = np.empty(N_O * BLK)
+    e_v = 0.0
+    e_r = 0.0
+    n_t = 0.0
+    n_s = 0.0
+    w_res = 0.0
+    for b0 in range(lo, hi, BLK):
+        m = min(BLK, hi - b0)
+        for k_ in range(BLK):
+            k = np.uintp(k_)
+            b = np.uintp(b0 + k_)
+            if k_ < m and intact[b]:
+                i = np.uintp(bi[b])
+                j = np.uintp(bj[b])
+                S[k] = pos[0, j] - pos[0, i]
+                S[BLK + k] = pos[1, j] - pos[1, i]
+                S[2 * BLK + k] = pos[2, j] - pos[2, i]
+                S[3 * BLK + k] = vel[0, i] - vel[0, j]
+                S[4 * BLK + k] = vel[1, i] - vel[1, j]
+                S[5 * BLK + k] = vel[2, i] - vel[2, j]
+                S[6 * BLK + k] = om[0, i]
+                S[7 * BLK + k] = om[1, i]
+                S[8 * BLK + k] = om[2, i]
+                S[9 * BLK + k] = om[0, j]
+                S[10 * BLK + k] = om[1, j]
+                S[11 * BLK + k] = om[2, j]
+                S[12 * BLK + k] = 1.0
+                S[13 * BLK + k] = s_t[0, b]
+                S[14 * BLK + k] = s_t[1, b]
+                S[15 * BLK + k] = s_t[2, b]
+                S[16 * BLK + k] = theta_t[0, b]
+                S[17 * BLK + k] = theta_t[1, b]
+                S[18 * BLK + k] = theta_t[2, b]
+                S[19 * BLK + k] = theta_n[b]
+            else:
+                # an idle lane: a unit separation keeps its (discarded) arithmetic finite
+                for r in range(N_S):
+                    S[r * BLK + k] = 0.0
+                S[k] = 1.0
+        e_v += _bond_block_math(S, Q, K, b0, dt_inc, mom)
+        for k_ in range(m):
+            k = np.uintp(k_)
+            b = np.uintp(b0 + k_)
+            i = np.uintp(bi[b])
+            j = np.uintp(bj[b])
+            if not intact[b]:
+                if residual[b]:
+                    w_res += _residual_bridge(b, i, j, own, pos, vel, residual, res_force,
+                                              res_dmax, force, out_f, out_tj, dt_inc)
+                continue
+            if Q[9 * BLK + k] > 0.0:
+                smax = K[K_SIGMA_MAX, b]
+                tmax = K[K_TAU_MAX, b]
+                sigma = Q[18 * BLK + k]
+                tau = Q[19 * BLK + k]
+                mode = 1 if sigma * tmax >= tau * smax else 2  # the larger of sigma/NSL, tau/TSL
+                intact[b] = 0
+                bmode[b] = mode
+                break_time[b] = time
+                ratio = K[K_RATIO, b]
+                break_pos[0, b] = pos[0, i] + ratio * S[k]
+                break_pos[1, b] = pos[1, i] + ratio * S[BLK + k]
+                break_pos[2, b] = pos[2, i] + ratio * S[2 * BLK + k]
+                for c in range(3):
+                    out_f[c, b] = 0.0
+                    out_ti[c, b] = 0.0
+                    out_tj[c, b] = 0.0
+                e_r += Q[17 * BLK + k]
+                if res_force[b] > 0.0:
+                    residual[b] = 1
+                    res_dmax[b] = math.sqrt(S[k] ** 2 + S[BLK + k] ** 2
+                                            + S[2 * BLK + k] ** 2) + res_range[b]
+                if mode == 1:
+                    n_t += 1.0
+                else:
+                    n_s += 1.0
+                continue
+            s_t[0, b] = Q[10 * BLK + k]
+            s_t[1, b] = Q[11 * BLK + k]
+            s_t[2, b] = Q[12 * BLK + k]
+            theta_t[0, b] = Q[13 * BLK + k]
+            theta_t[1, b] = Q[14 * BLK + k]
+            theta_t[2, b] = Q[15 * BLK + k]
+            theta_n[b] = Q[16 * BLK + k]
+            hx = Q[k]
+            hy = Q[BLK + k]
+            hz = Q[2 * BLK + k]
             force[0, i] += hx
             force[1, i] += hy
             force[2, i] += hz
-            torque[0, i] += tix
-            torque[1, i] += tiy
-            torque[2, i] += tiz
-            if jb >= 0:
+            torque[0, i] += Q[3 * BLK + k]
+            torque[1, i] += Q[4 * BLK + k]
+            torque[2, i] += Q[5 * BLK + k]
+            if j < own:
                 force[0, j] -= hx
                 force[1, j] -= hy
                 force[2, j] -= hz
-                torque[0, j] += aj * cx - mnx - mtx
-                torque[1, j] += aj * cy - mny - mty
-                torque[2, j] += aj * cz - mnz - mtz
-                continue
-        out_f[0, b] = hx
-        out_f[1, b] = hy
-        out_f[2, b] = hz
-        out_ti[0, b] = tix
-        out_ti[1, b] = tiy
-        out_ti[2, b] = tiz
-        out_tj[0, b] = aj * cx - mnx - mtx
-        out_tj[1, b] = aj * cy - mny - mty
-        out_tj[2, b] = aj * cz - mnz - mtz
+                torque[0, j] += Q[6 * BLK + k]
+                torque[1, j] += Q[7 * BLK + k]
+                torque[2, j] += Q[8 * BLK + k]
+            else:
+                out_f[0, b] = hx
+                out_f[1, b] = hy
+                out_f[2, b] = hz
+                out_tj[0, b] = Q[6 * BLK + k]
+                out_tj[1, b] = Q[7 * BLK + k]
+                out_tj[2, b] = Q[8 * BLK + k]
     ch_acc[slot, 2] += e_v
     ch_acc[slot, 3] += e_r
     ch_acc[slot, 4] += n_t

@@ -3,32 +3,24 @@
 Particle bonds join pairs whose surface gap h = |x_i - x_j| - r_i - r_j is below f_ac (r_i + r_j),
 with r_b = r_i r_j/(r_i + r_j); wall bonds join particles whose gap to an active wall is below
 2 f_ac r_p, with r_b = r_p. A bond starts undeformed at its current length.
+
+Indices here are the engine's internal particle indices; particle bonds come sorted by (i, j)
+with i < j, wall bonds after them sorted by (i, wall), so each chunk of particles owns a
+contiguous range of each.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import arrays as A
 from .arrays import BondArrays
 from .neighbours import _pairs_within
 from .params import BondParams
 
 
-def _csr_by_particle(n, bi, bj):
-    """Per-particle list of bonds (with side +1 for i, -1 for j), sorted by particle."""
-    nb = bi.shape[0]
-    parts = np.concatenate([bi, bj[bj >= 0]]).astype(np.int64)
-    bonds = np.concatenate([np.arange(nb), np.flatnonzero(bj >= 0)]).astype(np.int64)
-    side = np.concatenate([np.ones(nb, np.int8), -np.ones(int((bj >= 0).sum()), np.int8)])
-    order = np.argsort(parts, kind="stable")
-    start = np.zeros(n + 1, np.int64)
-    np.add.at(start, parts + 1, 1)
-    np.cumsum(start, out=start)
-    return start, bonds[order], side[order]
-
-
 def find_bonds(pos, radius, walls_point, walls_normal, wall_ids, f_ac):
-    """Return (bi, bj, bw, r_b, length0) for the new bonds (particle bonds first).
+    """Return (bi, bj, bw, r_b, length0, n_particle_bonds) for the new bonds.
 
     ``pos`` is (3, N); ``wall_ids`` the walls that may bond.
     """
@@ -47,6 +39,8 @@ def find_bonds(pos, radius, walls_point, walls_normal, wall_ids, f_ac):
     wi = np.concatenate(wi).astype(np.int32) if wi else np.zeros(0, np.int32)
     ww = np.concatenate(ww).astype(np.int32) if ww else np.zeros(0, np.int32)
     wd = np.concatenate(wd) if wd else np.zeros(0)
+    o = np.lexsort((ww, wi))  # wall bonds by particle, then wall
+    wi, ww, wd = wi[o], ww[o], wd[o]
     bi = np.concatenate([pi, wi]).astype(np.int32)
     bj = np.concatenate([pj, -np.ones(wi.shape[0], np.int32)]).astype(np.int32)
     bw = np.concatenate([-np.ones(pi.shape[0], np.int32), ww]).astype(np.int32)
@@ -56,41 +50,106 @@ def find_bonds(pos, radius, walls_point, walls_normal, wall_ids, f_ac):
 
 
 def damping_coefficients(params: BondParams, k_n, k_t, r_b, mass, bi, bj):
-    """c = 2·β·sqrt(m_eff K A_b) per bond (wall bonds: m_eff = m_i)."""
+    """c = 2·β·sqrt(m_eff K A_b) per bond, m_eff = m_i m_j/(m_i + m_j) (wall bonds: m_i)."""
     if params.damping == 0.0:
         z = np.zeros(bi.shape[0])
         return z, z.copy()
-    mi = mass[bi]
-    mj = np.where(bj >= 0, mass[np.maximum(bj, 0)], np.inf)
-    m_eff = np.where(bj >= 0, mi * mj / (mi + mj), mi)
+    m_eff = mass[bi].astype(float)
+    pair = bj >= 0
+    mi = m_eff[pair]
+    mj = mass[bj[pair]]
+    m_eff[pair] = mi * mj / (mi + mj)
     area = np.pi * r_b**2
     c_n = 2.0 * params.damping * np.sqrt(m_eff * k_n * area)
     c_t = 2.0 * params.damping * np.sqrt(m_eff * k_t * area)
     return c_n, c_t
 
 
-def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0) -> BondArrays:
+def bond_constants(B: BondArrays, radius) -> None:
+    """(Re)compute the derived per-bond constants of ``B`` in place from k_n, k_t and r_b.
+
+    ratio = r_i/(r_i + r_j) (1 for wall bonds: the centre is on the plane), A = π r_b²,
+    I = π r_b⁴/4, J = 2I: K_n A, K_t A, K_t J, K_n I, 1/A, r_b/I, I/r_b.
+    """
+    rb = B.radius
+    pair = B.j >= 0
+    ri = radius[B.i]
+    rj = radius[np.maximum(B.j, 0)]
+    B.ratio[:] = 1.0
+    B.ratio[pair] = ri[pair] / (ri[pair] + rj[pair])
+    area = np.pi * rb * rb
+    ine = 0.25 * area * rb * rb
+    B.area[:] = area
+    B.inv_area[:] = 1.0 / area
+    B.kna[:] = B.k_n * area
+    B.kta[:] = B.k_t * area
+    B.ktj[:] = B.k_t * 2.0 * ine
+    B.kni[:] = B.k_n * ine
+    B.r_over_i[:] = rb / ine
+    B.i_over_r[:] = ine / rb
+
+
+def _csr(n, keys):
+    """Row offsets (n+1,) of sorted integer ``keys`` in 0..n-1."""
+    start = np.zeros(n + 1, np.int64)
+    np.add.at(start, keys.astype(np.int64) + 1, 1)
+    np.cumsum(start, out=start)
+    return start
+
+
+def bond_partition(B: BondArrays, n: int, n_particle_bonds: int, nch: int) -> BondArrays:
+    """``B`` with its row offsets and the deferred bonds of an ``nch``-chunk split.
+
+    A particle bond (i, j) is deferred when j lies in a later chunk than i: j's chunk adds its
+    share (CSR by j, bonds ascending within each j).
+    """
+    npb = n_particle_bonds
+    bi = B.i[:npb]
+    bj = B.j[:npb]
+    wi = B.i[npb:]
+    size = (n + nch - 1) // nch
+    deferred = np.flatnonzero(bi // size != bj // size)
+    dj = bj[deferred]
+    o = np.argsort(dj, kind="stable")
+    return B._replace(prow=_csr(n, bi), wrow=_csr(n, wi), dstart=_csr(n, dj[o]),
+                      dbond=deferred[o].astype(np.int64))
+
+
+def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0, npb, nch=1
+               ) -> BondArrays:
     """Bond arrays with every bond intact, undeformed and given ``params``."""
     nb = bi.shape[0]
     k_n = np.full(nb, params.k_n)
     k_t = np.full(nb, params.k_t)
     c_n, c_t = damping_coefficients(params, k_n, k_t, r_b, mass, bi, bj)
-    pstart, pbond, pside = _csr_by_particle(n, bi, bj)
     z = np.zeros
     particle = bj >= 0
     res_force = np.where(particle, params.residual_stress * np.pi * r_b**2, 0.0)
     rsum = radius[bi] + np.where(particle, radius[np.maximum(bj, 0)], 0.0)
     res_range = params.residual_range * rsum
-    return BondArrays(
-        bi, bj, bw, k_n, k_t, np.full(nb, params.sigma_max), np.full(nb, params.tau_max),
-        c_n, c_t, np.ascontiguousarray(r_b, dtype=float), np.ascontiguousarray(length0, float),
+    e = np.zeros(n + 1, np.int64)
+    # the constants are rows of one array (spare columns: a bond block may read past the end)
+    K = np.zeros((A.NK, nb + A.BOND_BLOCK))
+    K[A.K_SIGMA_MAX, :nb] = params.sigma_max
+    K[A.K_TAU_MAX, :nb] = params.tau_max
+    K[A.K_C_N, :nb] = c_n
+    K[A.K_C_T, :nb] = c_t
+    K[A.K_LENGTH0, :nb] = length0
+    row = [K[r, :nb] for r in range(A.NK)]
+    B = BondArrays(
+        bi, bj, bw, k_n, k_t, row[A.K_SIGMA_MAX], row[A.K_TAU_MAX], row[A.K_C_N], row[A.K_C_T],
+        np.ascontiguousarray(r_b, dtype=float), row[A.K_LENGTH0], row[A.K_RATIO], row[A.K_KNA],
+        row[A.K_KTA], row[A.K_KTJ], row[A.K_KNI], row[A.K_AREA], row[A.K_INV_AREA],
+        row[A.K_R_OVER_I], row[A.K_I_OVER_R],
         np.ones(nb, np.uint8), z(nb, np.int8), np.full(nb, np.nan), np.full((3, nb), np.nan),
-        z((3, nb)), z(nb), z((3, nb)), z(nb), z(nb), z((3, nb)), z((3, nb)), z((3, nb)),
-        z(nb, np.uint8), res_force, res_range, z(nb), pstart, pbond, pside,
+        z((3, nb)), z(nb), z((3, nb)), z((3, nb)), z((3, nb)), z((3, nb)),
+        z(nb, np.uint8), res_force, res_range, z(nb), K, e, e, e, z(0, np.int64),
     )
+    bond_constants(B, radius)
+    return bond_partition(B, n, npb, nch)
 
 
 def empty_bonds(n) -> BondArrays:
     z = np.zeros
     i32 = np.zeros(0, np.int32)
-    return make_bonds(n, BondParams(), np.ones(n), np.ones(n), i32, i32, i32, z(0), z(0))
+    return make_bonds(n, BondParams(), np.ones(n), np.ones(n), i32, i32, i32, z(0), z(0), 0)

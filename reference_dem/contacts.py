@@ -1,8 +1,9 @@
 """The contact pair loop: Walton–Braun normal + Coulomb tangential force (paper eqs 1–7).
 
-Race-free: the loop over pairs (chunks of rows i of the Verlet list) writes one force and two
-torques per pair into per-pair arrays; :mod:`reference_dem.integrator` gathers them per particle.
-Particle–wall contacts (same laws, boundary modulus) are evaluated in the gather.
+Race-free: the loop over pairs (a chunk of rows i of the Verlet list) adds the forces of the pairs
+whose two particles lie in its chunk in place, and stores the share of a partner in a later chunk
+per pair, for :mod:`reference_dem.integrator` to gather. Particle–wall contacts (same laws,
+boundary modulus) are evaluated in the gather.
 """
 
 from __future__ import annotations
@@ -12,13 +13,17 @@ import math
 import numpy as np
 from numba import njit
 
-from .laws import coulomb, rolling_resistance, rotate_tangential, series, walton_braun
+from .laws import (
+    FASTMATH,
+    coulomb,
+    rolling_resistance,
+    rotate_tangential,
+    walton_braun,
+)
 
-FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}  # not nnan/ninf: NaN flags must work
 
-
-@njit(cache=True, fastmath=FASTMATH)
-def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def contact_chunk(lo, hi, own_hi, slot, P, C, prm, dt_inc, ch_acc):
     """Evaluate the pairs of the rows lo <= i < hi; energies into ``ch_acc[slot, 0:2]``.
 
     Pair (i, j), unit normal n from i to j, overlap s = r_i + r_j - d: Walton–Braun normal
@@ -31,16 +36,20 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
     Dissipated energies: hysteresis = work of F_n minus the change of F_n²/2K_nu; friction =
     work into the tangential spring minus the change of |F_t|²/2K_t.
 
+    Forces are added into ``P.force``/``P.torque`` of i, and of j when j < ``own_hi`` (j in the
+    calling chunk); otherwise j's share is stored in ``C.out_f``/``C.out_tj`` for the gather
+    (deferred pair, see :mod:`reference_dem.arrays`).
+
     The arrays are taken out of the NamedTuples once, here: a NamedTuple passed to a function
     called per pair is copied by value on every call (about 20x slower, numba 0.68); the
-    callers make one call per chunk. ``direct`` (serial only): add the forces straight into
-    ``P.force``/``P.torque`` instead of the per-pair arrays (no gather needed, faster).
+    callers make one call per chunk. Indices are cast to unsigned so that numba drops the
+    negative-index wrap-around on every access.
     """
     pos = P.pos
     vel = P.vel
     om = P.omega
     radius = P.radius
-    kp = P.k_particle
+    inv_kp = P.inv_k_particle
     start = C.start
     pj = C.pj
     touch = C.touch
@@ -49,26 +58,30 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
     ft = C.ft
     slide = C.slide
     out_f = C.out_f
-    out_ti = C.out_ti
     out_tj = C.out_tj
     force = P.force
     torque = P.torque
     inv_eps2 = prm.inv_eps2
+    eps2_half = 0.5 / inv_eps2  # 1/(2 K_nu) = eps2_half / K_nl
     lam = prm.lam
     r_t = prm.r_t
+    half_inv_rt = 0.5 / r_t  # 1/(2 K_t) = half_inv_rt / K_nl
     mu_s = prm.mu_s
     mu_d = prm.mu_d
     mu_r = prm.mu_r
     inv_inertia = P.inv_inertia
+    own = np.uintp(own_hi)
     e_h = 0.0
     e_f = 0.0
-    for i in range(lo, hi):
+    for i_ in range(lo, hi):
+        i = np.uintp(i_)
         xi = pos[0, i]
         yi = pos[1, i]
         zi = pos[2, i]
         ri = radius[i]
-        for k in range(start[i], start[i + 1]):
-            j = pj[k]
+        for k_ in range(start[i_], start[i_ + 1]):
+            k = np.uintp(k_)
+            j = np.uintp(pj[k])
             dx = pos[0, j] - xi
             dy = pos[1, j] - yi
             dz = pos[2, j] - zi
@@ -91,17 +104,24 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
             ny = dy * inv
             nz = dz * inv
             s = rs - d
-            k_l = series(kp[i], kp[j])
+            inv_kl = inv_kp[i] + inv_kp[j]
+            k_l = 1.0 / inv_kl
             k_u = k_l * inv_eps2
             f_prev = fn_a[k]
             ds = s - sn_a[k]
             fn = walton_braun(s, ds, f_prev, k_l, k_u, lam)
-            e_h += 0.5 * (fn + f_prev) * ds - (fn * fn - f_prev * f_prev) / (2.0 * k_u)
+            e_h += 0.5 * (fn + f_prev) * ds - (fn * fn - f_prev * f_prev) * (eps2_half * inv_kl)
             ai = ri - 0.5 * s
             aj = rj - 0.5 * s
-            wx = ai * om[0, i] + aj * om[0, j]
-            wy = ai * om[1, i] + aj * om[1, j]
-            wz = ai * om[2, i] + aj * om[2, j]
+            wix = om[0, i]
+            wiy = om[1, i]
+            wiz = om[2, i]
+            wjx = om[0, j]
+            wjy = om[1, j]
+            wjz = om[2, j]
+            wx = ai * wix + aj * wjx
+            wy = ai * wiy + aj * wjy
+            wz = ai * wiz + aj * wjz
             vx = vel[0, i] - vel[0, j] + (wy * nz - wz * ny)
             vy = vel[1, i] - vel[1, j] + (wz * nx - wx * nz)
             vz = vel[2, i] - vel[2, j] + (wx * ny - wy * nx)
@@ -109,15 +129,14 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
             ux = (vx - vn * nx) * dt_inc
             uy = (vy - vn * ny) * dt_inc
             uz = (vz - vn * nz) * dt_inc
-            spin = 0.5 * dt_inc * ((om[0, i] + om[0, j]) * nx + (om[1, i] + om[1, j]) * ny
-                                   + (om[2, i] + om[2, j]) * nz)
+            spin = 0.5 * dt_inc * ((wix + wjx) * nx + (wiy + wjy) * ny + (wiz + wjz) * nz)
             px, py, pz = rotate_tangential(ft[0, k], ft[1, k], ft[2, k], nx, ny, nz, spin)
             k_t = r_t * k_l
             fx, fy, fz, sl = coulomb(px - k_t * ux, py - k_t * uy, pz - k_t * uz, fn, mu_s, mu_d,
                                      slide[k])
             e_f += (-0.5 * ((px + fx) * ux + (py + fy) * uy + (pz + fz) * uz)
                     - ((fx * fx + fy * fy + fz * fz) - (px * px + py * py + pz * pz))
-                    / (2.0 * k_t))
+                    * (half_inv_rt * inv_kl))
             touch[k] = 1
             fn_a[k] = fn
             sn_a[k] = s
@@ -137,20 +156,19 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
             rz = 0.0
             if mu_r > 0.0 and dt_inc > 0.0:
                 i_red = 1.0 / (inv_inertia[i] + inv_inertia[j])
-                rx, ry, rz, pw = rolling_resistance(om[0, i] - om[0, j], om[1, i] - om[1, j],
-                                                    om[2, i] - om[2, j], nx, ny, nz, fn, mu_r,
-                                                    ri * rj / rs, i_red, dt_inc)
+                rx, ry, rz, pw = rolling_resistance(wix - wjx, wiy - wjy, wiz - wjz, nx, ny, nz,
+                                                    fn, mu_r, ri * rj / rs, i_red, dt_inc)
                 e_f += pw * dt_inc
-            if direct:
-                force[0, i] += gx
-                force[1, i] += gy
-                force[2, i] += gz
+            force[0, i] += gx
+            force[1, i] += gy
+            force[2, i] += gz
+            torque[0, i] += ai * cx + rx
+            torque[1, i] += ai * cy + ry
+            torque[2, i] += ai * cz + rz
+            if j < own:
                 force[0, j] -= gx
                 force[1, j] -= gy
                 force[2, j] -= gz
-                torque[0, i] += ai * cx + rx
-                torque[1, i] += ai * cy + ry
-                torque[2, i] += ai * cz + rz
                 torque[0, j] += aj * cx - rx
                 torque[1, j] += aj * cy - ry
                 torque[2, j] += aj * cz - rz
@@ -158,9 +176,6 @@ def contact_chunk(lo, hi, slot, P, C, prm, dt_inc, ch_acc, direct):
                 out_f[0, k] = gx
                 out_f[1, k] = gy
                 out_f[2, k] = gz
-                out_ti[0, k] = ai * cx + rx
-                out_ti[1, k] = ai * cy + ry
-                out_ti[2, k] = ai * cz + rz
                 out_tj[0, k] = aj * cx - rx
                 out_tj[1, k] = aj * cy - ry
                 out_tj[2, k] = aj * cz - rz
@@ -177,3 +192,4 @@ def reset_wall_history(W, w):
     W.force[:, w] = 0.0
     W.moment[:, w] = 0.0
     np.multiply(W.force[:, w], 0.0, out=W.force[:, w])
+

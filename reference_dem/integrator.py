@@ -4,10 +4,18 @@ One step (dt):
 1. half kick v += dt/2 F/m, ω += dt/2 T/I (free particles; optional Cundall local damping
    F - α|F|sign(v) per component), drift x += dt v (fixed particles drift with their prescribed
    velocity); walls move;
-2. forces at the new positions: contact pairs, bonds (increments from the half-step velocities, so
-   the increments are exactly the drift), then a per-particle gather that adds walls and gravity;
-3. second half kick. The gather also predicts the next drift's largest displacement from the
-   Verlet reference so that the driver stops *before* a drift that would invalidate the list.
+2. forces at the new positions: contact pairs and bonds (increments from the half-step
+   velocities, so the increments are exactly the drift), then a per-particle gather that adds
+   the deferred shares of pairs and bonds, the walls and gravity;
+3. second half kick.
+
+The particles are split into ``nch`` chunks (one per thread, see :mod:`reference_dem.arrays`).
+Each step is two passes over the chunks: (A) :func:`force_chunk`, (B) :func:`finish_chunk`,
+which gathers, does the second half kick and, when another step follows, the next step's first
+half kick and drift in the same sweep. After every drift the driver checks the largest
+displacement from the Verlet reference; beyond half the skin it returns ``REBUILD`` with the
+step's forces pending (``A_PHASE`` = 1), the caller rebuilds the list at these positions and
+calls again, which completes the step. So no force is ever evaluated with a stale list.
 
 Compiled code returns :class:`reference_dem.errors.Flag` bits; Python raises.
 """
@@ -25,20 +33,20 @@ from .arrays import (
     A_BROKEN_S,
     A_BROKEN_T,
     A_DAMPING,
+    A_DRIFTS,
     A_FRICTION,
     A_HYST,
-    A_NEXT_DISP,
+    A_PHASE,
     A_STEP,
     A_TIME,
     A_WORK_DRIVEN,
     A_WORK_GRAVITY,
     A_WORK_RESIDUAL,
     A_WORK_WALLS,
-    NCHUNK,
 )
-from .bondforce import bond_chunk
-from .contacts import FASTMATH, contact_chunk
-from .laws import coulomb, rotate_tangential, series, walton_braun
+from .bondforce import bond_block_chunk, bond_chunk
+from .contacts import contact_chunk
+from .laws import FASTMATH, coulomb, rotate_tangential, series, walton_braun
 
 F_NAN = 1
 F_LOST = 2
@@ -47,21 +55,30 @@ F_TOO_FAST = 16
 
 N_CH_ACC = 13  # per-chunk accumulator columns
 # 0 hyst, 1 friction, 2 bond viscous, 3 released, 4 broken t, 5 broken s, 6 damping,
-# 7 work gravity, 8 work driven, 9 next disp (max), 10 nan count, 11 lost count,
-# 12 work of residual cohesion bridges
+# 7 work gravity, 8 work driven, 9 largest squared displacement from x_ref after a drift,
+# 10 nan count, 11 lost count, 12 work of residual cohesion bridges
+
+KERNEL = {"cache": True, "fastmath": FASTMATH, "error_model": "numpy"}
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(inline="always", **KERNEL)
 def _damped(f, v, alpha):
     if alpha == 0.0 or v == 0.0:
         return f
     return f - alpha * abs(f) * (1.0 if v > 0.0 else -1.0)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def kick_drift_chunk(lo, hi, slot, P, prm, ch_acc):
-    """First half kick and drift of particles lo <= p < hi; lost ones counted in
-    ``ch_acc[slot, 11]``."""
+@njit(**KERNEL)
+def _bounds(n, nch, ch):
+    size = (n + nch - 1) // nch
+    return min(n, ch * size), min(n, (ch + 1) * size)
+
+
+@njit(**KERNEL)
+def drift_chunk(lo, hi, slot, P, prm, ch_acc):
+    """First half kick and drift of particles lo <= p < hi (the first step of a call); damping
+    work into ``ch_acc[slot, 6]``, lost count into 11, largest squared displacement from the
+    Verlet reference into 9."""
     pos = P.pos
     vel = P.vel
     om = P.omega
@@ -70,18 +87,15 @@ def kick_drift_chunk(lo, hi, slot, P, prm, ch_acc):
     inv_mass = P.inv_mass
     inv_inertia = P.inv_inertia
     fixed = P.fixed
+    x_ref = P.x_ref
     dt = prm.dt
     h = 0.5 * dt
     alpha = prm.local_damping
-    lo_x = prm.lo_x
-    lo_y = prm.lo_y
-    lo_z = prm.lo_z
-    hi_x = prm.hi_x
-    hi_y = prm.hi_y
-    hi_z = prm.hi_z
     e_d = 0.0
     lost = 0.0
-    for p in range(lo, hi):
+    disp = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
         if not fixed[p]:
             im = inv_mass[p]
             ii = inv_inertia[p]
@@ -100,30 +114,55 @@ def kick_drift_chunk(lo, hi, slot, P, prm, ch_acc):
         pos[0, p] = x
         pos[1, p] = y
         pos[2, p] = z
-        if not (lo_x <= x <= hi_x and lo_y <= y <= hi_y and lo_z <= z <= hi_z):
+        if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
+                and prm.lo_z <= z <= prm.hi_z):
             lost += 1.0
+        ex = x - x_ref[0, p]
+        ey = y - x_ref[1, p]
+        ez = z - x_ref[2, p]
+        e2 = ex * ex + ey * ey + ez * ez
+        if e2 > disp:
+            disp = e2
     ch_acc[slot, 6] += e_d
     ch_acc[slot, 11] += lost
+    if disp > ch_acc[slot, 9]:
+        ch_acc[slot, 9] = disp
 
 
-@njit(cache=True)
-def move_walls(W, dt):
-    for w in range(W.point.shape[1]):
-        for c in range(3):
-            W.point[c, w] += dt * W.vel[c, w]
-            W.disp[c, w] += dt * W.vel[c, w]
+@njit(**KERNEL)
+def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
+    """Pass A for particles lo <= p < hi: gravity, then the contact pairs and the bonds whose
+    first particle is in the chunk (forces on partners in later chunks are deferred); the
+    particle bonds by the vectorised kernel, the wall bonds by the scalar one."""
+    force = P.force
+    torque = P.torque
+    mass = P.mass
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        m = mass[p]
+        force[0, p] = m * prm.gx
+        force[1, p] = m * prm.gy
+        force[2, p] = m * prm.gz
+        torque[0, p] = 0.0
+        torque[1, p] = 0.0
+        torque[2, p] = 0.0
+    contact_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
+    bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, prm, dt_inc, time, ch_acc)
+    npb = prm.n_particle_bonds
+    bond_chunk(npb + B.wrow[lo], npb + B.wrow[hi], hi, slot, P, B, W, prm, dt_inc, time, ch_acc)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, direct):
-    """Per particle lo <= p < hi: sum pair and bond forces, add wall contacts and gravity,
-    then (``kick``) the second half kick, and predict the next drift's displacement from the
-    Verlet reference. Wall reactions go into ``wall_ch[slot]`` (W, 6: force, moment).
+@njit(**KERNEL)
+def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch):
+    """Pass B for particles lo <= p < hi: add the deferred shares of pairs and bonds and the
+    wall contacts, check for NaN, account the work of gravity and of driven particles, then
+    (``kick``) the second half kick and (``drift``) the next step's first half kick and drift.
+    The reactions on the walls (contacts and wall bonds) go into ``wall_ch[slot]`` (W, 6:
+    force, moment about the wall point).
 
     Wall contact (particle p, wall w): distance to the plane dist = (x - x_w)·n_w, overlap
     s = r - dist, unit normal n = -n_w (particle to wall), K_nl = K_p K_b/(K_p + K_b) with
     K_b = E_b 2 r, lever dist, relative velocity v_p - v_w + dist ω_p × n; same laws as pairs.
-    ``direct``: pair and bond forces are already in ``P.force``/``P.torque`` (serial driver).
     """
     pos = P.pos
     vel = P.vel
@@ -138,19 +177,20 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
     kp = P.k_particle
     kb = P.k_boundary
     x_ref = P.x_ref
-    start = C.start
     touch = C.touch
     c_f = C.out_f
-    c_ti = C.out_ti
     c_tj = C.out_tj
-    tstart = C.tstart
-    tpair = C.tpair
-    pstart = B.pstart
-    pbond = B.pbond
-    pside = B.pside
+    c_dstart = C.dstart
+    c_dpair = C.dpair
+    b_dstart = B.dstart
+    b_dbond = B.dbond
     b_f = B.out_f
     b_ti = B.out_ti
     b_tj = B.out_tj
+    b_intact = B.intact
+    b_wall = B.wall
+    wrow = B.wrow
+    npb = prm.n_particle_bonds
     w_point = W.point
     w_normal = W.normal
     w_vel = W.vel
@@ -178,56 +218,34 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
     w_dr = 0.0
     disp = 0.0
     nan = 0.0
-    for p in range(lo, hi):
-        m = mass[p]
-        if direct:
-            fx = force[0, p]
-            fy = force[1, p]
-            fz = force[2, p]
-            tx = torque[0, p]
-            ty = torque[1, p]
-            tz = torque[2, p]
-        else:
-            fx = m * gx
-            fy = m * gy
-            fz = m * gz
-            tx = 0.0
-            ty = 0.0
-            tz = 0.0
-            for k in range(start[p], start[p + 1]):
-                if touch[k]:
-                    fx += c_f[0, k]
-                    fy += c_f[1, k]
-                    fz += c_f[2, k]
-                    tx += c_ti[0, k]
-                    ty += c_ti[1, k]
-                    tz += c_ti[2, k]
-            for kk in range(tstart[p], tstart[p + 1]):
-                k = tpair[kk]
-                if touch[k]:
-                    fx -= c_f[0, k]
-                    fy -= c_f[1, k]
-                    fz -= c_f[2, k]
-                    tx += c_tj[0, k]
-                    ty += c_tj[1, k]
-                    tz += c_tj[2, k]
-            for kk in range(pstart[p], pstart[p + 1]):
-                b = pbond[kk]
-                if pside[kk] > 0:
-                    fx += b_f[0, b]
-                    fy += b_f[1, b]
-                    fz += b_f[2, b]
-                    tx += b_ti[0, b]
-                    ty += b_ti[1, b]
-                    tz += b_ti[2, b]
-                else:
-                    fx -= b_f[0, b]
-                    fy -= b_f[1, b]
-                    fz -= b_f[2, b]
-                    tx += b_tj[0, b]
-                    ty += b_tj[1, b]
-                    tz += b_tj[2, b]
-        for w in range(nw):
+    lost = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        fx = force[0, p]
+        fy = force[1, p]
+        fz = force[2, p]
+        tx = torque[0, p]
+        ty = torque[1, p]
+        tz = torque[2, p]
+        for kk in range(c_dstart[p_], c_dstart[p_ + 1]):
+            k = np.uintp(c_dpair[kk])
+            if touch[k]:
+                fx -= c_f[0, k]
+                fy -= c_f[1, k]
+                fz -= c_f[2, k]
+                tx += c_tj[0, k]
+                ty += c_tj[1, k]
+                tz += c_tj[2, k]
+        for kk in range(b_dstart[p_], b_dstart[p_ + 1]):
+            b = np.uintp(b_dbond[kk])
+            fx -= b_f[0, b]
+            fy -= b_f[1, b]
+            fz -= b_f[2, b]
+            tx += b_tj[0, b]
+            ty += b_tj[1, b]
+            tz += b_tj[2, b]
+        for w_ in range(nw):
+            w = np.uintp(w_)
             if not w_active[w]:
                 continue
             nwx = w_normal[0, w]
@@ -298,6 +316,32 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
             wall_ch[slot, w, 3] -= cy * wfz - cz * wfy
             wall_ch[slot, w, 4] -= cz * wfx - cx * wfz
             wall_ch[slot, w, 5] -= cx * wfy - cy * wfx
+        for b_ in range(npb + wrow[p_], npb + wrow[p_ + 1]):
+            # reaction of the wall bonds of p (their force and couple on p are already in)
+            b = np.uintp(b_)
+            w = np.uintp(b_wall[b])
+            if b_intact[b] and w_active[w]:
+                bfx = b_f[0, b]
+                bfy = b_f[1, b]
+                bfz = b_f[2, b]
+                nwx = w_normal[0, w]
+                nwy = w_normal[1, w]
+                nwz = w_normal[2, w]
+                dist = ((pos[0, p] - w_point[0, w]) * nwx + (pos[1, p] - w_point[1, w]) * nwy
+                        + (pos[2, p] - w_point[2, w]) * nwz)
+                cx = pos[0, p] - dist * nwx - w_point[0, w]
+                cy = pos[1, p] - dist * nwy - w_point[1, w]
+                cz = pos[2, p] - dist * nwz - w_point[2, w]
+                # the bond's couple on p: out_ti minus the lever term dist*(-n_w) x F
+                mx = b_ti[0, b] + dist * (nwy * bfz - nwz * bfy)
+                my = b_ti[1, b] + dist * (nwz * bfx - nwx * bfz)
+                mz = b_ti[2, b] + dist * (nwx * bfy - nwy * bfx)
+                wall_ch[slot, w, 0] -= bfx
+                wall_ch[slot, w, 1] -= bfy
+                wall_ch[slot, w, 2] -= bfz
+                wall_ch[slot, w, 3] -= cy * bfz - cz * bfy + mx
+                wall_ch[slot, w, 4] -= cz * bfx - cx * bfz + my
+                wall_ch[slot, w, 5] -= cx * bfy - cy * bfx + mz
         force[0, p] = fx
         force[1, p] = fy
         force[2, p] = fz
@@ -311,35 +355,41 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
             # work done on the rest of the system by the driven particle
             w_dr -= (fx * vel[0, p] + fy * vel[1, p] + fz * vel[2, p]
                      + tx * om[0, p] + ty * om[1, p] + tz * om[2, p]) * dt_inc
-            vx = vel[0, p]
-            vy = vel[1, p]
-            vz = vel[2, p]
         else:
+            m = mass[p]
             w_g += m * (gx * vel[0, p] + gy * vel[1, p] + gz * vel[2, p]) * dt_inc
-            im = inv_mass[p]
             if kick:
+                im = inv_mass[p]
                 ii = inv_inertia[p]
-                for c in range(3):
-                    f = force[c, p]
-                    v = vel[c, p]
-                    fd = _damped(f, v, alpha)
-                    e_d += (f - fd) * v * h
-                    vel[c, p] = v + h * fd * im
-                    t = torque[c, p]
-                    wv = om[c, p]
-                    td = _damped(t, wv, alpha)
-                    e_d += (t - td) * wv * h
-                    om[c, p] = wv + h * td * ii
-            # predict the next half-step velocity (same expression as kick_drift)
-            vx = vel[0, p] + h * _damped(fx, vel[0, p], alpha) * im
-            vy = vel[1, p] + h * _damped(fy, vel[1, p], alpha) * im
-            vz = vel[2, p] + h * _damped(fz, vel[2, p], alpha) * im
-        ex = pos[0, p] + dt * vx - x_ref[0, p]
-        ey = pos[1, p] + dt * vy - x_ref[1, p]
-        ez = pos[2, p] + dt * vz - x_ref[2, p]
-        e2 = ex * ex + ey * ey + ez * ez
-        if e2 > disp:
-            disp = e2
+                # second half kick, then (drift) the next step's first one with the same force
+                for _ in range(2 if drift else 1):
+                    for c in range(3):
+                        f = force[c, p]
+                        v = vel[c, p]
+                        fd = _damped(f, v, alpha)
+                        e_d += (f - fd) * v * h
+                        vel[c, p] = v + h * fd * im
+                        t = torque[c, p]
+                        wv = om[c, p]
+                        td = _damped(t, wv, alpha)
+                        e_d += (t - td) * wv * h
+                        om[c, p] = wv + h * td * ii
+        if drift:
+            x = pos[0, p] + dt * vel[0, p]
+            y = pos[1, p] + dt * vel[1, p]
+            z = pos[2, p] + dt * vel[2, p]
+            pos[0, p] = x
+            pos[1, p] = y
+            pos[2, p] = z
+            if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
+                    and prm.lo_z <= z <= prm.hi_z):
+                lost += 1.0
+            ex = x - x_ref[0, p]
+            ey = y - x_ref[1, p]
+            ez = z - x_ref[2, p]
+            e2 = ex * ex + ey * ey + ez * ez
+            if e2 > disp:
+                disp = e2
     ch_acc[slot, 0] += e_h
     ch_acc[slot, 1] += e_f
     ch_acc[slot, 6] += e_d
@@ -348,131 +398,81 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, d
     if disp > ch_acc[slot, 9]:
         ch_acc[slot, 9] = disp
     ch_acc[slot, 10] += nan
-
-
-@njit(cache=True)
-def _init_forces(P, prm):
-    """Gravity into ``P.force``, zero torque (the serial driver then scatters into them)."""
-    for p in range(P.radius.shape[0]):
-        m = P.mass[p]
-        P.force[0, p] = m * prm.gx
-        P.force[1, p] = m * prm.gy
-        P.force[2, p] = m * prm.gz
-        P.torque[0, p] = 0.0
-        P.torque[1, p] = 0.0
-        P.torque[2, p] = 0.0
-
-
-@njit(cache=True)
-def _bounds(n, nch, ch):
-    size = (n + nch - 1) // nch
-    return min(n, ch * size), min(n, (ch + 1) * size)
+    ch_acc[slot, 11] += lost
 
 
 @njit(cache=True, parallel=True)
-def _kick_par(P, prm, ch_acc):
+def _drift_par(P, prm, ch_acc):
     """Parallel drivers: one call per chunk (NamedTuples are copied on each call, so chunks
-    are few and large); each chunk writes only its own particles/rows/bonds: race-free."""
+    are few and large); each chunk writes only its own particles' state: race-free."""
     n = P.radius.shape[0]
     nch = ch_acc.shape[0]
     for ch in prange(nch):
         lo, hi = _bounds(n, nch, ch)
-        kick_drift_chunk(lo, hi, ch, P, prm, ch_acc)
+        drift_chunk(lo, hi, ch, P, prm, ch_acc)
 
 
 @njit(cache=True, parallel=True)
-def _pairs_par(P, C, B, W, prm, dt_inc, time, ch_acc):
-    """Contacts and bonds in one parallel region (they write disjoint arrays): tasks
-    0..nch-1 are chunks of contact rows, nch..2nch-1 chunks of bonds."""
-    n = P.radius.shape[0]
-    nb = B.i.shape[0]
-    nch = ch_acc.shape[0]
-    for t in prange(2 * nch):
-        if t < nch:
-            lo, hi = _bounds(n, nch, t)
-            contact_chunk(lo, hi, t, P, C, prm, dt_inc, ch_acc, False)
-        else:
-            lo, hi = _bounds(nb, nch, t - nch)
-            bond_chunk(lo, hi, t - nch, P, B, W, prm, dt_inc, time, ch_acc, False)
-
-
-@njit(cache=True, parallel=True)
-def _gather_par(P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch):
+def _force_par(P, C, B, W, prm, dt_inc, time, ch_acc):
     n = P.radius.shape[0]
     nch = ch_acc.shape[0]
     for ch in prange(nch):
         lo, hi = _bounds(n, nch, ch)
-        gather_chunk(lo, hi, ch, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, False)
+        force_chunk(lo, hi, ch, P, C, B, W, prm, dt_inc, time, ch_acc)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _wall_reactions(P, B, W, prm, dt_inc, wall_ch):
-    """Total force/moment on each wall (contacts + wall bonds) and the work walls do."""
+@njit(cache=True, parallel=True)
+def _finish_par(P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch):
+    n = P.radius.shape[0]
+    nch = ch_acc.shape[0]
+    for ch in prange(nch):
+        lo, hi = _bounds(n, nch, ch)
+        finish_chunk(lo, hi, ch, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch)
+
+
+@njit(**KERNEL)
+def move_walls(W, dt):
+    for w in range(W.point.shape[1]):
+        for c in range(3):
+            W.point[c, w] += dt * W.vel[c, w]
+            W.disp[c, w] += dt * W.vel[c, w]
+
+
+@njit(**KERNEL)
+def evaluate(P, C, B, W, prm, dt_inc, kick, drift, time, acc, ch_acc, wall_ch):
+    """Passes A and B over all chunks (``ch_acc.shape[0]`` of them): forces at the current
+    positions, the second half kick if ``kick``, the next drift if ``drift``. Accumulates the
+    energies into ``acc`` and sets the wall reactions. Returns (NaN flag, lost flag of the
+    drift, largest displacement from the Verlet reference after the drift).
+
+    ``dt_inc`` is the time over which the half-step velocities act on the incremental
+    (tangential, rotational) deformations: dt during a step, 0 for a state re-evaluation.
+    """
+    nch = ch_acc.shape[0]
+    n = P.radius.shape[0]
+    ch_acc[:] = 0.0
+    wall_ch[:] = 0.0
+    if nch > 1:
+        _force_par(P, C, B, W, prm, dt_inc, time, ch_acc)
+        _finish_par(P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch)
+    else:
+        force_chunk(0, n, 0, P, C, B, W, prm, dt_inc, time, ch_acc)
+        finish_chunk(0, n, 0, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch)
     nw = W.point.shape[1]
     work = 0.0
     for w in range(nw):
         for c in range(6):
             s = 0.0
-            for ch in range(wall_ch.shape[0]):
+            for ch in range(nch):
                 s += wall_ch[ch, w, c]
             if c < 3:
                 W.force[c, w] = s
             else:
                 W.moment[c - 3, w] = s
-    for b in range(prm.n_particle_bonds, B.i.shape[0]):
-        if B.intact[b]:
-            w = B.wall[b]
-            if W.active[w]:
-                fx = B.out_f[0, b]
-                fy = B.out_f[1, b]
-                fz = B.out_f[2, b]
-                i = B.i[b]
-                nwx = W.normal[0, w]
-                nwy = W.normal[1, w]
-                nwz = W.normal[2, w]
-                dist = ((P.pos[0, i] - W.point[0, w]) * nwx + (P.pos[1, i] - W.point[1, w]) * nwy
-                        + (P.pos[2, i] - W.point[2, w]) * nwz)
-                cx = P.pos[0, i] - dist * nwx - W.point[0, w]
-                cy = P.pos[1, i] - dist * nwy - W.point[1, w]
-                cz = P.pos[2, i] - dist * nwz - W.point[2, w]
-                W.force[0, w] -= fx
-                W.force[1, w] -= fy
-                W.force[2, w] -= fz
-                # the bond's couple on i: out_ti minus the lever term dist*(-n_w) x F
-                mx = B.out_ti[0, b] + dist * (nwy * fz - nwz * fy)
-                my = B.out_ti[1, b] + dist * (nwz * fx - nwx * fz)
-                mz = B.out_ti[2, b] + dist * (nwx * fy - nwy * fx)
-                W.moment[0, w] -= cy * fz - cz * fy + mx
-                W.moment[1, w] -= cz * fx - cx * fz + my
-                W.moment[2, w] -= cx * fy - cy * fx + mz
-    for w in range(nw):
         if W.active[w]:
             work -= (W.force[0, w] * W.vel[0, w] + W.force[1, w] * W.vel[1, w]
                      + W.force[2, w] * W.vel[2, w]) * dt_inc
-    return work
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
-    """Evaluate all forces at the current positions (and the second half kick if ``kick``).
-
-    ``dt_inc`` is the time over which the half-step velocities act on the incremental
-    (tangential, rotational) deformations: dt during a step, 0 for a state re-evaluation.
-    Returns the flag bits (NaN).
-    """
-    nch = NCHUNK if par else 1
-    ch_acc = np.zeros((nch, N_CH_ACC))
-    wall_ch = np.zeros((nch, W.point.shape[1], 6))
-    n = P.radius.shape[0]
-    if par:
-        _pairs_par(P, C, B, W, prm, dt_inc, time, ch_acc)
-        _gather_par(P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch)
-    else:
-        _init_forces(P, prm)
-        contact_chunk(0, n, 0, P, C, prm, dt_inc, ch_acc, True)
-        bond_chunk(0, B.i.shape[0], 0, P, B, W, prm, dt_inc, time, ch_acc, True)
-        gather_chunk(0, n, 0, P, C, B, W, prm, dt_inc, kick, ch_acc, wall_ch, True)
-    acc[A_WORK_WALLS] += _wall_reactions(P, B, W, prm, dt_inc, wall_ch)
+    acc[A_WORK_WALLS] += work
     tot = ch_acc.sum(axis=0)
     acc[A_HYST] += tot[0]
     acc[A_FRICTION] += tot[1]
@@ -484,54 +484,112 @@ def forces(P, C, B, W, prm, dt_inc, kick, time, acc, par):
     acc[A_WORK_GRAVITY] += tot[7]
     acc[A_WORK_DRIVEN] += tot[8]
     acc[A_WORK_RESIDUAL] += tot[12]
-    acc[A_NEXT_DISP] = math.sqrt(ch_acc[:, 9].max())
-    return F_NAN if tot[10] > 0 else 0
+    return tot[10] > 0, tot[11] > 0, math.sqrt(ch_acc[:, 9].max())
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def run_steps(P, C, B, W, prm, acc, n_steps, par):
-    """Advance up to ``n_steps`` steps. Returns (flags, steps done).
+@njit(**KERNEL)
+def _after_drift(W, prm, acc):
+    move_walls(W, prm.dt)
+    acc[A_TIME] += prm.dt
+    acc[A_STEP] += 1.0
+    acc[A_DRIFTS] += 1.0
+    acc[A_PHASE] = 1.0
 
-    Stops early with ``REBUILD`` before a drift that would move a particle more than half the
-    skin from its Verlet reference (the caller rebuilds the list and calls again), and with
-    ``NAN``/``LOST`` after the step where that happened.
+
+@njit(**KERNEL)
+def run_steps(P, C, B, W, prm, acc, n_steps, nch):
+    """Complete up to ``n_steps`` steps on ``nch`` chunks. Returns (flags, steps completed).
+
+    Entered with ``acc[A_PHASE]`` = 0 (forces valid at the positions, full-step velocities)
+    it starts with the first half kick and drift; with 1 (after a ``REBUILD`` return) that
+    drift is done and the step's forces are due. Returns ``REBUILD`` (phase 1) when a drift
+    took a particle more than half the skin from its Verlet reference, ``TOO_FAST`` when that
+    happened in the first drift after a rebuild, and ``NAN``/``LOST`` after the step where
+    that happened.
     """
-    ch_acc = np.zeros((NCHUNK if par else 1, N_CH_ACC))
+    if n_steps <= 0:
+        return 0, 0
+    ch_acc = np.zeros((nch, N_CH_ACC))
+    wall_ch = np.zeros((nch, W.point.shape[1], 6))
     n = P.radius.shape[0]
-    for s in range(n_steps):
-        if acc[A_NEXT_DISP] > prm.half_skin:
-            return F_REBUILD, s
-        ch_acc[:, 6] = 0.0
-        ch_acc[:, 11] = 0.0
-        if par:
-            _kick_par(P, prm, ch_acc)
+    lost = False
+    if acc[A_PHASE] == 0.0:
+        if nch > 1:
+            _drift_par(P, prm, ch_acc)
         else:
-            kick_drift_chunk(0, n, 0, P, prm, ch_acc)
-        move_walls(W, prm.dt)
+            drift_chunk(0, n, 0, P, prm, ch_acc)
         acc[A_DAMPING] += ch_acc[:, 6].sum()
-        acc[A_TIME] += prm.dt
-        acc[A_STEP] += 1.0
-        flag = forces(P, C, B, W, prm, prm.dt, True, acc[A_TIME], acc, par)
-        if ch_acc[:, 11].sum() > 0:
-            flag |= F_LOST
-        if flag:
-            return flag, s + 1
-    return 0, n_steps
+        _after_drift(W, prm, acc)
+        lost = ch_acc[:, 11].sum() > 0
+        if not lost and math.sqrt(ch_acc[:, 9].max()) > prm.half_skin:
+            return (F_TOO_FAST if acc[A_DRIFTS] == 1.0 else F_REBUILD), 0
+    done = 0
+    while True:
+        more = done + 1 < n_steps and not lost
+        nan, lost_next, disp = evaluate(P, C, B, W, prm, prm.dt, True, more, acc[A_TIME], acc,
+                                        ch_acc, wall_ch)
+        done += 1
+        acc[A_PHASE] = 0.0
+        if lost:
+            return F_LOST | (F_NAN if nan else 0), done
+        if nan:
+            return F_NAN, done
+        if not more:
+            return 0, done
+        _after_drift(W, prm, acc)
+        if lost_next:
+            lost = True  # complete this step, then report
+        elif disp > prm.half_skin:
+            return (F_TOO_FAST if acc[A_DRIFTS] == 1.0 else F_REBUILD), done
 
 
-@njit(cache=True)
-def predict_displacement(P, prm):
-    """Largest |x + dt v_half - x_ref| for the next drift (after the caller changed the state)."""
-    n = P.radius.shape[0]
-    h = 0.5 * prm.dt
-    big = 0.0
-    for p in range(n):
-        e2 = 0.0
-        for c in range(3):
-            v = P.vel[c, p]
-            if not P.fixed[p]:
-                v += h * _damped(P.force[c, p], v, prm.local_damping) * P.inv_mass[p]
-            e = P.pos[c, p] + prm.dt * v - P.x_ref[c, p]
-            e2 += e * e
-        big = max(big, e2)
-    return math.sqrt(big)
+@njit(**KERNEL)
+def stored_energies(P, C, B, W, inertia, eps2, r_t, moments, npb):
+    """(kinetic, contact elastic, bond elastic) energy, J, of the current state (one pass each
+    over particles, touching pairs, wall contacts and intact bonds).
+
+    Contact springs store F_n²/2K_nu + |F_t|²/2K_t (K_nu = K_nl/ε², K_t = r_t K_nl); an intact
+    bond ½K_n A s_n² + ½K_t A |s_t|² (+ ½K_t J θ_n² + ½K_n I |θ_t|² with moments).
+    """
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    kin = 0.0
+    for p in range(P.radius.shape[0]):
+        kin += 0.5 * P.mass[p] * (vel[0, p] ** 2 + vel[1, p] ** 2 + vel[2, p] ** 2)
+        kin += 0.5 * inertia[p] * (om[0, p] ** 2 + om[1, p] ** 2 + om[2, p] ** 2)
+    kp = P.k_particle
+    ec = 0.0
+    for k in range(C.pj.shape[0]):
+        if C.touch[k]:
+            kl = series(kp[C.pi[k]], kp[C.pj[k]])
+            ft2 = C.ft[0, k] ** 2 + C.ft[1, k] ** 2 + C.ft[2, k] ** 2
+            ec += C.fn[k] ** 2 * eps2 / (2.0 * kl) + ft2 / (2.0 * r_t * kl)
+    for w in range(W.point.shape[1]):
+        for p in range(P.radius.shape[0]):
+            if W.sn[w, p] > 0.0:
+                kl = series(kp[p], P.k_boundary[p])
+                ft2 = W.ft[w, 0, p] ** 2 + W.ft[w, 1, p] ** 2 + W.ft[w, 2, p] ** 2
+                ec += W.fn[w, p] ** 2 * eps2 / (2.0 * kl) + ft2 / (2.0 * r_t * kl)
+    eb = 0.0
+    for b in range(B.i.shape[0]):
+        if not B.intact[b]:
+            continue
+        i = B.i[b]
+        if b < npb:
+            j = B.j[b]
+            d = math.sqrt((pos[0, j] - pos[0, i]) ** 2 + (pos[1, j] - pos[1, i]) ** 2
+                          + (pos[2, j] - pos[2, i]) ** 2)
+        else:
+            w = B.wall[b]
+            d = ((pos[0, i] - W.point[0, w]) * W.normal[0, w]
+                 + (pos[1, i] - W.point[1, w]) * W.normal[1, w]
+                 + (pos[2, i] - W.point[2, w]) * W.normal[2, w])
+        sn = d - B.length0[b]
+        st2 = B.s_t[0, b] ** 2 + B.s_t[1, b] ** 2 + B.s_t[2, b] ** 2
+        e = 0.5 * B.kna[b] * sn * sn + 0.5 * B.kta[b] * st2
+        if moments:
+            th2 = B.theta_t[0, b] ** 2 + B.theta_t[1, b] ** 2 + B.theta_t[2, b] ** 2
+            e += 0.5 * B.ktj[b] * B.theta_n[b] ** 2 + 0.5 * B.kni[b] * th2
+        eb += e
+    return kin, ec, eb

@@ -1,7 +1,8 @@
 """Force laws: physics only, scalars in, scalars out (no index arrays).
 
 Each law is a tiny ``@njit(inline="always")`` function that the pair loops call with scalars, so
-that no array is passed (and reference-counted) per call. New optional laws are added here, with an
+that no array is passed (and reference-counted) per call; inlined, it is compiled with the loop's
+fast-math flags (:data:`FASTMATH`). New optional laws are added here, with an
 entry in :class:`ContactLaw` / :class:`BondLaw`, and the loop dispatches on the integer.
 """
 
@@ -11,6 +12,9 @@ import math
 from enum import IntEnum
 
 from numba import njit
+
+# fast-math flags of every kernel: not nnan/ninf, so that the NaN checks keep working
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 
 class ContactLaw(IntEnum):
@@ -31,7 +35,7 @@ class OptionalLaw(IntEnum):
     ROLLING_RESISTANCE = 0  # ContactParams.rolling_friction > 0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def walton_braun(s, ds, f_prev, k_load, k_unload, lam):
     """Walton & Braun (1986) hysteretic linear spring, paper eqs 1–4.
 
@@ -46,53 +50,83 @@ def walton_braun(s, ds, f_prev, k_load, k_unload, lam):
     return trial if trial > floor else floor
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def series(k1, k2):
     """Series combination 1/k = 1/k1 + 1/k2 (paper eq 5)."""
     return k1 * k2 / (k1 + k2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def rotate_tangential(tx, ty, tz, nx, ny, nz, spin):
     """Carry a tangential history vector into the plane normal to the current unit normal n.
 
     Removes the component along n, turns it by the angle ``spin`` about n (the mean spin of the
     pair over the step) and restores its length, so a rigid rotation neither creates nor destroys
     elastic deformation (objectivity).
+
+    With u the projected vector, |u + spin n × u|² = |u|² (1 + spin²) and |u|² = |t|² - (t·n)²
+    (n is a unit vector), so the squared length after the turn is known without summing it; the
+    restoring factor sqrt(|t|²/|u'|²) = (1 - x)^(-1/2), x = 1 - |u'|²/|t|², is the series
+    1 + x/2 + 3x²/8 (error below 5x³/16 < 4e-19 for |x| < 1e-6, every ordinary step) and
+    the square root otherwise.
     """
     t2 = tx * tx + ty * ty + tz * tz
     if t2 == 0.0:
         return 0.0, 0.0, 0.0
+    inv_t2 = 1.0 / t2  # depends on the stored vector only: off the critical path
     dot = tx * nx + ty * ny + tz * nz
     ux = tx - dot * nx
     uy = ty - dot * ny
     uz = tz - dot * nz
     ux, uy, uz = (ux + spin * (ny * uz - nz * uy), uy + spin * (nz * ux - nx * uz),
                   uz + spin * (nx * uy - ny * ux))
-    u2 = ux * ux + uy * uy + uz * uz
-    if u2 == 0.0:
-        return 0.0, 0.0, 0.0
-    delta = t2 - u2
-    if abs(delta) < 1e-6 * t2:
-        # small turn (every ordinary step): sqrt(t2/u2) = 1 + delta/(2 u2) to O((delta/u2)^2)
-        # < 1e-12, which saves the square root
-        f = 1.0 + 0.5 * delta / u2
+    p2 = dot * dot
+    x = (p2 - spin * spin * (t2 - p2)) * inv_t2
+    if abs(x) < 1e-6:
+        f = 1.0 + x * (0.5 + 0.375 * x)
     else:
+        u2 = ux * ux + uy * uy + uz * uz
+        if u2 == 0.0:
+            return 0.0, 0.0, 0.0
         f = math.sqrt(t2 / u2)
     return ux * f, uy * f, uz * f
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def rotate_tangential_select(tx, ty, tz, nx, ny, nz, spin):
+    """:func:`rotate_tangential` without branches, for vectorised loops: both factors are
+    computed and one is selected (the large-turn factor uses the closed-form |u'|²), and a
+    zero vector (or one along n) gives zero."""
+    t2 = tx * tx + ty * ty + tz * tz
+    dot = tx * nx + ty * ny + tz * nz
+    ux = tx - dot * nx
+    uy = ty - dot * ny
+    uz = tz - dot * nz
+    vx = ux + spin * (ny * uz - nz * uy)
+    vy = uy + spin * (nz * ux - nx * uz)
+    vz = uz + spin * (nx * uy - ny * ux)
+    p2 = dot * dot
+    x = (p2 - spin * spin * (t2 - p2)) / (t2 if t2 > 0.0 else 1.0)
+    u2 = (t2 - p2) * (1.0 + spin * spin)
+    f_root = math.sqrt(t2 / (u2 if u2 > 0.0 else 1.0))
+    f = 1.0 + x * (0.5 + 0.375 * x) if abs(x) < 1e-6 else f_root
+    f = f if u2 > 0.0 else 0.0
+    return vx * f, vy * f, vz * f
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def coulomb(tx, ty, tz, fn, mu_s, mu_d, sliding):
     """Coulomb limit with static/dynamic friction on a trial tangential force.
 
     A sticking contact slides once |F_t| > μ_s F_n and then carries μ_d F_n; a sliding contact
     keeps sliding while the trial force exceeds μ_d F_n, and sticks again below it.
-    Returns (fx, fy, fz, sliding).
+    Returns (fx, fy, fz, sliding). (|F_t| > limit is tested on squares: the square root is taken
+    only for a sliding contact.)
     """
     limit = (mu_d if sliding else mu_s) * fn
-    t = math.sqrt(tx * tx + ty * ty + tz * tz)
-    if t > limit:
+    t2 = tx * tx + ty * ty + tz * tz
+    if limit < 0.0 or t2 > limit * limit:
+        t = math.sqrt(t2)
         if t == 0.0:
             return 0.0, 0.0, 0.0, 1
         f = mu_d * fn / t
@@ -100,7 +134,7 @@ def coulomb(tx, ty, tz, fn, mu_s, mu_d, sliding):
     return tx, ty, tz, 0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def rolling_resistance(wx, wy, wz, nx, ny, nz, fn, mu_r, r_eff, i_red, dt):
     """Rolling resistance torque on i, Ai et al. (2011) model A (constant torque).
 

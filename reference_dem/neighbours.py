@@ -147,3 +147,27 @@ def _as_soa(pos, radius):
     if pos.shape != (n, 3):
         raise ValueError(f"pos has shape {pos.shape}; need ({n}, 3)")
     return np.ascontiguousarray(pos.T)
+
+
+def _spread_bits(v):
+    """Insert two zero bits between the low 21 bits of each uint64 (3-D Morton interleave)."""
+    v = v & np.uint64(0x1FFFFF)
+    for shift, mask in ((32, 0x1F00000000FFFF), (16, 0x1F0000FF0000FF), (8, 0x100F00F00F00F00F),
+                        (4, 0x10C30C30C30C30C3), (2, 0x1249249249249249)):
+        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
+    return v
+
+
+def spatial_order(pos, cell):
+    """A permutation of the particles along a Z-order (Morton) curve of cells of size ``cell``.
+
+    Particles near each other in space get nearby indices, so the pair and bond loops read
+    memory nearly in sequence and contiguous index ranges (the chunks of the parallel step) are
+    compact regions. ``pos`` is (N, 3); ties (same cell) keep their input order.
+    """
+    pos = np.asarray(pos, dtype=np.float64)
+    c = np.floor((pos - pos.min(axis=0)) / float(cell))
+    c = np.minimum(c, 2**21 - 1).astype(np.uint64)
+    key = _spread_bits(c[:, 0]) | (_spread_bits(c[:, 1]) << np.uint64(1)) | (
+        _spread_bits(c[:, 2]) << np.uint64(2))
+    return np.argsort(key, kind="stable")

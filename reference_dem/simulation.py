@@ -3,6 +3,11 @@
 All physics runs in compiled kernels (:mod:`reference_dem.integrator`); this class validates
 input once, owns the arrays, rebuilds the Verlet list when a kernel asks for it, and turns kernel
 flags into :class:`reference_dem.errors.DEMError` exceptions.
+
+Internally the particles are stored along a space-filling (Morton) curve of the initial
+positions, so that neighbours are near in memory and each thread's chunk is a compact region.
+Every public method speaks the user's particle order and indices (and lists the bonds in the
+order of :meth:`Simulation.bonds`); ``_order[k]`` is the user index of internal particle k.
 """
 
 from __future__ import annotations
@@ -16,14 +21,22 @@ import numpy as np
 
 from . import arrays as A
 from .arrays import ParticleArrays, StepParams, WallArrays
-from .bonds import damping_coefficients, empty_bonds, find_bonds, make_bonds
+from .bonds import (
+    bond_constants,
+    bond_partition,
+    damping_coefficients,
+    empty_bonds,
+    find_bonds,
+    make_bonds,
+)
 from .contacts import reset_wall_history
 from .errors import Flag, TimeStepError, raise_for_flags
-from .integrator import F_REBUILD, forces, predict_displacement, run_steps
+from .integrator import F_REBUILD, N_CH_ACC, evaluate, run_steps, stored_energies
+from .neighbours import spatial_order
 from .params import BondParams, ContactParams, Wall
 from .state import Particles, check_particles
 from .timestep import bond_time_scale, contact_time_scale
-from .verlet import build_contacts
+from .verlet import build_contacts, partition_contacts
 
 
 class Snapshot(NamedTuple):
@@ -104,7 +117,9 @@ class Simulation:
         Cundall local damping coefficient α in [0, 1) (0 = off).
     gravity : 3 floats, m/s²
     threads : int
-        Number of threads for the compiled kernels (numba prange, OpenMP layer).
+        Number of threads for the compiled kernels (numba prange, OpenMP layer); also a
+        settable attribute. Results are bit-identical run to run for a given thread count;
+        another count sums some forces in another order (differences at round-off level).
     skin : float or None
         Verlet skin, m (default 0.2 × the mean radius).
     domain : (lo, hi) or None
@@ -142,24 +157,30 @@ class Simulation:
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ValueError(f"gravity = {gravity!r}; must be 3 finite numbers")
         self._gravity = g
-        nmax = numba.config.NUMBA_NUM_THREADS
-        if not (isinstance(threads, int | np.integer) and 1 <= threads <= nmax):
-            raise ValueError(f"threads = {threads!r}; allowed 1..{nmax}")
-        self.threads = int(threads)
+        self._threads = self._check_threads(threads)
 
         p = particles
         n = p.n
-        r = np.ascontiguousarray(p.radius, dtype=float)
-        mass = np.ascontiguousarray(p.mass, dtype=float)
-        inertia = np.ascontiguousarray(p.inertia, dtype=float)
+        # internal order: along a Morton curve of cells one mean diameter wide
+        order = spatial_order(p.positions, 2.0 * float(np.mean(p.radius)))
+        self._order = order
+        self._rank = np.empty(n, np.int64)  # user index -> internal index
+        self._rank[order] = np.arange(n)
+        r = np.ascontiguousarray(np.asarray(p.radius, dtype=float)[order])
+        mass = np.ascontiguousarray(np.asarray(p.mass, dtype=float)[order])
+        inertia = np.ascontiguousarray(np.asarray(p.inertia, dtype=float)[order])
         self._inertia = inertia.copy()
-        self._group = np.asarray(p.group, dtype=np.int64).copy()
-        pos = np.ascontiguousarray(np.asarray(p.positions, dtype=float).T)
+        self._group = np.asarray(p.group, dtype=np.int64).copy()  # user order
+
+        def soa(a):
+            return np.ascontiguousarray(np.asarray(a, dtype=float)[order].T)
+
+        pos = soa(p.positions)
         self._P = ParticleArrays(
-            pos, np.ascontiguousarray(np.asarray(p.velocities, float).T),
-            np.ascontiguousarray(np.asarray(p.omega, float).T), np.zeros((3, n)),
-            np.zeros((3, n)), r.copy(), mass.copy(), 1.0 / mass, 1.0 / inertia,
-            np.asarray(p.fixed, bool).astype(np.uint8), np.zeros(n), np.zeros(n), pos.copy(),
+            pos, soa(p.velocities), soa(p.omega), np.zeros((3, n)), np.zeros((3, n)), r.copy(),
+            mass.copy(), 1.0 / mass, 1.0 / inertia,
+            np.asarray(p.fixed, bool)[order].astype(np.uint8), np.zeros(n), np.zeros(n),
+            np.zeros(n), pos.copy(),
         )
         self._set_stiffness_arrays()
         nw = len(walls)
@@ -181,10 +202,13 @@ class Simulation:
             raise ValueError(f"skin = {skin!r}; must be a finite length > 0 (m)")
         self._skin = skin
         self._domain = self._make_domain(domain)
+        self._nch = self._threads  # one chunk per thread
         self._B = empty_bonds(n)
+        self._bview = np.zeros(0, np.int64)  # user bond position -> internal bond index
         self._n_particle_bonds = 0
+        self._damped = 0
         self._bonded = False
-        self._C = build_contacts(self._P.pos, r, skin, None)
+        self._C = build_contacts(self._P.pos, r, skin, None, self._nch)
         self._acc = np.zeros(A.N_ACC)
         self._dt_requested = None if dt is None else float(dt)
         if self._dt_requested is not None and not (
@@ -195,10 +219,36 @@ class Simulation:
         self._forces_valid = False
 
     # ------------------------------------------------------------------ setup helpers
+    @staticmethod
+    def _check_threads(threads) -> int:
+        nmax = numba.config.NUMBA_NUM_THREADS
+        if not (isinstance(threads, int | np.integer) and 1 <= threads <= nmax):
+            raise ValueError(f"threads = {threads!r}; allowed 1..{nmax}")
+        return int(threads)
+
+    @property
+    def threads(self) -> int:
+        """Threads of the compiled step (settable)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value):
+        self._threads = self._check_threads(value)
+        self._set_chunks(self._threads)
+
+    def _set_chunks(self, nch: int):
+        """Split the particles into ``nch`` chunks (one per thread; more also work)."""
+        if nch != self._nch:
+            self._nch = int(nch)
+            self._C = partition_contacts(self._C, self._nch)
+            self._B = bond_partition(self._B, self._P.radius.shape[0], self._n_particle_bonds,
+                                     self._nch)
+
     def _set_stiffness_arrays(self):
         r = self._P.radius
         self._P.k_particle[:] = self._contact.E * 2.0 * r
         self._P.k_boundary[:] = self._contact.E_boundary * 2.0 * r
+        self._P.inv_k_particle[:] = 1.0 / self._P.k_particle
 
     def _make_domain(self, domain):
         pts = self._P.pos
@@ -214,9 +264,9 @@ class Simulation:
             raise ValueError(f"domain = {domain!r}; need ((x,y,z)_lo, (x,y,z)_hi) with lo < hi")
         outside = np.any((self._P.pos < lo[:, None]) | (self._P.pos > hi[:, None]), axis=0)
         if outside.any():
-            k = int(np.flatnonzero(outside)[0])
-            raise ValueError(f"particle {k} at {self._P.pos[:, k].tolist()} lies outside "
-                             f"domain {domain!r}")
+            k = int(np.flatnonzero(outside[self._rank])[0])  # first in the user's order
+            raise ValueError(f"particle {k} at {self._P.pos[:, self._rank[k]].tolist()} lies "
+                             f"outside domain {domain!r}")
         return lo, hi
 
     def _check_wall_side(self, k):
@@ -227,8 +277,8 @@ class Simulation:
             raise ValueError(
                 f"wall {k} (point {self._W.point[:, k].tolist()}, normal "
                 f"{self._W.normal[:, k].tolist()}): {int(bad.sum())} particle centre(s) lie on "
-                f"or behind the plane (worst: particle {q}, signed distance {dist[q]:.6g} m); "
-                "particle centres must be on the normal's side"
+                f"or behind the plane (worst: particle {int(self._order[q])}, signed distance "
+                f"{dist[q]:.6g} m); particle centres must be on the normal's side"
             )
 
     def _update_dt(self):
@@ -254,6 +304,7 @@ class Simulation:
             c.rolling_friction,
             int(self._bond_params.moments), 0.5 * self._skin, float(lo[0]), float(lo[1]),
             float(lo[2]), float(hi[0]), float(hi[1]), float(hi[2]), int(self._n_particle_bonds),
+            int(self._damped),
         )
 
     # ------------------------------------------------------------------ public properties
@@ -302,8 +353,9 @@ class Simulation:
     def particles(self) -> Particles:
         """Copy of the current state as :class:`Particles` ((N, 3) arrays)."""
         P = self._P
-        return Particles(P.pos.T.copy(), P.vel.T.copy(), P.omega.T.copy(), P.radius.copy(),
-                         P.mass.copy(), self._inertia.copy(), P.fixed.astype(bool),
+        u = self._rank
+        return Particles(P.pos[:, u].T.copy(), P.vel[:, u].T.copy(), P.omega[:, u].T.copy(),
+                         P.radius[u], P.mass[u], self._inertia[u], P.fixed[u].astype(bool),
                          self._group.copy())
 
     def critical_time_step(self) -> float:
@@ -377,9 +429,7 @@ class Simulation:
 
     def set_particle_velocity(self, indices, velocity=None, omega=None):
         """Set velocity (m/s) and/or spin (rad/s) of particles (prescribed for fixed ones)."""
-        idx = np.atleast_1d(np.asarray(indices, dtype=np.int64))
-        if idx.size and (idx.min() < 0 or idx.max() >= self._P.radius.shape[0]):
-            raise ValueError(f"particle indices out of range 0..{self._P.radius.shape[0] - 1}")
+        idx = self._internal(indices)
         for name, arr, val in (("velocity", self._P.vel, velocity),
                                ("omega", self._P.omega, omega)):
             if val is None:
@@ -391,8 +441,15 @@ class Simulation:
 
     def set_fixed(self, indices, fixed=True):
         """Mark particles fixed (prescribed motion: they keep their velocity and spin) or free."""
+        self._P.fixed[self._internal(indices)] = 1 if fixed else 0
+
+    def _internal(self, indices) -> np.ndarray:
+        """Internal indices of the user's particle ``indices`` (checked)."""
         idx = np.atleast_1d(np.asarray(indices, dtype=np.int64))
-        self._P.fixed[idx] = 1 if fixed else 0
+        n = self._P.radius.shape[0]
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            raise ValueError(f"particle indices out of range 0..{n - 1}")
+        return self._rank[idx]
 
     # ------------------------------------------------------------------ bonds
     def activate_bonds(self, f_ac=0.05, walls=()) -> dict:
@@ -418,7 +475,7 @@ class Simulation:
         bi, bj, bw, rb, l0, npb = find_bonds(P.pos, P.radius, self._W.point, self._W.normal,
                                              walls, f)
         B = make_bonds(P.radius.shape[0], self._bond_params, P.mass, P.radius, bi, bj, bw, rb,
-                       l0)
+                       l0, npb, self._nch)
         old_B, old_n = self._B, self._n_particle_bonds
         self._B, self._n_particle_bonds = B, npb
         try:
@@ -426,6 +483,16 @@ class Simulation:
         except ValueError:
             self._B, self._n_particle_bonds = old_B, old_n
             raise
+        # the user's bond order: particle bonds by (lower, higher) user index, then wall bonds
+        # by their wall's place in ``walls`` and the user index
+        ui = self._order[bi]
+        uj = self._order[np.maximum(bj, 0)]
+        lo_u, hi_u = np.minimum(ui[:npb], uj[:npb]), np.maximum(ui[:npb], uj[:npb])
+        place = {w: k for k, w in reversed(list(enumerate(walls)))}
+        wplace = np.array([place[int(w)] for w in bw[npb:]], dtype=np.int64)
+        self._bview = np.concatenate([np.lexsort((hi_u, lo_u)),
+                                      npb + np.lexsort((ui[npb:], wplace))]).astype(np.int64)
+        self._damped = int(bool(np.any(B.c_n > 0) or np.any(B.c_t > 0)))
         self._bonded = True
         self._forces_valid = False
         return {"particle": int(npb), "wall": int(bi.shape[0] - npb)}
@@ -434,10 +501,11 @@ class Simulation:
         """Per-bond stress limits (Pa), arrays of length n_bonds (or scalars), after activation."""
         self._require_bonds("bond_limits")
         nb = self.n_bonds
+        v = self._bview
         if sigma_max is not None:
-            self._B.sigma_max[:] = _positive_array("sigma_max", sigma_max, nb)
+            self._B.sigma_max[v] = _positive_array("sigma_max", sigma_max, nb)
         if tau_max is not None:
-            self._B.tau_max[:] = _positive_array("tau_max", tau_max, nb)
+            self._B.tau_max[v] = _positive_array("tau_max", tau_max, nb)
         self._forces_valid = False
 
     def bond_stiffness(self, k_n=None, k_t=None):
@@ -445,11 +513,12 @@ class Simulation:
         self._require_bonds("bond_stiffness")
         nb = self.n_bonds
         B = self._B
+        v = self._bview
         old = B.k_n.copy(), B.k_t.copy()
         if k_n is not None:
-            B.k_n[:] = _positive_array("k_n", k_n, nb)
+            B.k_n[v] = _positive_array("k_n", k_n, nb)
         if k_t is not None:
-            B.k_t[:] = _positive_array("k_t", k_t, nb)
+            B.k_t[v] = _positive_array("k_t", k_t, nb)
         try:
             self._update_dt()
         except ValueError:
@@ -459,6 +528,8 @@ class Simulation:
                                         B.i, B.j)
         B.c_n[:] = c_n
         B.c_t[:] = c_t
+        bond_constants(B, self._P.radius)
+        self._damped = int(bool(np.any(B.c_n > 0) or np.any(B.c_t > 0)))
         self._forces_valid = False
 
     def _require_bonds(self, what):
@@ -466,13 +537,42 @@ class Simulation:
             raise ValueError(f"{what} before activate_bonds; there are no bonds yet")
 
     def bonds(self) -> BondView:
-        """Copies of the bond arrays (see :class:`BondView`)."""
+        """Copies of the bond arrays (see :class:`BondView`), in user particle indices with
+        i < j, particle bonds sorted by (i, j), then the wall bonds."""
         B = self._B
-        return BondView(B.i.astype(np.int64), B.j.astype(np.int64), B.wall.astype(np.int64),
-                        B.intact.astype(bool), B.mode.astype(np.int64), B.break_time.copy(),
-                        B.break_pos.T.copy(), B.normal_force.copy(), B.shear_force.copy(),
-                        B.radius.copy(), B.k_n.copy(), B.k_t.copy(), B.sigma_max.copy(),
-                        B.tau_max.copy())
+        v = self._bview
+        npb = self._n_particle_bonds
+        ui = self._order[B.i]
+        uj = np.where(B.j >= 0, self._order[np.maximum(B.j, 0)], -1)
+        lo = ui.copy()
+        lo[:npb] = np.minimum(ui[:npb], uj[:npb])
+        uj[:npb] = np.maximum(ui[:npb], uj[:npb])
+        n_f, s_f = self._bond_forces()
+        return BondView(lo[v], uj[v], B.wall.astype(np.int64)[v], B.intact.astype(bool)[v],
+                        B.mode.astype(np.int64)[v], B.break_time[v], B.break_pos.T[v], n_f[v],
+                        s_f[v], B.radius[v], B.k_n[v], B.k_t[v], B.sigma_max[v], B.tau_max[v])
+
+    def _bond_lengths(self) -> np.ndarray:
+        """Current centre distance of each bond (distance to the plane for wall bonds), m."""
+        B, P, W = self._B, self._P, self._W
+        npb = self._n_particle_bonds
+        d = np.empty(B.i.shape[0])
+        d[:npb] = np.linalg.norm(P.pos[:, B.j[:npb]] - P.pos[:, B.i[:npb]], axis=0)
+        if B.i.shape[0] > npb:
+            wi = B.i[npb:]
+            ww = B.wall[npb:]
+            d[npb:] = ((P.pos[:, wi] - W.point[:, ww]) * W.normal[:, ww]).sum(axis=0)
+        return d
+
+    def _bond_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Elastic normal force K_n A (d - d_0) (tension > 0) and |K_t A s_t| of each bond at
+        the last evaluation, N (0 for broken bonds and for bonds to inactive walls)."""
+        B = self._B
+        live = B.intact.astype(bool)
+        live[self._n_particle_bonds:] &= self._W.active[B.wall[self._n_particle_bonds:]] > 0
+        n_f = np.where(live, B.kna * (self._bond_lengths() - B.length0), 0.0)
+        s_f = np.where(live, B.kta * np.sqrt((B.s_t**2).sum(axis=0)), 0.0)
+        return n_f, s_f
 
     # ------------------------------------------------------------------ stepping
     def _evaluate(self):
@@ -482,42 +582,49 @@ class Simulation:
         starts on the loading branch; the work of that jump is not physical work, so the
         dissipation counters are left unchanged by a re-evaluation.
         """
-        numba.set_num_threads(self.threads)
+        numba.set_num_threads(self._threads)
+        P = self._P
+        e = P.pos - P.x_ref
+        if np.isfinite(e).all() and float((e * e).sum(axis=0).max()) > (0.5 * self._skin) ** 2:
+            self._rebuild()  # the state was left mid-step by an error: the list may be stale
+        self._acc[A.A_PHASE] = 0.0
         keep = self._acc[[A.A_HYST, A.A_FRICTION]].copy()
-        flag = forces(self._P, self._C, self._B, self._W, self._params(), 0.0, False,
-                      self._acc[A.A_TIME], self._acc, self.threads > 1)
+        ch_acc = np.zeros((self._nch, N_CH_ACC))
+        wall_ch = np.zeros((self._nch, self.n_walls, 6))
+        nan, _, _ = evaluate(self._P, self._C, self._B, self._W, self._params(), 0.0, False,
+                             False, self._acc[A.A_TIME], self._acc, ch_acc, wall_ch)
         self._acc[[A.A_HYST, A.A_FRICTION]] = keep
         self._forces_valid = True
-        if flag:
-            raise_for_flags(flag, self.step_count, self.time)
+        if nan:
+            raise_for_flags(Flag.NAN, self.step_count, self.time)
 
     def _rebuild(self):
         P = self._P
-        self._C = build_contacts(P.pos, P.radius, self._skin, self._C)
+        self._C = build_contacts(P.pos, P.radius, self._skin, self._C, self._nch)
         P.x_ref[:] = P.pos
-        self._acc[A.A_NEXT_DISP] = predict_displacement(P, self._params())
-        if self._acc[A.A_NEXT_DISP] > 0.5 * self._skin:
-            raise_for_flags(Flag.TOO_FAST, self.step_count, self.time)
+        self._acc[A.A_DRIFTS] = 0.0
 
     def step(self, n=1):
         """Advance ``n`` steps. Raises a :class:`DEMError` subclass on NaN, lost particle or
-        instability (the state is left at the step where it happened)."""
+        instability (the state is left at the step where it happened; after a NaN or an
+        instability the positions may be one drift further)."""
         if not (isinstance(n, int | np.integer) and n >= 0):
             raise ValueError(f"n = {n!r}; must be an integer >= 0")
         if not self._forces_valid:
             self._evaluate()
         prm = self._params()
-        numba.set_num_threads(self.threads)
-        self._acc[A.A_NEXT_DISP] = predict_displacement(self._P, prm)
+        numba.set_num_threads(self._threads)
         done = 0
         while done < n:
             flag, k = run_steps(self._P, self._C, self._B, self._W, prm, self._acc, n - done,
-                                self.threads > 1)
+                                self._nch)
             done += k
             if flag == F_REBUILD:
                 self._rebuild()
                 continue
             if flag:
+                self._acc[A.A_PHASE] = 0.0
+                self._forces_valid = False
                 raise_for_flags(flag, self.step_count, self.time)
 
     def run(self, n_steps, every=1) -> Iterator[Snapshot]:
@@ -568,13 +675,13 @@ class Simulation:
         """Total force (N, 3) N on each particle at the last evaluation (incl. gravity)."""
         if not self._forces_valid:
             self._evaluate()
-        return self._P.force.T.copy()
+        return self._P.force[:, self._rank].T.copy()
 
     def particle_torques(self) -> np.ndarray:
         """Total torque (N, 3) N m on each particle at the last evaluation."""
         if not self._forces_valid:
             self._evaluate()
-        return self._P.torque.T.copy()
+        return self._P.torque[:, self._rank].T.copy()
 
     def group_force(self, group) -> np.ndarray:
         """Sum (3,) N of the forces on the particles whose group label is ``group``."""
@@ -595,23 +702,10 @@ class Simulation:
         """
         if not self._forces_valid:
             self._evaluate()
-        P, C, W = self._P, self._C, self._W
-        v2 = (P.vel**2).sum(axis=0)
-        w2 = (P.omega**2).sum(axis=0)
-        kin = float(0.5 * (P.mass * v2).sum() + 0.5 * (self._inertia * w2).sum())
-        eps2 = self._contact.restitution**2
-        rt = self._contact.tangential_ratio
-        t = C.touch.astype(bool)
-        kp = P.k_particle
-        kl = kp[C.pi[t]] * kp[C.pj[t]] / (kp[C.pi[t]] + kp[C.pj[t]])
-        ec = float((C.fn[t] ** 2 * eps2 / (2 * kl)).sum()
-                   + ((C.ft[:, t] ** 2).sum(axis=0) / (2 * rt * kl)).sum())
-        for w in range(self.n_walls):
-            on = W.sn[w] > 0
-            klw = kp[on] * P.k_boundary[on] / (kp[on] + P.k_boundary[on])
-            ec += float((W.fn[w, on] ** 2 * eps2 / (2 * klw)).sum()
-                        + ((W.ft[w][:, on] ** 2).sum(axis=0) / (2 * rt * klw)).sum())
-        eb = self._bond_elastic()
+        kin, ec, eb = stored_energies(self._P, self._C, self._B, self._W, self._inertia,
+                                      self._contact.restitution**2,
+                                      self._contact.tangential_ratio,
+                                      int(self._bond_params.moments), self._n_particle_bonds)
         acc = self._acc
         out = {
             "kinetic": kin,
@@ -631,23 +725,3 @@ class Simulation:
                           + out["bond_viscous"] + out["bond_released"] - out["work_walls"]
                           - out["work_gravity"] - out["work_driven"] - out["work_residual"])
         return out
-
-    def _bond_elastic(self) -> float:
-        B, P, W = self._B, self._P, self._W
-        live = B.intact.astype(bool)
-        if not live.any():
-            return 0.0
-        npb = self._n_particle_bonds
-        d = np.empty(B.i.shape[0])
-        d[:npb] = np.linalg.norm(P.pos[:, B.j[:npb]] - P.pos[:, B.i[:npb]], axis=0)
-        if B.i.shape[0] > npb:
-            wi = B.i[npb:]
-            ww = B.wall[npb:]
-            d[npb:] = ((P.pos[:, wi] - W.point[:, ww]) * W.normal[:, ww]).sum(axis=0)
-        area = np.pi * B.radius**2
-        sn = d - B.length0
-        e = 0.5 * B.k_n * area * sn**2 + 0.5 * B.k_t * area * (B.s_t**2).sum(axis=0)
-        if self._bond_params.moments:
-            ib = np.pi * B.radius**4 / 4
-            e += 0.5 * B.k_t * 2 * ib * B.theta_n**2 + 0.5 * B.k_n * ib * (B.theta_t**2).sum(0)
-        return float(e[live].sum())

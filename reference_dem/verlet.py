@@ -10,19 +10,23 @@ from .neighbours import _pairs_within
 
 
 @njit(cache=True)
-def _transpose(n, pi, pj):
+def _deferred(n, nch, pi, pj):
+    """CSR by j of the pairs whose j lies in a later chunk than i (pairs ascending per j)."""
+    size = (n + nch - 1) // nch
     m = pj.shape[0]
-    tstart = np.zeros(n + 1, np.int64)
+    dstart = np.zeros(n + 1, np.int64)
     for k in range(m):
-        tstart[pj[k] + 1] += 1
+        if pi[k] // size != pj[k] // size:
+            dstart[pj[k] + 1] += 1
     for p in range(n):
-        tstart[p + 1] += tstart[p]
-    fill = tstart[:-1].copy()
-    tpair = np.empty(m, np.int64)
-    for k in range(m):  # k ascending, so each column lists its pairs by ascending i
-        tpair[fill[pj[k]]] = k
-        fill[pj[k]] += 1
-    return tstart, tpair
+        dstart[p + 1] += dstart[p]
+    fill = dstart[:-1].copy()
+    dpair = np.empty(dstart[n], np.int64)
+    for k in range(m):  # k ascending, so each j lists its pairs in ascending order
+        if pi[k] // size != pj[k] // size:
+            dpair[fill[pj[k]]] = k
+            fill[pj[k]] += 1
+    return dstart, dpair
 
 
 @njit(cache=True)
@@ -46,7 +50,13 @@ def _transfer(n, old_start, old_pj, old_touch, old_fn, old_sn, old_ft, old_slide
                 slide[k] = old_slide[a]
 
 
-def build_contacts(pos, radius, skin, old: ContactArrays | None) -> ContactArrays:
+def partition_contacts(c: ContactArrays, nch: int) -> ContactArrays:
+    """``c`` with the deferred pairs of an ``nch``-chunk split (see :mod:`reference_dem.arrays`)."""
+    dstart, dpair = _deferred(c.start.shape[0] - 1, nch, c.pi, c.pj)
+    return c._replace(dstart=dstart, dpair=dpair)
+
+
+def build_contacts(pos, radius, skin, old: ContactArrays | None, nch: int = 1) -> ContactArrays:
     """Build the Verlet list at ``pos`` (3, N) and carry over the history from ``old``.
 
     Every pair touching now is within the list, and stays there while no particle moves more
@@ -55,10 +65,10 @@ def build_contacts(pos, radius, skin, old: ContactArrays | None) -> ContactArray
     n = radius.shape[0]
     start, pi, pj = _pairs_within(pos, radius, 1.0, float(skin))
     m = pj.shape[0]
-    tstart, tpair = _transpose(n, pi, pj)
+    dstart, dpair = _deferred(n, nch, pi, pj)
     z = np.zeros
-    c = ContactArrays(start, pi, pj, tstart, tpair, z(m, np.uint8), z(m), z(m), z((3, m)),
-                      z(m, np.uint8), z((3, m)), z((3, m)), z((3, m)))
+    c = ContactArrays(start, pi, pj, dstart, dpair, z(m, np.uint8), z(m), z(m), z((3, m)),
+                      z(m, np.uint8), z((3, m)), z((3, m)))
     if old is not None and old.pj.shape[0] > 0:
         _transfer(n, old.start, old.pj, old.touch, old.fn, old.sn, old.ft, old.slide,
                   c.start, c.pj, c.touch, c.fn, c.sn, c.ft, c.slide)

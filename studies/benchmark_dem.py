@@ -5,13 +5,17 @@ Set-up as the YADE peer (../shared/peers/README.md): the packing's spheres (r ~ 
 slabs (10 % of the length each) as grips of fixed particles, the +x grip pulled at 0.05 m/s,
 no damping, dt = the engine's critical step. Timed: ``--steps`` steps after ``--warmup``.
 
-Fields: particles, bonds, contacts (touching pairs at the end), neighbour_pairs, steps, wall_s,
-cpu_s, particle_steps_per_s, ns_per_bond_update and ns_per_contact_update (serial kernels timed
-alone, per bond / per Verlet-list pair), threads, dt, load_avg (the machine is shared: read the
-figures against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
+Fields: particles, bonds, contacts (touching pairs at the end), neighbour_pairs, steps, repeats
+(timed runs of ``steps`` steps), wall_s (best run) and wall_s_median, cpu_s (best run, all
+threads), particle_steps_per_s (best run) and particle_steps_per_s_median,
+particle_steps_per_cpu_s, step_us (best run), serial_stage_us (one serial call each of the
+contact loop, the vectorised particle-bond loop and the per-particle gather, us),
+ns_per_bond_update and ns_per_contact_update (the same bond and contact loops per bond / per
+Verlet-list pair), threads, dt, grip_force_N, load_avg (the machine is shared: read the figures
+against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
 A last line "startup" gives the time a fresh process takes to its first step (warm JIT cache).
 
-Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2]``
+Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2] [--repeats 3]``
 """
 
 from __future__ import annotations
@@ -48,47 +52,71 @@ def build(n_target: int, threads: int) -> Simulation:
     return sim
 
 
-def stage_ns(sim: Simulation, reps: int = 200) -> tuple[float, float]:
-    """Serial bond and contact kernels timed alone: ns per bond and per Verlet-list pair."""
-    from reference_dem.bondforce import bond_chunk
+def stage_us(sim: Simulation, reps: int = 20) -> dict:
+    """Serial kernels of one step timed alone (best of 5 rounds of ``reps`` calls, zero time
+    increment so the state does not change): microseconds per call of the contact loop, the
+    vectorised particle-bond loop and the per-particle gather (walls, deferred shares; without
+    the kicks), and ns per Verlet-list pair / per bond."""
+    from reference_dem.bondforce import bond_block_chunk
     from reference_dem.contacts import contact_chunk
-    from reference_dem.integrator import N_CH_ACC
+    from reference_dem.integrator import N_CH_ACC, finish_chunk
 
     P, C, B, W = sim._P, sim._C, sim._B, sim._W
     prm = sim._params()
     acc = np.zeros((1, N_CH_ACC))
-    nb, n = B.i.shape[0], P.radius.shape[0]
+    wall_ch = np.zeros((1, W.point.shape[1], 6))
+    npb, n = sim._n_particle_bonds, P.radius.shape[0]
     force, torque = P.force.copy(), P.torque.copy()
-    out = []
-    for fn in (lambda: bond_chunk(0, nb, 0, P, B, W, prm, 0.0, sim.time, acc, True),
-               lambda: contact_chunk(0, n, 0, P, C, prm, 0.0, acc, True)):
+    out = {}
+    for name, fn in (
+        ("contacts", lambda: contact_chunk(0, n, n, 0, P, C, prm, 0.0, acc)),
+        ("bonds", lambda: bond_block_chunk(0, npb, n, 0, P, B, prm, 0.0, sim.time, acc)),
+        ("gather", lambda: finish_chunk(0, n, 0, P, C, B, W, prm, 0.0, False, False, acc,
+                                        wall_ch)),
+    ):
         fn()
-        t = time.perf_counter()
-        for _ in range(reps):
-            fn()
-        out.append((time.perf_counter() - t) / reps * 1e9)
+        best = np.inf
+        for _ in range(5):  # best of 5: the machine is shared
+            t = time.perf_counter()
+            for _ in range(reps):
+                fn()
+            best = min(best, (time.perf_counter() - t) / reps)
+        out[name] = best * 1e6
     P.force[:] = force  # the timing loops added into the force arrays: restore them
     P.torque[:] = torque
-    return out[0] / max(nb, 1), out[1] / max(C.pj.shape[0], 1)
+    out["ns_per_contact_update"] = out["contacts"] * 1e3 / max(C.pj.shape[0], 1)
+    out["ns_per_bond_update"] = out["bonds"] * 1e3 / max(npb, 1)
+    return out
 
 
-def case(n_target: int, threads: int, steps: int, warmup: int) -> dict:
+def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> dict:
     sim = build(n_target, threads)
     sim.step(warmup)
-    t0, c0 = time.perf_counter(), time.process_time()
-    sim.step(steps)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        sim.step(steps)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    k = int(np.argmin(walls))
+    wall, cpu, med = walls[k], cpus[k], float(np.median(walls))
     n = sim.particles.n
-    ns_b, ns_c = stage_ns(sim)
+    st = stage_us(sim)
     rate = n * steps / wall
     yade = YADE_ONE_CORE[n_target]
+    step_us = wall / steps * 1e6
     return {
         "case": f"N{n_target}", "particles": n, "bonds": sim.n_bonds,
         "contacts": sim.n_contacts, "neighbour_pairs": sim.n_neighbour_pairs, "steps": steps,
-        "wall_s": round(wall, 4), "cpu_s": round(cpu, 4), "particle_steps_per_s": rate,
-        # per CPU-second of this process: less sensitive to the other users of the machine
+        "repeats": repeats, "wall_s": round(wall, 4), "wall_s_median": round(med, 4),
+        "cpu_s": round(cpu, 4), "particle_steps_per_s": rate,
+        "particle_steps_per_s_median": n * steps / med,
+        # per CPU-second of this process (all its threads): less sensitive to the other users
         "particle_steps_per_cpu_s": n * steps / cpu,
-        "ns_per_bond_update": round(ns_b, 2), "ns_per_contact_update": round(ns_c, 2),
+        "ns_per_bond_update": round(st["ns_per_bond_update"], 2),
+        "ns_per_contact_update": round(st["ns_per_contact_update"], 2),
+        "step_us": round(step_us, 1),
+        "serial_stage_us": {k: round(st[k], 1) for k in ("contacts", "bonds", "gather")},
         "threads": threads, "dt": sim.dt, "grip_force_N": float(sim.particle_forces()[
             sim.particles.fixed & (sim.particles.positions[:, 0] > sim.particles.positions[
                 :, 0].mean())][:, 0].sum()),
@@ -115,11 +143,12 @@ def main(argv=None):
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--steps", type=int, default=0, help="timed steps (0: about 4e6/N)")
     ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per case (best reported)")
     args = ap.parse_args(argv)
     for n in (int(v) for v in args.cases.split(",")):
         for th in (int(v) for v in args.threads.split(",")):
             steps = args.steps or max(100, int(4e6 / n))
-            print(json.dumps(case(n, th, steps, args.warmup)), flush=True)
+            print(json.dumps(case(n, th, steps, args.warmup, args.repeats)), flush=True)
     print(json.dumps(startup()), flush=True)
 
 

@@ -77,8 +77,8 @@ def test_same_input_same_numbers_and_threads_agree():
     # deterministic: a fixed chunking orders every sum the same way on every run
     assert np.array_equal(a.particles.positions, b.particles.positions)
     assert np.array_equal(a.particle_forces(), b.particle_forces())
-    # the serial and parallel drivers are compiled separately (fastmath may contract
-    # differently): they agree to rounding, amplified over 50 steps of a chaotic collision
+    # two threads split the particles into two chunks, which adds some forces in another
+    # order: they agree to rounding, amplified over 50 steps of a chaotic collision
     assert np.allclose(a.particles.positions, c.particles.positions, rtol=0, atol=1e-12)
     assert np.array_equal(a.bonds().intact, c.bonds().intact)
 

@@ -64,7 +64,10 @@ def test_verlet_list_is_rebuilt_and_keeps_history():
         sim.step(50)
         x = sim.particles.positions
         touching = pairs_brute_force(x, sim.particles.radius, 1.0, 0.0)
-        listed = set(zip(sim._C.pi.tolist(), sim._C.pj.tolist(), strict=True))
+        # the Verlet list holds internal indices: map them to the user's (order[k])
+        ui, uj = sim._order[sim._C.pi], sim._order[sim._C.pj]
+        listed = set(zip(np.minimum(ui, uj).tolist(), np.maximum(ui, uj).tolist(),
+                         strict=True))
         assert all((int(i), int(j)) in listed for i, j in touching)
         # touching pairs (and only those) are flagged as contacts
         assert sim.n_contacts == len(touching)

@@ -1,0 +1,112 @@
+"""The vectorised bond kernel against the scalar one, and the branch-free tangential rotation
+against the branching one (same laws, so they must agree to rounding)."""
+
+import numpy as np
+import pytest
+from dem_helpers import RHO, R
+
+from reference_dem import BondParams, ContactParams, Simulation, make_particles
+from reference_dem.bondforce import BLK, bond_block_chunk, bond_chunk
+from reference_dem.integrator import N_CH_ACC
+from reference_dem.laws import rotate_tangential, rotate_tangential_select
+
+
+def _sheared_block(moments, damping, n_side=5):
+    """A bonded block set spinning and shearing (a few bonds break), stepped a while."""
+    rng = np.random.default_rng(11)
+    g = np.arange(n_side) * 2.0 * R * 0.999
+    pos = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pos += rng.normal(0, 0.01 * R, pos.shape)
+    vel = rng.normal(0, 0.02, pos.shape)
+    om = rng.normal(0, 30.0, pos.shape)
+    p = make_particles(pos, R * rng.uniform(0.97, 1.0, len(pos)), RHO, velocities=vel, omega=om)
+    sim = Simulation(p, contact=ContactParams(E=40e6),
+                     bond=BondParams(k_n=1e10, k_t=1e10, sigma_max=2e5, tau_max=2e5,
+                                     moments=moments, damping=damping))
+    sim.activate_bonds(0.05)
+    sim.step(150)
+    return sim
+
+
+def _state(sim):
+    B, P = sim._B, sim._P
+    return [a.copy() for a in (P.force, P.torque, B.s_t, B.theta_t, B.theta_n, B.intact,
+                               B.mode, B.break_pos, B.out_f, B.out_tj, B.residual_dmax)]
+
+
+def _restore(sim, saved):
+    B, P = sim._B, sim._P
+    for a, s in zip((P.force, P.torque, B.s_t, B.theta_t, B.theta_n, B.intact, B.mode,
+                     B.break_pos, B.out_f, B.out_tj, B.residual_dmax), saved, strict=True):
+        a[...] = s
+
+
+@pytest.mark.parametrize(("moments", "damping"), [(True, 0.0), (False, 0.3)])
+def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
+    sim = _sheared_block(moments, damping)
+    B, P, W = sim._B, sim._P, sim._W
+    npb = sim._n_particle_bonds
+    assert npb > 2 * BLK  # several blocks and a partial one
+    assert (B.intact[:npb] == 1).mean() > 0.5
+    broken_before = int((B.intact[:npb] == 0).sum())
+    prm = sim._params()
+    # weaken some bonds so that this evaluation breaks them in both kernels
+    B.sigma_max[: npb // 3 : 7] = 1.0
+    n = P.radius.shape[0]
+    own = n // 2  # pretend the chunk ends half-way: bonds to j >= own are deferred
+    saved = _state(sim)
+    out = []
+    for kernel in ("scalar", "block"):
+        _restore(sim, saved)
+        acc = np.zeros((1, N_CH_ACC))
+        if kernel == "scalar":
+            bond_chunk(0, npb, own, 0, P, B, W, prm, prm.dt, 1.0, acc)
+        else:
+            bond_block_chunk(0, npb, own, 0, P, B, prm, prm.dt, 1.0, acc)
+        out.append(_state(sim) + [acc.copy()])
+    _restore(sim, saved)
+    scalar, block = out
+    names = ("force", "torque", "s_t", "theta_t", "theta_n", "intact", "mode", "break_pos",
+             "out_f", "out_tj", "residual_dmax", "acc")
+    for name, a, b in zip(names, scalar, block, strict=True):
+        if a.dtype.kind in "iu":
+            assert np.array_equal(a, b), name
+        else:
+            fin = np.isfinite(a)
+            assert np.array_equal(fin, np.isfinite(b)), name
+            # same formulas, differently contracted/vectorised: rounding of the largest entry
+            scale = max(np.abs(a[fin]).max(), 1e-300) if fin.any() else 1.0
+            assert np.allclose(a[fin], b[fin], rtol=0, atol=1e-12 * scale), name
+    intact = block[5][:npb]
+    assert int((intact == 0).sum()) > broken_before  # the weakened bonds broke here
+    assert np.abs(block[8][:, :npb]).max() > 0  # some bonds were deferred
+
+
+def test_branch_free_rotation_matches():
+    rng = np.random.default_rng(2)
+    for _ in range(2000):
+        t = rng.normal(size=3) * 10.0 ** rng.uniform(-9, 0)
+        n = rng.normal(size=3)
+        n /= np.linalg.norm(n)
+        kind = rng.integers(4)
+        if kind == 0:
+            t -= (t @ n) * n  # already in the plane (every ordinary step)
+            t += 1e-5 * np.linalg.norm(t) * n
+        elif kind == 1:
+            t = np.zeros(3)
+        elif kind == 2:
+            t = 3.0 * n  # along n: nothing left in the plane
+        spin = rng.choice([0.0, 1e-6, 1e-3, 0.5]) * rng.choice([-1, 1])
+        a = np.array(rotate_tangential(*t, *n, spin))
+        b = np.array(rotate_tangential_select(*t, *n, spin))
+        tol = 1e-12 * max(np.linalg.norm(t), 1e-300)
+        if kind == 2:
+            # degenerate (a normal turned by 90 degrees in one step): only rounding noise is
+            # left in the plane; both stay finite and no longer than the history
+            for c in (a, b):
+                assert np.all(np.isfinite(c)) and np.linalg.norm(c) <= 3.0 * (1 + 1e-12)
+            continue
+        assert np.allclose(a, b, rtol=0, atol=tol), (t, n, spin, a, b)
+        if np.linalg.norm(a) > 0:
+            # the length is restored (objectivity)
+            assert np.linalg.norm(a) == pytest.approx(np.linalg.norm(t), rel=1e-12)
