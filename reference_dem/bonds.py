@@ -149,6 +149,24 @@ def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0, np
     return bond_partition(B, n, npb, nch)
 
 
+_CONST_FIELDS = {"sigma_max": A.K_SIGMA_MAX, "tau_max": A.K_TAU_MAX, "c_n": A.K_C_N,
+                 "c_t": A.K_C_T, "length0": A.K_LENGTH0, "ratio": A.K_RATIO, "kna": A.K_KNA,
+                 "kta": A.K_KTA, "ktj": A.K_KTJ, "kni": A.K_KNI, "area": A.K_AREA,
+                 "inv_area": A.K_INV_AREA, "r_over_i": A.K_R_OVER_I, "i_over_r": A.K_I_OVER_R}
+"""The BondArrays fields that are views of rows of ``consts``."""
+
+
+def rebind_const_views(B: BondArrays) -> BondArrays:
+    """``B`` with its per-bond constants made views of ``B.consts`` again.
+
+    ``copy.deepcopy`` copies a view into an array of its own, so after a deep copy a write to
+    e.g. ``sigma_max`` would no longer reach the ``consts`` rows the bond kernel reads; the
+    values are the same, only the aliasing is restored.
+    """
+    nb = B.i.shape[0]
+    return B._replace(**{name: B.consts[row, :nb] for name, row in _CONST_FIELDS.items()})
+
+
 def empty_bonds(n) -> BondArrays:
     z = np.zeros
     i32 = np.zeros(0, np.int32)
