@@ -1,8 +1,12 @@
-"""Start a design of 5 s runs on 2 workers and press Ctrl-C (SIGINT) after 1.5 s.
+"""Start a design of 5 s runs on 2 workers and press Ctrl-C (SIGINT) once the runs are in flight.
 
-Prints the seconds until KeyboardInterrupt reached the caller and the worker pids, one line each.
+The SIGINT is sent 1 s after the first worker process is alive (not at a fixed time after the
+start: on a loaded machine the workers can take longer than that to spawn, and a SIGINT that
+lands before the pool exists is not what this checks). Prints ``interrupted SECONDS`` -- from the
+SIGINT to KeyboardInterrupt reaching the caller -- or ``completed`` if the design ran to the end.
 """
 
+import multiprocessing
 import os
 import signal
 import sys
@@ -16,10 +20,20 @@ from cohesion_sa.models import Delayed
 
 if __name__ == "__main__":
     store = sys.argv[1]
-    threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
-    t0 = time.perf_counter()
+    sent = {}
+
+    def press_ctrl_c():
+        t_end = time.perf_counter() + 30.0
+        while not multiprocessing.active_children() and time.perf_counter() < t_end:
+            time.sleep(0.05)
+        time.sleep(1.0)  # the first runs (5 s each) are now in flight
+        sent["t"] = time.perf_counter()
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=press_ctrl_c, daemon=True).start()
     try:
         run_design(Delayed(5.0), designs.lhs(Ishigami().space(), 6), store, workers=2,
                    progress=False)
+        print("completed")
     except KeyboardInterrupt:
-        print(f"interrupted {time.perf_counter() - t0:.2f}")
+        print(f"interrupted {time.perf_counter() - sent['t']:.2f}")

@@ -240,10 +240,11 @@ def test_ctrl_c_stops_at_once_without_waiting_for_runs_in_flight(tmp_path):
     out = subprocess.run([sys.executable, str(HERE / "_interrupt_driver.py"), str(tmp_path / "s")],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
-    word, seconds = out.stdout.split()
-    # SIGINT at 1.5 s; the 5 s runs in flight are abandoned, so the caller is back well before
-    # they could have finished (1.5 s + spawn + terminate < 4 s on a loaded 2-core machine)
-    assert word == "interrupted" and float(seconds) < 4.0, out.stdout
+    assert out.stdout.startswith("interrupted"), out.stdout
+    seconds = float(out.stdout.split()[1])
+    # SIGINT 1 s into 5 s runs; they are abandoned, so the caller is back well before they could
+    # have finished (terminating the workers < 2.5 s on a loaded 2-core machine)
+    assert seconds < 2.5, out.stdout
     assert len(DirectoryStore(tmp_path / "s")) == 0  # nothing half-stored
 
 
