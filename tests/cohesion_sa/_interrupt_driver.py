@@ -19,6 +19,9 @@ from cohesion_sa.execution import run_design
 from cohesion_sa.models import Delayed
 
 if __name__ == "__main__":
+    # a process started in the background by a non-interactive shell inherits SIGINT ignored,
+    # and Python then installs no KeyboardInterrupt handler: install it, as a terminal would have
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     store = sys.argv[1]
     sent = {}
 
