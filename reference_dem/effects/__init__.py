@@ -15,8 +15,8 @@ residual        residual_fraction   capillary bridges left by broken bonds (x NS
 rolling         rolling_friction    rolling resistance at grain contacts (mu_r)
 ==============  ==================  =====================================================
 
-``make_effect("weibull", 0.3)`` builds one; ``run_with_effects`` (:mod:`.run`) runs the tensile
-test with a sequence of them.
+``make_effect("weibull", 0.3)`` builds one; ``run_tensile_test(..., effects=[...])`` runs the
+tensile test with a sequence of them.
 """
 
 from __future__ import annotations

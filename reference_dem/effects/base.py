@@ -8,7 +8,7 @@ does not. Each effect is a small frozen dataclass with
   (bounds, unit); the first is the *magnitude*, and magnitude 0 is the baseline, exactly;
 * ``magnitude`` -- the value of that first parameter; other fields are fixed settings
   (e.g. where a weak plane lies) that are not calibrated;
-* hooks, called in this order by :func:`reference_dem.effects.run.run_with_effects`, each the
+* hooks, called in this order by the tensile test (``run_tensile_test(..., effects=...)``), each the
   identity by default:
 
   ``adjust_config(config) -> config``
