@@ -120,7 +120,7 @@ class DEMRunner:
             self._prepared[key] = sample
             while len(self._prepared) > self.keep:
                 self._prepared.pop(next(iter(self._prepared)))
-        run = pull_sample(sample, effects, effect_seed=self.effect_seed)
+        run = pull_sample(sample, effects, effect_seed=self.effect_seed, frames=False)
         self.last_meta = run.meta
         return run.curve
 

@@ -105,18 +105,17 @@ def run_with_effects(params: Mapping[str, float], config="quick", seed: int = 0,
 
 
 def prepare_sample(*args, **kwargs):
-    """:func:`reference_dem.tensile.test.prepare_sample`."""
+    """:func:`reference_dem.tensile.test.prepare_sample` (kept importable from here)."""
     from reference_dem.tensile.test import prepare_sample as _prepare
 
     return _prepare(*args, **kwargs)
 
 
-def pull_sample(sample, effects: Sequence[Effect] = (), *, effect_seed: int = 0,
-                frames: bool = False):
-    """:func:`reference_dem.tensile.test.pull_sample` on a deep copy of ``sample``."""
+def pull_sample(*args, **kwargs):
+    """:func:`reference_dem.tensile.test.pull_sample` (kept importable from here)."""
     from reference_dem.tensile.test import pull_sample as _pull
 
-    return _pull(sample, effects, effect_seed=effect_seed, frames=frames, copy=True)
+    return _pull(*args, **kwargs)
 
 
 _check_effects = check_effects  # the name the tests used first
