@@ -90,6 +90,14 @@ class Design:
         """JSON-able provenance (no points)."""
         return {"scheme": self.scheme, "seed": self.seed, "size": len(self), **self.options}
 
+    def subset(self, rows) -> Design:
+        """A ``given`` design of the rows ``rows`` (indices into this design), in that order."""
+        rows = np.asarray(rows, dtype=int)
+        if rows.ndim != 1 or (rows.size and (rows.min() < 0 or rows.max() >= len(self))):
+            raise ValueError(f"rows={rows.tolist()!r}; need indices in [0, {len(self)})")
+        return Design(self.space, "given", self.X[rows], None,
+                      {"parts": [self.describe()], "rows": rows.tolist()})
+
     def concat(self, other: Design) -> Design:
         """A ``given`` design with the points of both (e.g. adaptive additions)."""
         if other.space.names != self.space.names:

@@ -201,13 +201,18 @@ def _watch_parent(ppid: int, interval: float = 0.25) -> None:
 def _worker_init(model_bytes: bytes, store: RunStore | None, threads: int | None) -> None:
     # Ctrl-C is the calling process's business: it stops the pool and terminates the workers
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    numba = sys.modules.get("numba")  # imported already when spawn's main module imports it
     if threads:
-        for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS"):
-            os.environ[var] = str(threads)
+        os.environ["OMP_NUM_THREADS"] = str(threads)
+        if numba is None:
+            os.environ["NUMBA_NUM_THREADS"] = str(threads)
+        # else: numba fixed its thread count at import, and changing the variable now would
+        # make its next compilation (a cold cache) fail with "Cannot set NUMBA_NUM_THREADS to a
+        # different value once the threads have been launched"; set_num_threads limits it below
     os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
     _WORKER["model"] = pickle.loads(model_bytes)
     numba = sys.modules.get("numba")
-    if threads and numba is not None:  # imported before the variables were set (spawn's main)
+    if threads and numba is not None:
         try:
             numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
         except (AttributeError, ValueError):

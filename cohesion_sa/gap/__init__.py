@@ -1,7 +1,7 @@
 """The sim-to-real gap: where a model misses the lab curve, which unmodelled effect causes it,
 and how far the gap shrinks once that effect is added."""
 
-from .band import Band, resample
-from .locate import REGIONS, CurveGap, RegionGap, locate_gap, region_masks
+from .diagnose import Diagnosis, diagnose
+from .features import FEATURES, REGION_OF, REGIONS, curve_features
 
-__all__ = ["Band", "CurveGap", "REGIONS", "RegionGap", "locate_gap", "region_masks", "resample"]
+__all__ = ["Diagnosis", "FEATURES", "REGIONS", "REGION_OF", "curve_features", "diagnose"]

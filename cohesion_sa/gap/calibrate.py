@@ -1,32 +1,41 @@
-"""Calibrate a curve emulator to a lab band: weighted least squares on the whole curve.
+"""Calibrate a model to lab replicates through their curve features, and the null distributions.
 
-A *curve emulator* is anything with a parameter space and a vectorised curve prediction on a
-displacement grid, with its own predictive standard deviation (a GP curve surrogate; an analytic
-curve model with zero uncertainty in tests; the DEM itself is too slow for this inner loop):
+The data are the K replicate feature vectors of the lab (:mod:`cohesion_sa.gap.features`); the
+model is a *feature emulator* over a parameter space:
 
-    emulator.space                       -> ParameterSpace
-    emulator.predict_curves(X, grid)     -> (mean (n, m), std (n, m)); X physical (n, d), grid mm
+    emulator.space                      -> ParameterSpace
+    emulator.predict_features(X)        -> (mean (n, p), sd (n, p)); X physical (n, d)
+    emulator.replicate_sd               -> (p,) the model's own specimen-to-specimen scatter
+                                           of each feature, or None when it has none
 
-The misfit of a parameter point θ is the Gaussian −2 log-likelihood over the grid,
+The emulator's mean is the model's mean over specimens (the DEM emulators are trained on runs
+over several packings, so one packing's idiosyncrasies are noise to them, not signal), and its
+sd is its own uncertainty about that mean. The lab mean of K replicates is compared with it:
 
-    J(θ) = Σ_u [ (μ(θ, u) − F̄(u))² / v(θ, u) + log(v(θ, u) / v_lab(u)) ],
-    v = v_lab + σ_em(θ, u)²,   v_lab = s(u)² (1 + 1/K),
+    r(θ) = x̄_lab − μ(θ),   V(θ) = Σ / K + diag(σ_em(θ)²),
+    J(θ) = rᵀ V⁻¹ r + ln det V(θ) − ln det(Σ / K)        (−2 log-likelihood + const)
 
-with F̄ and s the replicate mean and scatter of the band and σ_em the emulator's own uncertainty,
-so that a point where the emulator is unsure weighs less — and the log term keeps the
-calibration from preferring regions only because the emulator is unsure there (without it, a
-surrogate's wide extrapolation bands at a corner of the space looked like a good fit). For an
-exact emulator (σ_em = 0) J is the plain sum of squared standardised residuals. Grid points are
-correlated, so J is rescaled by n_eff / m (:func:`effective_sample_size`) before it is used as
-−2 log-likelihood.
+with Σ the replicate covariance of the features: per feature, the lab's replicate variance
+(K − 1 degrees of freedom) pooled with the model's own (:data:`PRIOR_DOF` degrees of freedom;
+a lab of five specimens estimates a scatter poorly on its own), and the correlations of the
+lab's standardised features, shrunk towards none by the Ledoit–Wolf rule (K < p). The
+log-determinant keeps the calibration from preferring parameter regions only because the
+emulator is unsure there.
 
-Minimisation: J on a scrambled Sobol' set in the unit cube (vectorised), then L-BFGS-B from the
-best few points. The parameter sets whose rescaled misfit is within :data:`SPREAD_DELTA` of the
-best (a likelihood-ratio region) are returned as the spread of the answer.
+Minimisation: J on a scrambled Sobol' set in the unit cube, then L-BFGS-B from the best few.
+
+Null distributions (:func:`null_draws`). Five replicates estimate their own scatter poorly, so
+neither χ² nor Hotelling quantiles hold for the minimised misfit. Its distribution under "the
+model is right" is drawn by Monte Carlo instead, on the model linearised at the calibrated
+point: K replicate vectors from N(0, Σ), an emulator error from N(0, diag σ_em²), the covariance
+re-estimated from the draw exactly as from the lab, and the misfit minimised over the d
+parameter directions (weighted least squares on the Jacobian). The same draws give the null of
+each feature's standardised residual and of the likelihood-ratio of a nested candidate.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -35,127 +44,309 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from ..space import ParameterSpace
-from .band import Band
+from .features import FEATURES, SD_FLOOR, feature_matrix
+
+PRIOR_DOF = 4.0
+"""Degrees of freedom given to the model's own replicate scatter when it is pooled with the
+lab's (the lab's K − 1). Four: as much weight as a second lab of five specimens — the model
+knows its specimen scatter from dozens of packings, but the lab's rig adds its own."""
 
 SPREAD_DELTA = 4.0
-"""Points within this rescaled misfit of the best one form the answer's spread (about a 2σ
+"""Points within this misfit of the best one form the answer's spread (about a 2σ
 likelihood-ratio region in one dimension)."""
 
-
 FD_STEP = 1e-4
-"""Finite-difference step in the unit cube for the misfit gradient."""
+"""Finite-difference step in the unit cube for gradients and Jacobians."""
+
+N_NULL = 4000
+"""Monte Carlo draws of each null distribution (a p-value of 0.001 rests on ~4 draws beyond;
+quantiles at 0.99 on ~40)."""
 
 
-class CurveEmulator(Protocol):
+class FeatureEmulator(Protocol):
     space: ParameterSpace
+    replicate_sd: np.ndarray | None
 
-    def predict_curves(self, X, grid) -> tuple[np.ndarray, np.ndarray]: ...
+    def predict_features(self, X) -> tuple[np.ndarray, np.ndarray]: ...
 
 
-def effective_sample_size(band: Band) -> float:
-    """Number of effectively independent grid points of the band's replicate residuals.
+@dataclass(frozen=True)
+class LabFeatures:
+    """The features of K replicate lab curves.
 
-    n_eff = m / τ, with τ = 1 + 2 Σ_k ρ_k the integrated autocorrelation time of the replicates'
-    standardised deviations from their mean along the grid, summed until ρ first drops below zero
-    (Sokal's windowing, as emcee's autocorrelation estimate). Clipped to [1, m].
+    Attributes
+    ----------
+    values : ndarray (K, p)
+    names : tuple of str
+        Replicate ids in row order.
     """
-    mean, sd = band.mean, band.scatter
-    dev = (band.forces - mean) / sd
-    dev = dev[:, np.all(np.isfinite(dev), axis=0)]
-    m = dev.shape[1]
-    if m < 4 or band.k < 2:
-        return 1.0
-    dev = dev - dev.mean(axis=1, keepdims=True)
-    var = np.mean(dev**2)
-    if var <= 0:
-        return float(m)
-    tau = 1.0
-    for lag in range(1, m // 2):
-        rho = np.mean(dev[:, lag:] * dev[:, :-lag]) / var
-        if rho < 0:
-            break
-        tau += 2 * rho
-    return float(np.clip(m / tau, 1.0, m))
+
+    values: np.ndarray
+    names: tuple[str, ...]
+
+    @classmethod
+    def from_curves(cls, curves: Mapping[str, np.ndarray]) -> LabFeatures:
+        if len(curves) < 3:
+            raise ValueError(f"the diagnosis needs at least 3 replicate curves (to estimate "
+                             f"their scatter), got {len(curves)}")
+        names = tuple(str(k) for k in curves)
+        values = feature_matrix(list(curves.values()))
+        if not np.all(np.isfinite(values), axis=0).any():
+            raise ValueError("no curve feature is defined on every replicate")
+        return cls(values, names)
+
+    @property
+    def k(self) -> int:
+        return self.values.shape[0]
+
+    @property
+    def observed(self) -> np.ndarray:
+        """Features defined on every replicate (the others are left out of the diagnosis)."""
+        return np.all(np.isfinite(self.values), axis=0)
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Replicate mean of each feature (0 where unobserved: never used)."""
+        return np.where(self.observed, self.values, 0.0).mean(axis=0)
+
+    @property
+    def sd(self) -> np.ndarray:
+        return np.where(self.observed, self.values, 0.0).std(axis=0, ddof=1)
+
+
+def _ledoit_wolf_correlation(z: np.ndarray) -> np.ndarray:
+    from sklearn.covariance import ledoit_wolf
+
+    if z.shape[0] < 3 or z.shape[1] < 2:
+        return np.eye(z.shape[1])
+    cov, _ = ledoit_wolf(z, assume_centered=False)
+    d = np.sqrt(np.diag(cov))
+    if not np.all(d > 0):  # every replicate identical: nothing to correlate
+        return np.eye(z.shape[1])
+    return cov / np.outer(d, d)
+
+
+def replicate_covariance(values: np.ndarray, model_sd: np.ndarray | None,
+                         prior_dof: float = PRIOR_DOF) -> tuple[np.ndarray, float]:
+    """Pooled replicate covariance (p, p) of ``values`` (K, p) and its degrees of freedom.
+
+    Variances: the lab's (K − 1 dof) pooled with ``model_sd``² (``prior_dof``), floored at
+    :data:`cohesion_sa.gap.features.SD_FLOOR`²; correlations: Ledoit–Wolf on the standardised
+    lab values.
+    """
+    k = values.shape[0]
+    s2 = np.var(values, axis=0, ddof=1)
+    if model_sd is None:
+        var, dof = s2, float(k - 1)
+    else:
+        var = ((k - 1) * s2 + prior_dof * np.asarray(model_sd) ** 2) / (k - 1 + prior_dof)
+        dof = float(k - 1 + prior_dof)
+    sd = np.sqrt(np.maximum(var, SD_FLOOR[: var.size] ** 2))
+    raw_sd = np.sqrt(np.maximum(s2, 1e-300))
+    z = (values - values.mean(axis=0)) / raw_sd
+    corr = _ledoit_wolf_correlation(np.where(s2 > 0, z, 0.0))
+    corr = np.where(np.outer(s2 > 0, s2 > 0), corr, np.eye(len(sd)))
+    return corr * np.outer(sd, sd), dof
 
 
 @dataclass(frozen=True)
 class Calibration:
-    """The result of calibrating an emulator to a band.
+    """The result of calibrating a feature emulator to lab features.
 
     Attributes
     ----------
     params : dict
-        Best physical parameter point.
+        Best physical parameter point (with the space's fixed inputs).
     misfit : float
-        Rescaled misfit J · n_eff / m at the best point (−2 log-likelihood up to a constant).
+        J at the best point (see module docstring).
+    mahalanobis : float
+        rᵀ V⁻¹ r at the best point (the part of J that the null distribution judges).
     n_params : int
-        Number of calibrated parameters (for the information criterion).
     spread : ndarray (k, d)
-        Physical parameter points within SPREAD_DELTA of the best misfit.
-    curve : ndarray (m, 2)
-        Emulated curve at the best point on the band grid (mm, N).
-    curve_std : ndarray (m,)
-        Emulator standard deviation along that curve.
+        Physical points within SPREAD_DELTA of the best misfit.
+    x : ndarray (d,)
+        Best point, physical.
+    unit : ndarray (d,)
+        Best point in the unit cube.
+    features : ndarray (p,)
+        Emulated feature means at the best point.
+    features_sd : ndarray (p,)
+        Emulator sd there.
+    covariance : ndarray (p, p)
+        The pooled replicate covariance Σ used.
+    dof : float
+        Its degrees of freedom.
+    mask : ndarray (p,) of bool
+        Features used (observed on the lab).
     """
 
     params: dict
     misfit: float
+    mahalanobis: float
     n_params: int
     spread: np.ndarray
-    curve: np.ndarray
-    curve_std: np.ndarray
+    x: np.ndarray
+    unit: np.ndarray
+    features: np.ndarray
+    features_sd: np.ndarray
+    covariance: np.ndarray
+    dof: float
+    mask: np.ndarray
 
-    def bic(self, n_eff: float) -> float:
-        """Bayesian information criterion: misfit + p log n_eff."""
-        return self.misfit + self.n_params * np.log(max(n_eff, 1.0))
+    def residual(self, lab: LabFeatures) -> np.ndarray:
+        """Lab mean minus model, per feature (NaN where unused)."""
+        return np.where(self.mask, lab.mean - self.features, np.nan)
+
+    def z_scores(self, lab: LabFeatures) -> np.ndarray:
+        """Each feature's residual over its sd (sqrt of V's diagonal)."""
+        v = np.diag(self.covariance) / lab.k + self.features_sd**2
+        return self.residual(lab) / np.sqrt(v)
 
 
-def misfit(emulator: CurveEmulator, X_physical, band: Band) -> np.ndarray:
-    """Unscaled J (−2 log-likelihood up to a constant) for each row of X (physical)."""
-    mu, sd_em = emulator.predict_curves(np.atleast_2d(X_physical), band.grid)
-    var_lab = (band.scatter**2) * (1.0 + 1.0 / band.k)
-    var = var_lab + sd_em**2
-    terms = (mu - band.mean) ** 2 / var + np.log(var / var_lab)
-    ok = np.isfinite(band.mean)
-    return np.sum(terms[:, ok], axis=1)
+def _misfit(mu, sd_em, mean, cov_k, mask):
+    """J and the Mahalanobis part for each row of mu (n, p), on the masked features."""
+    r = (mean - mu)[:, mask]
+    base = cov_k[np.ix_(mask, mask)]
+    V = base[None] + np.einsum("ni,ij->nij", sd_em[:, mask] ** 2, np.eye(int(mask.sum())))
+    sol = np.linalg.solve(V, r[..., None])[..., 0]
+    maha = np.einsum("ni,ni->n", r, sol)
+    logdet = np.linalg.slogdet(V)[1] - np.linalg.slogdet(base)[1]
+    return maha + logdet, maha
 
 
-def calibrate(emulator: CurveEmulator, band: Band, *, n_scan: int = 512, n_starts: int = 6,
-              seed: int = 0) -> Calibration:
-    """Calibrate ``emulator`` to ``band`` (see module docstring); deterministic for a seed."""
+def calibrate(emulator: FeatureEmulator, lab: LabFeatures, *, n_scan: int = 512,
+              n_starts: int = 6, seed: int = 0) -> Calibration:
+    """Calibrate ``emulator`` to the lab features (module docstring); deterministic for a seed."""
     space = emulator.space
-    m = int(np.sum(np.isfinite(band.mean)))
-    scale = effective_sample_size(band) / m
+    mask = lab.observed
+    cov, dof = replicate_covariance(np.where(mask, lab.values, 0.0), emulator.replicate_sd)
+    cov_k = cov / lab.k
+    mean = lab.mean
 
-    def j_unit(U):
+    def evaluate(U):
         X = space.to_physical(space.from_unit(np.clip(np.atleast_2d(U), 0.0, 1.0)))
-        return misfit(emulator, X, band) * scale
+        mu, sd = emulator.predict_features(X)
+        return _misfit(np.asarray(mu, float), np.asarray(sd, float), mean, cov_k, mask)
 
     U0 = qmc.Sobol(d=space.dim, scramble=True, seed=seed).random(n_scan)
-    J0 = j_unit(U0)
-    order = np.argsort(J0)
+    J0 = evaluate(U0)[0]
     found_U, found_J = [U0], [J0]
     eye = np.eye(space.dim) * FD_STEP
 
     def value_and_gradient(u):
-        # one batched emulator call for the point and its d forward (or, at the upper bound,
-        # backward) neighbours: d + 1 times fewer calls than scipy's own finite differences
+        # one batched emulator call for the point and its d forward (at the upper bound,
+        # backward) neighbours
         step = np.where(u + FD_STEP <= 1.0, 1.0, -1.0)[:, None] * eye
-        J = j_unit(np.vstack([u, u + step]))
+        J = evaluate(np.vstack([u, u + step]))[0]
         return float(J[0]), (J[1:] - J[0]) / np.diag(step)
 
-    for i in order[:n_starts]:
+    for i in np.argsort(J0)[:n_starts]:
         res = minimize(value_and_gradient, U0[i], method="L-BFGS-B", jac=True,
                        bounds=[(0.0, 1.0)] * space.dim, options={"maxiter": 200})
-        found_U.append(np.atleast_2d(res.x))
+        found_U.append(np.atleast_2d(np.clip(res.x, 0.0, 1.0)))
         found_J.append(np.atleast_1d(res.fun))
     U = np.vstack(found_U)
     J = np.concatenate(found_J)
     best = int(np.argmin(J))
     X = space.to_physical(space.from_unit(U))
-    spread = X[J <= J[best] + SPREAD_DELTA]
-    mu, sd = emulator.predict_curves(X[best : best + 1], band.grid)
+    mu, sd = emulator.predict_features(X[best : best + 1])
+    _, maha = _misfit(mu, sd, mean, cov_k, mask)
     params = dict(zip(space.names, (float(v) for v in X[best]), strict=True))
     params.update(space.fixed)
-    return Calibration(params, float(J[best]), space.dim, spread,
-                       np.column_stack([band.grid, mu[0]]), sd[0])
+    return Calibration(params, float(J[best]), float(maha[0]), space.dim,
+                       X[J <= J[best] + SPREAD_DELTA], X[best], U[best], mu[0], sd[0], cov, dof,
+                       mask)
+
+
+def jacobian(emulator: FeatureEmulator, cal: Calibration) -> np.ndarray:
+    """(p, d) derivative of the emulated feature means in unit-cube coordinates at the best
+    point (one-sided differences, inward at a bound)."""
+    space = emulator.space
+    u = cal.unit
+    step = np.where(u + 1e-3 <= 1.0, 1e-3, -1e-3)
+    U = np.vstack([u, u + np.diag(step)])
+    mu, _ = emulator.predict_features(space.to_physical(space.from_unit(U)))
+    return ((mu[1:] - mu[0]) / step[:, None]).T
+
+
+@dataclass(frozen=True)
+class NullDraws:
+    """Monte Carlo draws of the minimised Mahalanobis misfit and the features' standardised
+    residuals when the model is right (module docstring)."""
+
+    misfit: np.ndarray   # (B,)
+    z: np.ndarray        # (B, p_used)
+
+    def p_value(self, observed: float) -> float:
+        return float((1 + np.sum(self.misfit >= observed)) / (1 + self.misfit.size))
+
+    def z_threshold(self, level: float) -> float:
+        """The (1 − level) quantile of the largest |z| over the features (a family-wise test)."""
+        return float(np.quantile(np.max(np.abs(self.z), axis=1), 1.0 - level))
+
+
+def _draw_lab(cal: Calibration, model_sd, k: int, n: int, rng):
+    """Draws of the lab mean's error and of the re-estimated V (n, p, p), masked features."""
+    mask = cal.mask
+    cov = cal.covariance[np.ix_(mask, mask)]
+    p = int(mask.sum())
+    L = np.linalg.cholesky(cov + 1e-12 * np.eye(p))
+    x = rng.standard_normal((n, k, p)) @ L.T                      # replicates
+    s2 = np.var(x, axis=1, ddof=1)                                  # (n, p)
+    if model_sd is None:
+        var = s2
+    else:
+        m2 = np.asarray(model_sd)[mask] ** 2
+        var = ((k - 1) * s2 + PRIOR_DOF * m2) / (k - 1 + PRIOR_DOF)
+    sd = np.sqrt(np.maximum(var, SD_FLOOR[mask] ** 2))
+    # correlation as estimated from the draw would need a Ledoit-Wolf fit per draw; the
+    # correlation of the fit is used instead (its estimation error is second order next to
+    # the variances')
+    corr = cov / np.outer(np.sqrt(np.diag(cov)), np.sqrt(np.diag(cov)))
+    V = corr[None] * (sd[:, :, None] * sd[:, None, :]) / k
+    em_sd = cal.features_sd[mask]
+    V = V + np.einsum("i,ij->ij", em_sd**2, np.eye(p))[None]
+    err = x.mean(axis=1) + rng.standard_normal((n, p)) * em_sd
+    return err, V
+
+
+def _wls_min(err, V, G):
+    """min over δ of (err − Gδ)ᵀ V⁻¹ (err − Gδ) for each draw; returns (misfit, residual)."""
+    Vi = np.linalg.inv(V)
+    A = np.einsum("ji,njk,kl->nil", G, Vi, G)                      # (n, d, d)
+    b = np.einsum("ji,njk,nk->ni", G, Vi, err)                     # (n, d)
+    # pseudo-inverse: a parameter that does not move the features locally (a flat direction,
+    # e.g. an effect below the level at which it shows) fits nothing
+    delta = np.einsum("nij,nj->ni", np.linalg.pinv(A, hermitian=True), b)
+    res = err - delta @ G.T
+    return np.einsum("ni,nij,nj->n", res, Vi, res), res
+
+
+def null_draws(emulator: FeatureEmulator, cal: Calibration, k: int, *, n: int = N_NULL,
+               seed: int = 0) -> NullDraws:
+    """The null distribution of ``cal``'s minimised misfit for a lab of ``k`` replicates."""
+    rng = np.random.default_rng([0x6A9, int(seed)])
+    err, V = _draw_lab(cal, emulator.replicate_sd, k, n, rng)
+    G = jacobian(emulator, cal)[cal.mask]
+    misfit_b, res = _wls_min(err, V, G)
+    z = res / np.sqrt(np.diagonal(V, axis1=1, axis2=2))
+    return NullDraws(misfit_b, z)
+
+
+def null_likelihood_ratio(base: FeatureEmulator, base_cal: Calibration,
+                          cand: FeatureEmulator, cand_cal: Calibration, k: int, *,
+                          n: int = N_NULL, seed: int = 0) -> np.ndarray:
+    """Draws of J_baseline − J_candidate when the baseline is right (the candidate's extra
+    directions fit noise only): both minimised on the same draws, each on its own Jacobian."""
+    rng = np.random.default_rng([0x1A7, int(seed)])
+    err, V = _draw_lab(base_cal, base.replicate_sd, k, n, rng)
+    mask = base_cal.mask & cand_cal.mask
+    keep = mask[base_cal.mask]
+    err, V = err[:, keep], V[:, keep][:, :, keep]
+    G_base = jacobian(base, base_cal)[mask]
+    G_cand = jacobian(cand, cand_cal)[mask]
+    return _wls_min(err, V, G_base)[0] - _wls_min(err, V, G_cand)[0]
+
+
+def feature_names(mask: np.ndarray) -> tuple[str, ...]:
+    return tuple(f for f, m in zip(FEATURES, mask, strict=True) if m)

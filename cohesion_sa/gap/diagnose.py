@@ -1,25 +1,32 @@
 """Diagnose the sim-to-real gap: calibrate, locate, rank candidate effects, decide.
 
-Steps (DESIGN.md §4):
+Steps (DESIGN.md §4), all on the curve features of :mod:`cohesion_sa.gap.features`:
 
-1. Calibrate the baseline emulator to the lab band (:func:`cohesion_sa.gap.calibrate.calibrate`)
-   and locate the remaining gap by curve region (:func:`cohesion_sa.gap.locate.locate_gap`) and
-   by response (F_max, energy, stiffness against the replicates' prediction interval).
-2. Calibrate each candidate — the baseline extended by one unmodelled effect, i.e. one or more
-   extra parameters — and rank them by the drop of the Bayesian information criterion,
-   ΔBIC = BIC_baseline − BIC_candidate, which penalises each extra parameter by log n_eff.
+1. Calibrate the baseline's feature emulator to the lab replicates
+   (:func:`cohesion_sa.gap.calibrate.calibrate`) and judge the remaining misfit against its
+   null distribution (:func:`cohesion_sa.gap.calibrate.null_draws`): the p-value of the
+   minimised misfit says whether there is a gap; each feature's standardised residual, against
+   the family-wise null threshold, says where it lies — by curve region (pre-peak, peak,
+   softening) and by response (F_max, energy, stiffness).
+2. Calibrate each candidate (the baseline extended by one unmodelled effect) and rank them by
+   the likelihood ratio LR = J_baseline − J_candidate, judged by its own null distribution
+   (:func:`cohesion_sa.gap.calibrate.null_likelihood_ratio`: the drop an extra parameter buys by
+   fitting noise — the penalty for the extra parameter). A candidate is *supported* when its
+   LR's p-value is below :data:`EVIDENCE_LEVEL`.
 3. Decide:
 
-   ``no_gap``       the calibrated baseline is within the replicate scatter in every region and
-                    every response, and no candidate has ΔBIC ≥ :data:`EVIDENCE_MIN` (the
-                    likelihood pools the whole curve: small misfits everywhere are a gap too);
-   ``explained``    the best candidate has ΔBIC ≥ :data:`EVIDENCE_MIN` and, recalibrated, leaves
-                    no significant gap;
+   ``no_gap``       the baseline's misfit is within its null (p ≥ :data:`GAP_LEVEL`) and no
+                    candidate is supported;
+   ``explained``    a candidate is supported and, recalibrated, leaves no gap (its own misfit's
+                    p ≥ :data:`GAP_LEVEL`); the best such candidate is the answer;
    ``unexplained``  otherwise: there is a gap and no candidate in the library closes it.
 
-The gap before/after is the relative RMS of the curve residual (:class:`CurveGap.relative_rms`);
-``shrink = 1 − after / before``. Confirmation by full DEM runs of the recalibrated models is the
-caller's (:mod:`cohesion_sa.gap.pipeline`) job: this module only needs emulators.
+Gap size. ``gap`` is the Mahalanobis distance between the lab's mean features and the model's,
+in units of the replicate scatter, less what K replicates and the model's own sampling explain:
+gap² = max(0, rᵀ Σ⁻¹ r − p (1/K + 1/m)) / p, m the number of model specimens averaged
+(∞ for an emulator's mean). 0 is "as close as the replicates allow"; 1 is one replicate
+standard deviation per feature. shrink = 1 − gap_after / gap_before. Confirmation of the gap
+before and after by full DEM runs is the caller's (:mod:`cohesion_sa.gap.pipeline`).
 """
 
 from __future__ import annotations
@@ -28,83 +35,148 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
-from reference_dem.tensile.responses import curve_responses
+from .calibrate import (
+    Calibration,
+    FeatureEmulator,
+    LabFeatures,
+    calibrate,
+    null_draws,
+    null_likelihood_ratio,
+)
+from .features import FEATURES, REGION_OF, REGIONS
 
-from .band import Band
-from .calibrate import Calibration, CurveEmulator, calibrate, effective_sample_size
-from .locate import CurveGap, leave_one_out_thresholds, locate_gap
+GAP_LEVEL = 0.01
+"""A misfit whose null p-value is below this is a gap (a 1 % false-alarm rate per lab file)."""
 
-EVIDENCE_MIN = 10.0
-"""ΔBIC above which a candidate counts as explaining the data ("very strong" evidence on the
-Kass & Raftery 1995 scale)."""
+EVIDENCE_LEVEL = 0.001
+"""A candidate's likelihood ratio must have a null p-value below this to count as evidence: an
+effect is named only on strong evidence (with five candidates, a 0.5 % chance that noise alone
+supports one)."""
+
+FEATURE_LEVEL = 0.01
+"""Family-wise level of the per-feature test that locates a gap."""
 
 VERDICTS = ("no_gap", "explained", "unexplained")
-RESPONSES = ("F_max", "energy", "stiffness")
+RESPONSE_FEATURES = {"F_max": "log_F_max", "energy": "log_energy", "stiffness": "log_stiffness"}
+
+
+def gap_size(lab: LabFeatures, features: np.ndarray, covariance: np.ndarray, mask,
+             m_model: float = np.inf) -> float:
+    """The gap of a model's mean ``features`` (p,) from the lab (module docstring)."""
+    mask = np.asarray(mask, bool)
+    r = (lab.mean - np.asarray(features, float))[mask]
+    cov = covariance[np.ix_(mask, mask)]
+    d2 = float(r @ np.linalg.solve(cov, r))
+    p = int(mask.sum())
+    expected = p * (1.0 / lab.k + (0.0 if np.isinf(m_model) else 1.0 / m_model))
+    return float(np.sqrt(max(0.0, d2 - expected) / p))
 
 
 @dataclass(frozen=True)
-class ResponseGap:
-    """A model response against the replicates' 95 % prediction interval for one more test."""
+class FeatureGap:
+    """One feature of the calibrated model against the lab."""
 
     name: str
+    region: str
+    lab: float
     model: float
-    lab_mean: float
-    lab_sd: float
-    low: float
-    high: float
+    z: float
+    threshold: float
 
     @property
     def significant(self) -> bool:
-        return bool(np.isfinite(self.model) and not (self.low <= self.model <= self.high))
+        return bool(np.isfinite(self.z) and abs(self.z) > self.threshold)
 
     def to_dict(self) -> dict:
-        return {"model": self.model, "lab_mean": self.lab_mean, "lab_sd": self.lab_sd,
-                "interval": [self.low, self.high], "significant": self.significant}
+        return {"region": self.region, "lab": self.lab, "model": self.model, "z": self.z,
+                "threshold": self.threshold, "significant": self.significant}
 
 
-def response_gaps(model_curve, lab_curves: Mapping[str, np.ndarray]) -> dict[str, ResponseGap]:
-    """F_max, energy, stiffness of a model curve against the replicates' prediction interval.
+@dataclass(frozen=True)
+class ModelFit:
+    """A calibrated model judged against the lab: misfit p-value, feature gaps, gap size."""
 
-    The interval for one more replicate is mean ± t_{0.975, K−1} · sd · sqrt(1 + 1/K).
-    """
-    lab = [curve_responses(c).as_dict() for c in lab_curves.values()]
-    model = curve_responses(model_curve).as_dict()
-    k = len(lab)
-    t = stats.t.ppf(0.975, k - 1)
-    out = {}
-    for name in RESPONSES:
-        vals = np.array([r[name] for r in lab], dtype=float)
-        vals = vals[np.isfinite(vals)]
-        if vals.size < 2:
-            out[name] = ResponseGap(name, model[name], float("nan"), float("nan"),
-                                    -np.inf, np.inf)
-            continue
-        mean, sd = float(vals.mean()), float(vals.std(ddof=1))
-        half = t * sd * np.sqrt(1 + 1 / vals.size)
-        out[name] = ResponseGap(name, float(model[name]), mean, sd, mean - half, mean + half)
-    return out
+    name: str
+    calibration: Calibration
+    p_value: float
+    features: dict
+    gap: float
+
+    @property
+    def fits(self) -> bool:
+        return self.p_value >= GAP_LEVEL
+
+    @property
+    def regions(self) -> dict:
+        """Per region: the significant features there (empty: no gap in that region)."""
+        return {r: [f.name for f in self.features.values() if f.region == r and f.significant]
+                for r in REGIONS}
+
+    @property
+    def significant_regions(self) -> tuple[str, ...]:
+        return tuple(r for r, names in self.regions.items() if names)
+
+    @property
+    def responses(self) -> dict:
+        """F_max, energy, stiffness (N, J, N/mm) of the lab mean and the model, and their test."""
+        out = {}
+        for resp, feat in RESPONSE_FEATURES.items():
+            g = self.features.get(feat)
+            if g is not None:
+                out[resp] = {"lab": float(np.exp(g.lab)), "model": float(np.exp(g.model)),
+                             "z": g.z, "significant": g.significant}
+        return out
+
+    def to_dict(self) -> dict:
+        return {"params": self.calibration.params, "misfit": self.calibration.mahalanobis,
+                "p_value": self.p_value, "fits": self.fits, "gap": self.gap,
+                "significant_regions": list(self.significant_regions),
+                "features": {k: v.to_dict() for k, v in self.features.items()},
+                "responses": self.responses}
+
+
+def judge(name: str, emulator: FeatureEmulator, cal: Calibration, lab: LabFeatures, *,
+          seed: int = 0) -> ModelFit:
+    """Null p-value of the calibrated misfit and the per-feature gaps of one model."""
+    null = null_draws(emulator, cal, lab.k, seed=seed)
+    threshold = null.z_threshold(FEATURE_LEVEL)
+    z = cal.z_scores(lab)
+    feats = {f: FeatureGap(f, REGION_OF[f], float(lab.mean[j]), float(cal.features[j]),
+                           float(z[j]), threshold)
+             for j, f in enumerate(FEATURES) if cal.mask[j]}
+    return ModelFit(name, cal, null.p_value(cal.mahalanobis), feats,
+                    gap_size(lab, cal.features, cal.covariance, cal.mask))
 
 
 @dataclass(frozen=True)
 class CandidateResult:
-    """One candidate effect, recalibrated."""
+    """One candidate effect, recalibrated and compared with the baseline."""
 
-    name: str
-    calibration: Calibration
-    delta_bic: float
-    gap: CurveGap
-    responses: dict
+    fit: ModelFit
+    likelihood_ratio: float
+    evidence_p: float
+
+    @property
+    def name(self) -> str:
+        return self.fit.name
+
+    @property
+    def calibration(self) -> Calibration:
+        return self.fit.calibration
+
+    @property
+    def supported(self) -> bool:
+        return self.evidence_p < EVIDENCE_LEVEL
 
     @property
     def closes_gap(self) -> bool:
-        return not self.gap.significant and not any(g.significant for g in self.responses.values())
+        return self.fit.fits
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "delta_bic": self.delta_bic, "closes_gap": self.closes_gap,
-                "params": self.calibration.params, "gap": self.gap.to_dict(),
-                "responses": {k: v.to_dict() for k, v in self.responses.items()}}
+        return {"name": self.name, "likelihood_ratio": self.likelihood_ratio,
+                "evidence_p": self.evidence_p, "supported": self.supported,
+                "closes_gap": self.closes_gap, **self.fit.to_dict()}
 
 
 @dataclass(frozen=True)
@@ -113,21 +185,22 @@ class Diagnosis:
 
     verdict: str
     best: str | None
-    baseline: Calibration
-    baseline_gap: CurveGap
-    baseline_responses: dict
+    baseline: ModelFit
     candidates: list = field(default_factory=list)
-    n_eff: float = float("nan")
+    lab: LabFeatures | None = None
 
     @property
     def gap_before(self) -> float:
-        return self.baseline_gap.relative_rms
+        return self.baseline.gap
+
+    @property
+    def best_candidate(self) -> CandidateResult | None:
+        return next((c for c in self.candidates if c.name == self.best), None)
 
     @property
     def gap_after(self) -> float:
-        if self.best is None:
-            return self.gap_before
-        return next(c for c in self.candidates if c.name == self.best).gap.relative_rms
+        best = self.best_candidate
+        return self.gap_before if best is None else best.fit.gap
 
     @property
     def shrink(self) -> float:
@@ -140,59 +213,50 @@ class Diagnosis:
             "gap_before": self.gap_before,
             "gap_after": self.gap_after,
             "shrink": self.shrink,
-            "n_eff": self.n_eff,
-            "baseline": {"params": self.baseline.params, "gap": self.baseline_gap.to_dict(),
-                         "responses": {k: v.to_dict() for k, v in self.baseline_responses.items()}},
+            "replicates": None if self.lab is None else self.lab.k,
+            "baseline": self.baseline.to_dict(),
             "candidates": [c.to_dict() for c in self.candidates],
         }
 
 
-def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: CurveEmulator,
-             candidates: Mapping[str, CurveEmulator], *, seed: int = 0,
-             evidence_min: float = EVIDENCE_MIN, n_grid: int = 200) -> Diagnosis:
+def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
+             candidates: Mapping[str, FeatureEmulator], *, seed: int = 0) -> Diagnosis:
     """Diagnose the gap between replicate lab curves and a model (see module docstring).
 
     Parameters
     ----------
-    lab_curves : mapping of replicate id to (n, 2) curve (mm, N)
-    baseline : CurveEmulator
+    lab_curves : mapping of replicate id to (n, 2) curve (mm, N); at least 3 replicates
+    baseline : FeatureEmulator
         Emulator of the baseline model over its calibration space.
-    candidates : mapping of effect name to CurveEmulator
+    candidates : mapping of effect name to FeatureEmulator
         Each over the baseline space extended by the effect's parameters.
     seed : int
-        Seed of the calibration's space-filling scan.
+        Seed of the calibration scans and the null draws.
     """
-    band = Band.from_curves(lab_curves, n_grid=n_grid)
-    n_eff = effective_sample_size(band)
-    thresholds = leave_one_out_thresholds(band)
-
-    base = calibrate(baseline, band, seed=seed)
-    base_gap = locate_gap(base.curve, band, thresholds, model_std=base.curve_std)
-    base_resp = response_gaps(base.curve, lab_curves)
-    base_bic = base.bic(n_eff)
+    lab = LabFeatures.from_curves(lab_curves)
+    base_cal = calibrate(baseline, lab, seed=seed)
+    base = judge("baseline", baseline, base_cal, lab, seed=seed)
 
     results = []
     for name, emulator in candidates.items():
         extra = set(emulator.space.names) - set(baseline.space.names)
         if not extra:
             raise ValueError(f"candidate {name!r} adds no parameter to the baseline space")
-        cal = calibrate(emulator, band, seed=seed)
-        results.append(CandidateResult(name, cal, base_bic - cal.bic(n_eff),
-                                       locate_gap(cal.curve, band, thresholds,
-                                                  model_std=cal.curve_std),
-                                       response_gaps(cal.curve, lab_curves)))
-    results.sort(key=lambda c: c.delta_bic, reverse=True)
+        cal = calibrate(emulator, lab, seed=seed)
+        lr = base_cal.misfit - cal.misfit
+        null_lr = null_likelihood_ratio(baseline, base_cal, emulator, cal, lab.k, seed=seed)
+        p = float((1 + np.sum(null_lr >= lr)) / (1 + null_lr.size))
+        results.append(CandidateResult(judge(name, emulator, cal, lab, seed=seed), float(lr), p))
+    # strongest evidence first; ties in p (both beyond every null draw) by the ratio itself
+    results.sort(key=lambda c: (c.evidence_p, -c.likelihood_ratio))
 
-    # a gap is there when the calibrated baseline leaves a region or a response outside the
-    # replicate scatter, or when a candidate's evidence says the baseline is inadequate: the
-    # likelihood pools the whole curve, so many small misfits that no region shows on its own
-    # still add up to a significant one (a nested-model test, penalised for the extra parameter)
-    strong = bool(results) and results[0].delta_bic >= evidence_min
-    has_gap = base_gap.significant or any(g.significant for g in base_resp.values()) or strong
-    if not has_gap:
-        verdict, best = "no_gap", None
-    elif results and results[0].delta_bic >= evidence_min and results[0].closes_gap:
-        verdict, best = "explained", results[0].name
+    supported = [c for c in results if c.supported]
+    closing = [c for c in supported if c.closes_gap]
+    if not base.fits or supported:
+        if closing:
+            verdict, best = "explained", closing[0].name
+        else:
+            verdict, best = "unexplained", None
     else:
-        verdict, best = "unexplained", None
-    return Diagnosis(verdict, best, base, base_gap, base_resp, results, n_eff)
+        verdict, best = "no_gap", None
+    return Diagnosis(verdict, best, base, results, lab)

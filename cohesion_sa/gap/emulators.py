@@ -1,11 +1,17 @@
-"""Curve emulators for the diagnosis, built from the PCA + GP curve surrogate.
+"""Emulators for the diagnosis: feature emulators (what it judges) and curve emulators (what
+its pictures show), both trained on DEM runs.
+
+:class:`GPFeatureEmulator` fits one Gaussian process per curve feature
+(:mod:`cohesion_sa.gap.features`) with a white-noise term: trained on runs over several packings,
+its latent mean is the model's mean over specimens and its noise is the model's own
+specimen-to-specimen scatter (:attr:`GPFeatureEmulator.replicate_sd`), the two things the
+diagnosis compares with a lab's replicates (:mod:`cohesion_sa.gap.calibrate`).
 
 :class:`SurrogateEmulator` adapts a fitted :class:`cohesion_sa.curve_surrogate.CurveSurrogate`
-(which predicts curves on a grid normalised by each curve's end displacement) to the
-:class:`cohesion_sa.gap.calibrate.CurveEmulator` protocol (curves on the lab band's absolute grid,
-in mm). Beyond a predicted curve's end the force is zero when the curve ended broken (below
-:data:`cohesion_sa.gap.band.BROKEN_FRACTION` of its peak) and its last value otherwise, the same
-rule the lab band applies to replicates.
+(which predicts curves on a grid normalised by each curve's end displacement) to curves on an
+absolute grid in mm, for the overlay when no DEM confirmation is run. Beyond a predicted curve's
+end the force is zero when the curve ended broken (below :data:`BROKEN_FRACTION` of its peak)
+and its last value otherwise.
 """
 
 from __future__ import annotations
@@ -16,7 +22,12 @@ import numpy as np
 
 from ..curve_surrogate import CurveSurrogate
 from ..space import ParameterSpace
-from .band import BROKEN_FRACTION
+from ..surrogates import GPSurrogate
+from .features import FEATURES, feature_matrix
+
+BROKEN_FRACTION = 0.1
+"""A predicted curve whose last force is below this fraction of its peak ended broken: beyond
+its end the force is zero (otherwise its last value)."""
 
 
 def _from_zero(curve) -> np.ndarray:
@@ -63,3 +74,83 @@ class SurrogateEmulator:
             mean[i] = np.interp(grid, u, f, right=0.0 if broken else f[-1])
             std[i] = np.interp(grid, u, sd, right=sd[-1])
         return mean, std
+
+
+FEATURE_LENGTH_SCALES = (0.2, 100.0)
+"""Length-scale bounds of the feature GPs, in unit-cube units. The features vary smoothly over
+the calibration space; a length scale below a fifth of a range would let a GP trained on 64
+single-specimen runs fit specimen scatter as signal (seen on the drop count: zero noise, a
+wiggly mean) and so lose the model's own scatter, which the diagnosis needs."""
+
+
+@dataclass
+class GPFeatureEmulator:
+    """One GP per feature over ``space`` (design coordinates), with a fitted noise term.
+
+    Attributes
+    ----------
+    space : ParameterSpace
+    gps : list of GPSurrogate
+        In :data:`cohesion_sa.gap.features.FEATURES` order.
+    replicate_sd : ndarray (p,)
+        The fitted noise standard deviation of each feature: the model's specimen scatter.
+    """
+
+    space: ParameterSpace
+    gps: list
+    replicate_sd: np.ndarray
+
+    @classmethod
+    def fit(cls, space: ParameterSpace, X_physical, curves, *, random_state: int = 0,
+            n_restarts_optimizer: int = 2) -> GPFeatureEmulator:
+        """Fit on physical points ``X`` and their (n_i, 2) curves (mm, N).
+
+        Runs whose feature is undefined (NaN) are left out of that feature's GP only.
+        """
+        X = space.to_design(space.check_matrix(X_physical))
+        F = feature_matrix([_from_zero(c) for c in curves])
+        if F.shape[0] != X.shape[0]:
+            raise ValueError(f"{X.shape[0]} points but {F.shape[0]} curves")
+        gps, sds = [], []
+        for j, name in enumerate(FEATURES):
+            ok = np.isfinite(F[:, j])
+            if ok.sum() < 2 * space.dim:
+                raise ValueError(f"feature {name!r} is defined on {int(ok.sum())} of "
+                                 f"{F.shape[0]} training runs; need at least {2 * space.dim}")
+            gp = GPSurrogate(bounds=space.design_bounds, noise=True,
+                             length_scale_bounds=FEATURE_LENGTH_SCALES,
+                             n_restarts_optimizer=n_restarts_optimizer,
+                             random_state=random_state).fit(X[ok], F[ok, j])
+            gps.append(gp)
+            sds.append(np.sqrt(gp.noise_variance_))
+        return cls(space, gps, np.array(sds))
+
+    def predict_features(self, X_physical) -> tuple[np.ndarray, np.ndarray]:
+        """Latent mean (n, p) of each feature and its sd (the emulator's own uncertainty)."""
+        X = self.space.to_design(np.atleast_2d(np.asarray(X_physical, dtype=float)))
+        out = [gp.latent(X) for gp in self.gps]
+        return (np.column_stack([m for m, _ in out]), np.column_stack([s for _, s in out]))
+
+
+@dataclass
+class ModelEmulator:
+    """A model's feature emulator (judged) and curve emulator (drawn) over one space."""
+
+    features: GPFeatureEmulator
+    curves: SurrogateEmulator | None = None
+
+    @property
+    def space(self) -> ParameterSpace:
+        return self.features.space
+
+    @property
+    def replicate_sd(self) -> np.ndarray:
+        return self.features.replicate_sd
+
+    def predict_features(self, X_physical):
+        return self.features.predict_features(X_physical)
+
+    def predict_curves(self, X_physical, grid):
+        if self.curves is None:
+            raise ValueError("this emulator has no curve emulator")
+        return self.curves.predict_curves(X_physical, grid)

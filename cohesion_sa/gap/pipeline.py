@@ -2,14 +2,17 @@
 
 :func:`build_library` runs, for the baseline and for each candidate effect, a Latin hypercube of
 DEM tensile tests over the calibration space (extended by the effect's magnitude) into the run
-store, and fits one curve emulator (:class:`cohesion_sa.gap.emulators.SurrogateEmulator`) per
-model. The library is saved once and reused for every lab file; its runs stay in the store, so a
-rebuild recomputes nothing.
+store, point i on packing ``TRAINING_SEEDS[i % 8]``, and fits per model a feature emulator
+(:class:`cohesion_sa.gap.emulators.GPFeatureEmulator`: what the diagnosis judges) and a curve
+emulator (:class:`cohesion_sa.gap.emulators.SurrogateEmulator`: what the overlay draws when no
+DEM confirmation is run). The library is saved once and reused for every lab file; its runs
+stay in the store, so a rebuild recomputes nothing.
 
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
-calibrated parameters and the best candidate at its own. The gap before and after that the
-report gives are those of the DEM runs, not of the emulators.
+calibrated parameters and the best candidate at its own, each on the three packings of
+:data:`CONFIRM_SEEDS`. The gap before and after that the report gives are those of the DEM
+runs, not of the emulators.
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -35,10 +38,8 @@ from .. import designs
 from ..execution import run_design
 from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
-from .band import Band
-from .diagnose import Diagnosis, diagnose
-from .emulators import SurrogateEmulator
-from .locate import leave_one_out_thresholds, locate_gap
+from .diagnose import Diagnosis, diagnose, gap_size
+from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
 
 CALIBRATED = ("YM", "NS", "NSL")
 """Parameters the diagnosis calibrates; the others are held at Table 1's middle levels."""
@@ -46,7 +47,7 @@ CALIBRATED = ("YM", "NS", "NSL")
 DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 """Candidate effects tried when none are named (see the module docstring)."""
 
-LIBRARY_VERSION = "2"
+LIBRARY_VERSION = "3"
 
 
 def calibration_space() -> ParameterSpace:
@@ -100,25 +101,46 @@ class EmulatorLibrary:
         return doc["library"]
 
 
-def _train(config, effect, n, store, seed, run_opts) -> tuple[SurrogateEmulator, dict]:
+TRAINING_SEEDS = tuple(range(8))
+"""Packing seeds of the emulators' training runs: point i of a design runs on packing
+``TRAINING_SEEDS[i % 8]``, so the emulators see the model's own specimen-to-specimen scatter
+(the feature emulators learn it as noise) instead of one packing's idiosyncrasies. The lab's
+seeds (synthetic cases: 100..104, blind check: 1000 + 10 c ..) never coincide with these."""
+
+
+def run_training(config, effect, n, store, seed, run_opts):
+    """The DEM training runs of one model: an LHS of ``n`` points, point i on packing
+    ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves) of the runs that
+    finished (failed runs stay in the store as failed and are left out here)."""
     space = _space(effect)
     model = _model(config, effect)
     # a stable per-model design seed (str hash() is salted per process)
     offset = 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
     design = designs.lhs(space, n, seed=seed + offset)
-    frame = run_design(model, design, store, seeds=0, **run_opts)
-    ok = frame[frame["status"] == "ok"]
     store = open_store(store)
-    curves = [store.curve(k) for k in ok["key"]]
-    keep = [i for i, c in enumerate(curves) if c is not None and len(c) >= 3]
-    X = design.X[ok["point"].to_numpy()[keep]]
-    emulator = SurrogateEmulator.fit(space, X, [curves[i] for i in keep], n_grid=96,
-                                     random_state=seed)
-    return emulator, {"runs": len(frame), "used": len(keep)}
+    X, curves = [], []
+    for s, packing in enumerate(TRAINING_SEEDS):
+        rows = np.arange(s, n, len(TRAINING_SEEDS))
+        if rows.size == 0:
+            continue
+        frame = run_design(model, design.subset(rows), store, seeds=packing, **run_opts)
+        for _, row in frame[frame["status"] == "ok"].iterrows():
+            c = store.curve(row["key"])
+            if c is not None and len(c) >= 3:
+                X.append(design.X[rows[int(row["point"])]])
+                curves.append(c)
+    return space, np.array(X), curves
+
+
+def _train(config, effect, n, store, seed, run_opts):
+    space, X, curves = run_training(config, effect, n, store, seed, run_opts)
+    features = GPFeatureEmulator.fit(space, X, curves, random_state=seed)
+    plot_curves = SurrogateEmulator.fit(space, X, curves, n_grid=96, random_state=seed)
+    return ModelEmulator(features, plot_curves), {"runs": n, "used": len(curves)}
 
 
 def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDIDATES, *,
-                  n_baseline: int = 48, n_effect: int = 48, store="runs/gap_library",
+                  n_baseline: int = 64, n_effect: int = 64, store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
                   progress: bool = True) -> EmulatorLibrary:
     """Run the training designs (reusing stored runs) and fit the emulators."""
@@ -130,84 +152,135 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
     return EmulatorLibrary(config, base, cands, {"runs": runs, "seed": seed})
 
 
+CONFIRM_SEEDS = (0, 1, 2)
+"""Packings of the DEM confirmation runs: each calibrated model is run on three specimens and
+their features averaged, as a lab averages its replicates (one specimen alone scatters by a
+replicate's standard deviation)."""
+
+
 @dataclass(frozen=True)
 class Confirmation:
-    """DEM runs of the calibrated baseline and of the recalibrated best candidate."""
+    """DEM runs of the calibrated baseline and of the recalibrated best candidate.
 
-    baseline_curve: np.ndarray
-    baseline_gap: object
-    extended_curve: np.ndarray | None
-    extended_gap: object | None
+    ``gap_before`` / ``gap_after``: :func:`cohesion_sa.gap.diagnose.gap_size` of the mean
+    features of the runs (m = len(seeds) specimens) against the lab.
+    """
+
+    seeds: tuple
+    baseline_curves: list
+    gap_before: float
+    extended_curves: list | None
+    gap_after: float | None
 
     @property
     def shrink(self) -> float:
-        if self.extended_gap is None or self.baseline_gap.relative_rms <= 0:
+        if self.gap_after is None or self.gap_before <= 0:
             return 0.0
-        return 1.0 - self.extended_gap.relative_rms / self.baseline_gap.relative_rms
+        return 1.0 - self.gap_after / self.gap_before
 
     def to_dict(self) -> dict:
-        return {"gap_before": self.baseline_gap.relative_rms,
-                "gap_after": None if self.extended_gap is None
-                else self.extended_gap.relative_rms,
-                "shrink": self.shrink,
-                "baseline": self.baseline_gap.to_dict(),
-                "extended": None if self.extended_gap is None else self.extended_gap.to_dict()}
+        return {"seeds": list(self.seeds), "gap_before": self.gap_before,
+                "gap_after": self.gap_after, "shrink": self.shrink}
 
 
-def confirm(diagnosis: Diagnosis, lab_curves: Mapping[str, np.ndarray], config: str, *,
-            seed: int = 0) -> Confirmation:
+def _dem_gap(config, effect, params, seeds, lab, cal):
+    from .features import feature_matrix
+
+    model = _model(config, effect)
+    curves = [model.evaluate(params, s).curve for s in seeds]
+    F = feature_matrix(curves)
+    mean = np.nanmean(F, axis=0)
+    mask = cal.mask & np.all(np.isfinite(F), axis=0)
+    return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds))
+
+
+def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS) -> Confirmation:
     """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM."""
-    band = Band.from_curves(lab_curves, n_grid=200)
-    thresholds = leave_one_out_thresholds(band)
-    base = _model(config, None).evaluate(diagnosis.baseline.params, seed)
-    base_gap = locate_gap(base.curve, band, thresholds)
-    ext_curve = ext_gap = None
-    if diagnosis.best is not None:
-        best = next(c for c in diagnosis.candidates if c.name == diagnosis.best)
-        ext = _model(config, diagnosis.best).evaluate(best.calibration.params, seed)
-        ext_curve, ext_gap = ext.curve, locate_gap(ext.curve, band, thresholds)
-    return Confirmation(base.curve, base_gap, ext_curve, ext_gap)
+    lab = diagnosis.lab
+    base = diagnosis.baseline.calibration
+    b_curves, before = _dem_gap(config, None, base.params, seeds, lab, base)
+    e_curves = after = None
+    best = diagnosis.best_candidate
+    if best is not None:
+        # judged on the baseline's covariance, so that before and after share one yardstick
+        e_curves, after = _dem_gap(config, best.name, best.calibration.params, seeds, lab, base)
+    return Confirmation(tuple(seeds), b_curves, before, e_curves, after)
 
 
-def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None):
-    """Lab band (mean ± 2 SD and the replicates), baseline and extended model curves."""
+def _emulated_curve(emulator, params, grid):
+    if getattr(emulator, "curves", None) is None and not hasattr(emulator, "predict_curves"):
+        return None
+    try:
+        X = np.array([[params[n] for n in emulator.space.names]])
+        return np.column_stack([grid, emulator.predict_curves(X, grid)[0][0]])
+    except ValueError:
+        return None
+
+
+def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
+                 library: EmulatorLibrary | None = None):
+    """Lab replicates, baseline and extended model curves; the feature z-scores beside them."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    band = Band.from_curves(lab_curves, n_grid=200)
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for c in lab_curves.values():
-        ax.plot(c[:, 0], c[:, 1], color="0.75", lw=0.7)
-    m, s = band.mean, band.scatter
-    ax.fill_between(band.grid, m - 2 * s, m + 2 * s, color="0.6", alpha=0.35,
-                    label="lab mean ± 2 SD")
-    ax.plot(band.grid, m, color="k", lw=1.5, label="lab mean")
+    from .features import FEATURES
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(1.6, 1))
+    for i, c in enumerate(lab_curves.values()):
+        ax.plot(c[:, 0], c[:, 1], color="0.55", lw=0.9, label="lab replicates" if i == 0 else None)
+    best = diagnosis.best_candidate
     if confirmation is not None:
-        ax.plot(*confirmation.baseline_curve.T, color="tab:red", lw=1.4,
-                label=f"baseline DEM (gap {confirmation.baseline_gap.relative_rms:.0%})")
-        if confirmation.extended_curve is not None:
-            ax.plot(*confirmation.extended_curve.T, color="tab:blue", lw=1.4,
-                    label=f"+ {diagnosis.best} DEM (gap "
-                          f"{confirmation.extended_gap.relative_rms:.0%})")
-    else:
-        ax.plot(*diagnosis.baseline.curve.T, color="tab:red", lw=1.4, ls="--",
-                label=f"baseline (emulated, gap {diagnosis.gap_before:.0%})")
-        if diagnosis.best is not None:
-            best = next(c for c in diagnosis.candidates if c.name == diagnosis.best)
-            ax.plot(*best.calibration.curve.T, color="tab:blue", lw=1.4, ls="--",
-                    label=f"+ {diagnosis.best} (emulated, gap {diagnosis.gap_after:.0%})")
+        for i, c in enumerate(confirmation.baseline_curves):
+            ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8,
+                    label=f"baseline DEM (gap {confirmation.gap_before:.2f})" if i == 0 else None)
+        for i, c in enumerate(confirmation.extended_curves or ()):
+            ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8,
+                    label=f"+ {diagnosis.best} DEM (gap {confirmation.gap_after:.2f})"
+                    if i == 0 else None)
+    elif library is not None:
+        u_end = max(float(c[-1, 0]) for c in lab_curves.values())
+        grid = np.linspace(0.0, 1.3 * u_end, 300)
+        c = _emulated_curve(library.baseline, diagnosis.baseline.calibration.params, grid)
+        if c is not None:
+            ax.plot(*c.T, color="tab:red", lw=1.4, ls="--",
+                    label=f"baseline (emulated, gap {diagnosis.gap_before:.2f})")
+        if best is not None:
+            c = _emulated_curve(library.candidates[best.name], best.calibration.params, grid)
+            if c is not None:
+                ax.plot(*c.T, color="tab:blue", lw=1.4, ls="--",
+                        label=f"+ {best.name} (emulated, gap {diagnosis.gap_after:.2f})")
     ax.set_xlabel("grip displacement (mm)")
     ax.set_ylabel("force (N)")
     ax.set_title(f"diagnosis: {diagnosis.verdict}" + (f" — {diagnosis.best}"
                                                        if diagnosis.best else ""))
     ax.legend(fontsize=8)
     ax.set_xlim(left=0)
+
+    names = [f for f in FEATURES if f in diagnosis.baseline.features]
+    y = np.arange(len(names))
+    zb = [diagnosis.baseline.features[f].z for f in names]
+    bx.barh(y + 0.2, zb, height=0.4, color="tab:red", label="baseline")
+    if best is not None:
+        zc = [best.fit.features[f].z if f in best.fit.features else np.nan for f in names]
+        bx.barh(y - 0.2, zc, height=0.4, color="tab:blue", label=f"+ {best.name}")
+    thr = next(iter(diagnosis.baseline.features.values())).threshold
+    for t in (-thr, thr):
+        bx.axvline(t, color="k", ls=":", lw=1)
+    bx.set_yticks(y, [f"{n}\n({diagnosis.baseline.features[n].region})" for n in names],
+                  fontsize=7)
+    bx.invert_yaxis()
+    bx.set_xlabel("lab − model (standardised)")
+    bx.set_title(f"features (dotted: {FEATURE_LEVEL_LABEL})", fontsize=9)
+    bx.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
+
+
+FEATURE_LEVEL_LABEL = "family-wise 1 % threshold"
 
 
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
@@ -222,13 +295,13 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         raise ValueError(f"effects {', '.join(unknown)} are not in the emulator library; "
                          f"available: {', '.join(library.candidates)}")
     d = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names}, seed=seed)
-    conf = confirm(d, curves, library.config, seed=0) if confirm_runs else None
+    conf = confirm(d, library.config) if confirm_runs else None
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf))
+        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))
     return result

@@ -3,13 +3,16 @@
 The family (a test double, like Ishigami for the sensitivity code): a linear rise with slope k to
 the peak F_p, a linear drop over `soft` mm to a residual force. Effects: `residual` carries
 c·F_p after rupture (like capillary cohesion); `rounding` bends the loading branch (like
-heterogeneous bond strength, bonds failing before the peak).
+heterogeneous bond strength, bonds failing before the peak). The emulators compute the curve
+features of the exact family curves (emulator sd 0, no scatter of their own: the lab's replicates
+alone give it).
 """
 
 import numpy as np
 import pytest
 
-from cohesion_sa.gap.diagnose import diagnose, response_gaps
+from cohesion_sa.gap.diagnose import diagnose
+from cohesion_sa.gap.features import feature_matrix
 from cohesion_sa.space import Parameter, ParameterSpace
 
 BASE = (Parameter("k", 5.0, 20.0, "N/mm"), Parameter("F_p", 8.0, 25.0, "N"),
@@ -26,11 +29,21 @@ def family(grid, k, f_p, soft, c=0.0, a=0.0):
     return np.where(grid <= u_p, rise, drop)
 
 
+GRID = np.linspace(0.0, 4.0, 400)
+
+
 class FamilyEmulator:
+    replicate_sd = None
+
     def __init__(self, effect=None):
         self.effect = effect
         params = BASE + ((EFFECTS[effect],) if effect else ())
         self.space = ParameterSpace(params)
+
+    def predict_features(self, X):
+        curves, _ = self.predict_curves(X, GRID)
+        F = feature_matrix([np.column_stack([GRID, f]) for f in curves])
+        return F, np.zeros_like(F)
 
     def predict_curves(self, X, grid):
         X = np.atleast_2d(X)
@@ -78,21 +91,24 @@ def test_the_effect_put_in_the_data_ranks_first_and_closes_the_gap(effect, kw):
     got = best.calibration.params[EFFECTS[effect].name]
     assert abs(got - true) < 0.2 * true
     assert d.shrink > 0.8
+    assert d.baseline.significant_regions
 
 
 def test_an_effect_missing_from_the_library_is_unexplained():
     data = lab(2, c=0.25)
     d = diagnose(data, FamilyEmulator(), {"rounding": CANDIDATES["rounding"]}, seed=0)
     assert d.verdict == "unexplained", d.to_dict()
-    # A 25 % residual never drops below the 10 % tail level: all post-peak is "softening".
-    assert "softening" in d.baseline_gap.significant_regions
-    assert not d.baseline_gap.regions["pre_peak"].significant
+    # A 25 % residual never falls below 0.2 F_max: the record "travels on" past its peak, so
+    # the gap lies in the softening (ductility), not in the loading branch.
+    assert "softening" in d.baseline.significant_regions
+    assert not d.baseline.regions["pre_peak"]
 
 
-def test_response_gap_interval_contains_a_replicate_like_model():
-    data = lab(3)
-    gaps = response_gaps(next(iter(data.values())), data)
-    assert not any(g.significant for g in gaps.values())
-    strong = next(iter(data.values())).copy()
-    strong[:, 1] *= 1.5
-    assert response_gaps(strong, data)["F_max"].significant
+def test_responses_report_lab_and_model_values():
+    d = diagnose(lab(3), FamilyEmulator(), {}, seed=0)
+    r = d.baseline.responses
+    assert set(r) == {"F_max", "energy", "stiffness"}
+    # five replicates with 5 % scatter around 15 N and 10 N/mm: means within 3 standard errors
+    assert r["F_max"]["lab"] == pytest.approx(15.0, rel=0.07)
+    assert r["stiffness"]["lab"] == pytest.approx(10.0, rel=0.07)
+    assert not any(v["significant"] for v in r.values())

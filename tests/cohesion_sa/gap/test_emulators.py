@@ -1,44 +1,74 @@
-"""The surrogate route of the diagnosis: curve surrogates trained on runs of the analytic family
-(tests/cohesion_sa/gap/test_diagnose.py) stand in for the model, as DEM-trained ones will."""
+"""The emulators of the diagnosis, trained on runs of the analytic family
+(tests/cohesion_sa/gap/test_diagnose.py) with specimen scatter, as the DEM-trained ones are."""
 
 import numpy as np
 import pytest
 
 from cohesion_sa import designs
 from cohesion_sa.gap.diagnose import diagnose
-from cohesion_sa.gap.emulators import SurrogateEmulator
+from cohesion_sa.gap.emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
+from cohesion_sa.gap.features import FEATURES
 
-from .test_diagnose import FamilyEmulator, lab
+from .test_diagnose import GRID, FamilyEmulator, lab
+
+F_SCATTER = 0.05
+"""Specimen scatter put into the training runs: F_p of each run times (1 + 0.05 z)."""
 
 
-def train(effect, n, seed=0):
+def runs(effect, n, seed=0):
+    """One run per design point, each a different 'specimen' (F_p scattered by 5 %)."""
     exact = FamilyEmulator(effect)
     d = designs.lhs(exact.space, n, seed=seed)
-    u = np.linspace(0, 4.0, 120)
-    mean, _ = exact.predict_curves(d.X, u)
-    curves = [np.column_stack([u, f]) for f in mean]
-    # six components keep the test fast (each is one GP per prediction) and hold >99 % of the
-    # curves' variance for this family
-    return SurrogateEmulator.fit(exact.space, d.X, curves, n_grid=120, n_components=6), exact
+    rng = np.random.default_rng(seed)
+    X = d.X.copy()
+    X_specimen = X.copy()
+    X_specimen[:, 1] *= 1 + F_SCATTER * rng.standard_normal(n)
+    mean, _ = exact.predict_curves(X_specimen, GRID)
+    return exact, X, [np.column_stack([GRID, f]) for f in mean]
 
 
 def test_surrogate_emulator_reproduces_held_out_curves():
-    emu, exact = train(None, 60)
+    exact, X, _ = runs(None, 60)
+    mean, _ = exact.predict_curves(X, GRID)
+    curves = [np.column_stack([GRID, f]) for f in mean]
+    # six components keep the test fast and hold >99 % of the curves' variance for this family
+    emu = SurrogateEmulator.fit(exact.space, X, curves, n_grid=120, n_components=6)
     test = designs.lhs(exact.space, 10, seed=9)
     grid = np.linspace(0, 4.0, 200)
     got, sd = emu.predict_curves(test.X, grid)
     want, _ = exact.predict_curves(test.X, grid)
     # Piecewise-linear curves with a moving kink are hard for a PCA basis: accept 8 % of the
-    # peak force as RMS error, and require the predicted band to be of the size of the error.
+    # peak force as RMS error.
     rel = np.sqrt(np.mean((got - want) ** 2, axis=1)) / want.max(axis=1)
     assert np.median(rel) < 0.08, rel
     assert np.all(sd >= 0)
 
 
-@pytest.mark.slow  # about 40 s idle (three surrogate fits, three calibrations)
-def test_diagnosis_through_surrogates_finds_the_residual_effect():
-    base, _ = train(None, 50)
-    cands = {"residual": train("residual", 60)[0], "rounding": train("rounding", 60)[0]}
+def test_feature_emulator_learns_the_mean_and_the_specimen_scatter():
+    exact, X, curves = runs(None, 80)
+    emu = GPFeatureEmulator.fit(exact.space, X, curves)
+    j = FEATURES.index("log_F_max")
+    # ln(F_p (1 + 0.05 z)) scatters by 0.05 (to 1e-3): the fitted noise sd recovers it to 25 %
+    # (80 runs estimate a variance to ~16 %, and the GP's mean absorbs a little of it)
+    assert emu.replicate_sd[j] == pytest.approx(F_SCATTER, rel=0.25)
+    test = designs.lhs(exact.space, 20, seed=4)
+    mu, sd = emu.predict_features(test.X)
+    want, _ = exact.predict_features(test.X)
+    # the specimen-averaged mean: within 3 sd of the emulator's own uncertainty for 90 % of
+    # the held-out points, and within a third of the specimen scatter in RMS
+    err = mu[:, j] - want[:, j]
+    assert np.mean(np.abs(err) <= 3 * sd[:, j]) >= 0.9
+    assert np.sqrt(np.mean(err**2)) < F_SCATTER / 3
+
+
+@pytest.mark.slow  # about 60 s (three feature-emulator fits, the diagnosis)
+def test_diagnosis_through_emulators_finds_the_residual_effect():
+    def model(effect, n):
+        exact, X, curves = runs(effect, n, seed=1)
+        return ModelEmulator(GPFeatureEmulator.fit(exact.space, X, curves))
+
+    base = model(None, 60)
+    cands = {"residual": model("residual", 80), "rounding": model("rounding", 80)}
     d = diagnose(lab(5, c=0.25), base, cands, seed=0)
     assert d.verdict == "explained", d.to_dict()
     assert d.best == "residual"

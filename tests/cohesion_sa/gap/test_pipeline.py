@@ -57,11 +57,11 @@ def test_calibration_space_holds_tangential_parameters_fixed():
     assert space.fixed == {"TS": 1e9, "TSL": 500.0}
 
 
-@pytest.mark.slow  # DEM runs: a tiny library (6 runs per model) and one confirmation
+@pytest.mark.slow  # DEM runs: a tiny library (8 runs per model) and one confirmation
 def test_dem_library_round_trip_and_confirmation(tmp_path):
-    from cohesion_sa.gap.pipeline import build_library
+    from cohesion_sa.gap.pipeline import CONFIRM_SEEDS, build_library
 
-    lib = build_library("quick", ("compliance",), n_baseline=6, n_effect=6,
+    lib = build_library("quick", ("compliance",), n_baseline=8, n_effect=8,
                         store=tmp_path / "store", backend="serial", progress=False)
     path = lib.save(tmp_path / "lib.joblib")
     again = EmulatorLibrary.load(path)
@@ -69,6 +69,11 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     X = calibration_space().to_physical(calibration_space().from_unit([[0.5, 0.5, 0.5]]))
     np.testing.assert_allclose(again.baseline.predict_curves(X, grid)[0],
                                lib.baseline.predict_curves(X, grid)[0])
+    np.testing.assert_allclose(again.baseline.predict_features(X)[0],
+                               lib.baseline.predict_features(X)[0])
+    # the analytic family's curves are nothing like the quick bar's: a gap, measured by the DEM
     case = write_curves(tmp_path / "case.csv", lab(1))
     result = diagnose_lab(case, again, confirm_runs=True, out_dir=tmp_path / "out")
-    assert result["dem_confirmation"]["gap_before"] > 0
+    assert result["dem_confirmation"]["seeds"] == list(CONFIRM_SEEDS)
+    assert result["dem_confirmation"]["gap_before"] > 1.0
+    assert result["verdict"] != "no_gap"

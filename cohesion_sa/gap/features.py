@@ -1,0 +1,111 @@
+"""Curve features: what the diagnosis compares between lab replicates and the model.
+
+A pointwise band on absolute displacement cannot judge a brittle test: once the first replicate
+has broken, the mean and scatter at a given displacement mix broken (0 N) and intact replicates,
+and every post-peak difference hides in that band. The diagnosis therefore compares a few
+features of each curve, each computed by one rule for a lab record and a DEM record alike, and
+each read in one region of the curve:
+
+=================  =========  ===========================================================
+feature            region     definition (F_max, u_peak, stiffness k, u_failure as in
+                              :func:`reference_dem.tensile.responses.curve_responses`)
+=================  =========  ===========================================================
+``log_stiffness``  pre_peak   ln k (k in N/mm: the pre-peak slope, 10-50 % of F_max)
+``nonlinearity``   pre_peak   F_max / (k u_peak): the secant at the peak over the slope;
+                              1 for a linear rise, below 1 when bonds fail before the peak
+``drops``          pre_peak   ln(1 + n), n the number of load drops of at least
+                              :data:`DROP_LEVEL` F_max before the peak (bond-failure bursts)
+``log_F_max``      peak       ln F_max (F_max in N)
+``log_energy``     peak       ln W (W in J: the work to failure)
+``log_ductility``  softening  ln((u_failure - u_peak) / u_peak): how far past its peak the
+                              record travels before the force falls below 0.2 F_max
+=================  =========  ===========================================================
+
+Logarithms make the specimen-to-specimen scatter of the positive quantities roughly Gaussian
+and of one size over the parameter space (it is multiplicative). The tail beyond failure is not a
+feature: the tensile test ends its record at the first point below 0.1 F_max, as a testing
+machine's break detection does, so neither a DEM record nor a lab record carries a tail to
+compare. A region of the curve is judged by its features (:data:`REGION_OF`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reference_dem.tensile.responses import check_curve, curve_responses
+
+FEATURES = ("log_stiffness", "nonlinearity", "drops", "log_F_max", "log_energy",
+            "log_ductility")
+REGION_OF = {"log_stiffness": "pre_peak", "nonlinearity": "pre_peak", "drops": "pre_peak",
+             "log_F_max": "peak", "log_energy": "peak", "log_ductility": "softening"}
+REGIONS = ("pre_peak", "peak", "softening")
+
+DROP_LEVEL = 0.03
+"""A load drop counts when the force falls this fraction of F_max below the local maximum it
+falls from. Three per cent is six times the 0.5 % force noise of a typical soil tensile rig at
+this range (and of the synthetic cases), so noise alone does not count, while the bursts of a
+heterogeneous bond population (several per cent each in the quick bar) do."""
+
+SD_FLOOR = np.array([0.01, 0.01, 0.25, 0.01, 0.01, 0.01])
+"""Smallest replicate standard deviation admitted for each feature (FEATURES order): 1 % on the
+log features, 0.01 on the nonlinearity, and 0.25 on the log drop count, whose values are the
+integers' log1p (0, 0.69, 1.10, ...): a set of replicates that all show no drop still cannot
+tell a mean of 0 from one of 0.2 drops per test (log1p of a Poisson count with mean 0.1 has
+sd 0.21). Without a floor, features on which every record agrees exactly would divide by zero."""
+
+MIN_DUCTILITY = 1e-4
+"""Floor of (u_failure - u_peak) / u_peak before the logarithm: a record whose force drops
+below 0.2 F_max at the very next point after its peak has ductility of order the record spacing,
+and one sampled more finely than that cannot be told from it."""
+
+
+def count_drops(force, level: float) -> int:
+    """Number of falls of at least ``level`` (N) from a local maximum.
+
+    A peak-valley count with hysteresis ``level`` both ways: a drop is counted when the force
+    falls ``level`` below the highest force since the last reloading, and the next one can only
+    be counted once the force has risen ``level`` above the lowest force since that drop. So one
+    long fall counts once and noise smaller than ``level`` never counts.
+    """
+    f = np.asarray(force, dtype=float)
+    if f.size == 0:
+        return 0
+    n, top, low, falling = 0, f[0], f[0], False
+    for value in f[1:]:
+        if falling:
+            low = min(low, value)
+            if value - low >= level:
+                falling, top = False, value
+        else:
+            top = max(top, value)
+            if top - value >= level:
+                n, falling, low = n + 1, True, value
+    return n
+
+
+def curve_features(curve) -> np.ndarray:
+    """The :data:`FEATURES` of one force-displacement curve ((n, 2): mm, N), in that order.
+
+    A feature that is undefined for the curve (no stiffness window, a peak at zero
+    displacement) is NaN; a curve that never failed gets the ductility of its last point (a
+    lower bound, as its energy is).
+    """
+    c = check_curve(curve, "curve", min_points=3)
+    r = curve_responses(c)
+    k, u_p = r.stiffness, r.u_peak
+    nonlinearity = r.F_max / (k * u_p) if (np.isfinite(k) and k > 0 and u_p > 0) else np.nan
+    ductility = (r.u_failure - u_p) / u_p if u_p > 0 else np.nan
+    drops = count_drops(c[: r.i_peak + 1, 1], DROP_LEVEL * r.F_max)
+    return np.array([
+        np.log(k) if np.isfinite(k) and k > 0 else np.nan,
+        nonlinearity,
+        np.log1p(drops),
+        np.log(r.F_max),
+        np.log(r.energy) if r.energy > 0 else np.nan,
+        np.log(max(ductility, MIN_DUCTILITY)) if np.isfinite(ductility) else np.nan,
+    ])
+
+
+def feature_matrix(curves) -> np.ndarray:
+    """(n, p) features of a sequence of curves."""
+    return np.vstack([curve_features(c) for c in curves])

@@ -1,0 +1,140 @@
+"""The feature likelihood, its calibration and its Monte Carlo null distributions, checked on a
+linear-Gaussian feature model where the truth is known (the analogue of an analytic test
+function for the sensitivity code)."""
+
+import numpy as np
+import pytest
+
+from cohesion_sa.gap.calibrate import (
+    LabFeatures,
+    calibrate,
+    null_draws,
+    null_likelihood_ratio,
+    replicate_covariance,
+)
+from cohesion_sa.gap.features import FEATURES
+from cohesion_sa.space import Parameter, ParameterSpace
+
+P = len(FEATURES)
+RNG = np.random.default_rng(12)
+A = RNG.normal(size=(P, 2))            # how the two parameters move the six features
+A[FEATURES.index("nonlinearity")] = 0.0  # ...but one, as the DEM's do not bend its rise
+B = RNG.normal(size=P)
+C = RNG.normal(size=P)                 # the candidate effect's direction
+SD = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3])  # replicate scatter of each feature
+
+
+class LinearEmulator:
+    """mu(theta) = B + A theta (+ m C for the candidate), exact (sd 0), known scatter SD."""
+
+    def __init__(self, effect=False):
+        params = (Parameter("a", 0.0, 1.0), Parameter("b", 0.0, 1.0))
+        if effect:
+            params += (Parameter("m", 0.0, 1.0),)
+        self.space = ParameterSpace(params)
+        self.effect = effect
+        self.replicate_sd = SD
+
+    def mean(self, X):
+        X = np.atleast_2d(X)
+        mu = B + X[:, :2] @ A.T
+        if self.effect:
+            mu = mu + X[:, 2:3] * C
+        return mu
+
+    def predict_features(self, X):
+        mu = self.mean(X)
+        return mu, np.zeros_like(mu)
+
+
+def lab(rng, theta, k=5, shift=None, m=0.0):
+    mu = B + A @ np.asarray(theta) + m * C
+    if shift is not None:
+        mu = mu + shift
+    values = mu + SD * rng.standard_normal((k, P))
+    return LabFeatures(values, tuple(f"r{i}" for i in range(k)))
+
+
+def test_calibration_recovers_the_parameters_of_noise_free_data():
+    em = LinearEmulator()
+    theta = np.array([0.3, 0.7])
+    mu = B + A @ theta
+    # five identical replicates: the lab scatter is 0, the pooled one the model's alone
+    data = LabFeatures(np.tile(mu, (5, 1)), tuple("abcde"))
+    cal = calibrate(em, data, seed=0)
+    np.testing.assert_allclose(cal.x, theta, atol=1e-3)  # L-BFGS-B tolerance on a quadratic
+    assert cal.mahalanobis < 1e-4
+
+
+def test_pooled_covariance_weighs_lab_and_model_by_their_degrees_of_freedom():
+    rng = np.random.default_rng(3)
+    values = rng.normal(size=(5, P)) * 2 * SD
+    cov, dof = replicate_covariance(values, SD)
+    s2 = values.var(axis=0, ddof=1)
+    np.testing.assert_allclose(np.diag(cov), (4 * s2 + 4 * SD**2) / 8)
+    assert dof == 8
+    cov_lab, dof_lab = replicate_covariance(values, None)
+    np.testing.assert_allclose(np.diag(cov_lab), np.maximum(s2, 1e-4))
+    assert dof_lab == 4
+
+
+def test_false_alarm_rate_matches_the_level():
+    """Effect-free labs: the null p-value of the minimised misfit is about uniform.
+
+    150 labs; the fraction with p < 0.1 is binomial(150, 0.1) if the null is right: mean 15,
+    sd 3.7. Accepted: 5..27 (about 3 sd), which a null off by a factor of two on either side
+    would miss.
+    """
+    rng = np.random.default_rng(2026)
+    em = LinearEmulator()
+    p = []
+    for _ in range(150):
+        data = lab(rng, rng.uniform(0.2, 0.8, 2))
+        cal = calibrate(em, data, seed=1, n_scan=64, n_starts=2)
+        p.append(null_draws(em, cal, data.k, n=1000, seed=1).p_value(cal.mahalanobis))
+    hits = int(np.sum(np.array(p) < 0.1))
+    assert 5 <= hits <= 27, hits
+
+
+def test_a_shift_outside_the_model_is_detected_and_located():
+    """A 3-replicate-sd shift of the one feature that the parameters do not move."""
+    rng = np.random.default_rng(7)
+    em = LinearEmulator()
+    j = FEATURES.index("nonlinearity")
+    shift = np.zeros(P)
+    shift[j] = 3 * SD[j]
+    found = 0
+    for _ in range(20):
+        data = lab(rng, rng.uniform(0.3, 0.7, 2), shift=shift)
+        cal = calibrate(em, data, seed=0, n_scan=64, n_starts=2)
+        null = null_draws(em, cal, data.k, n=1000, seed=0)
+        z = cal.z_scores(data)
+        if null.p_value(cal.mahalanobis) < 0.01 and np.argmax(np.abs(z)) == j:
+            found += 1
+    # the lab mean's standard error is SD/sqrt(5): the shift is 6.7 of them, a noncentrality
+    # of ~45 that the parameters cannot absorb; power > 0.95 at p < 0.01
+    assert found >= 17, found
+
+
+def test_likelihood_ratio_null_and_power():
+    rng = np.random.default_rng(11)
+    base, cand = LinearEmulator(), LinearEmulator(effect=True)
+
+    def evidence(data):
+        cb = calibrate(base, data, seed=0, n_scan=64, n_starts=2)
+        cc = calibrate(cand, data, seed=0, n_scan=64, n_starts=3)
+        lr = cb.misfit - cc.misfit
+        draws = null_likelihood_ratio(base, cb, cand, cc, data.k, n=1000, seed=0)
+        return float((1 + np.sum(draws >= lr)) / (1 + draws.size))
+
+    null_p = [evidence(lab(rng, rng.uniform(0.3, 0.7, 2))) for _ in range(60)]
+    # the candidate's magnitude is bounded at 0 while the null draws are not: the test is
+    # conservative; binomial(60, 0.1) has mean 6, sd 2.3, so more than 14 would be a null off
+    assert np.sum(np.array(null_p) < 0.1) <= 14
+    strong = [evidence(lab(rng, rng.uniform(0.3, 0.7, 2), m=0.6)) for _ in range(10)]
+    assert np.sum(np.array(strong) < 0.001) >= 9, strong
+
+
+def test_lab_features_need_three_replicates():
+    with pytest.raises(ValueError, match="at least 3 replicate"):
+        LabFeatures.from_curves({"a": np.zeros((3, 2)), "b": np.zeros((3, 2))})
