@@ -18,7 +18,8 @@ space, not at its corners), TS and TSL at the middle levels (what the diagnosis 
 Magnitudes: uniform over the upper part of each effect's range (:data:`MAGNITUDES`): the check
 asks whether a clear effect is found, not where the detection limit lies (the scores list each
 case's magnitude, so the limit can be read off). Packing seeds: case c uses seeds 1000 + 10 c ..,
-never seed 0 (the seed of the emulators' training runs), so no replicate is a training run.
+never seeds 0..7 (the packings of the emulators' training runs), so no replicate is a training
+run.
 
 Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
 "unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
@@ -128,7 +129,10 @@ def _row(spec, variant, res) -> dict:
         "magnitude": spec["magnitude"], **{k: spec["params"][k] for k in ("YM", "NS", "NSL")},
         "verdict": res["verdict"], "best": res["best"],
         "top_ranked": ranked[0] if ranked else None,
-        "delta_bic_top": res["candidates"][0]["delta_bic"] if ranked else None,
+        "likelihood_ratio_top": res["candidates"][0]["likelihood_ratio"] if ranked else None,
+        "evidence_p_top": res["candidates"][0]["evidence_p"] if ranked else None,
+        "baseline_p": res["baseline"]["p_value"],
+        "gap_regions": ",".join(res["baseline"]["significant_regions"]),
         "gap_before_emulated": res["gap_before"], "gap_after_emulated": res["gap_after"],
         "gap_before_dem": conf.get("gap_before"), "gap_after_dem": conf.get("gap_after"),
         "shrink_dem": conf.get("shrink"), "seconds": res.get("seconds"),

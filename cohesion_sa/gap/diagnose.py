@@ -12,7 +12,9 @@ Steps (DESIGN.md §4), all on the curve features of :mod:`cohesion_sa.gap.featur
    the likelihood ratio LR = J_baseline − J_candidate, judged by its own null distribution
    (:func:`cohesion_sa.gap.calibrate.null_likelihood_ratio`: the drop an extra parameter buys by
    fitting noise — the penalty for the extra parameter). A candidate is *supported* when its
-   LR's p-value is below :data:`EVIDENCE_LEVEL`.
+   LR's p-value is below :data:`EVIDENCE_LEVEL`. Candidates whose LR comes within
+   :data:`AMBIGUITY` of the best one's, and which also close the gap, are reported as
+   alternatives the data cannot rule out.
 3. Decide:
 
    ``no_gap``       the baseline's misfit is within its null (p ≥ :data:`GAP_LEVEL`) and no
@@ -53,6 +55,11 @@ EVIDENCE_LEVEL = 0.001
 """A candidate's likelihood ratio must have a null p-value below this to count as evidence: an
 effect is named only on strong evidence (with five candidates, a 0.5 % chance that noise alone
 supports one)."""
+
+AMBIGUITY = 2.0
+"""A closing candidate whose LR is within this of the best one's is an alternative the data
+cannot tell apart (a likelihood ratio below e ≈ 2.7, "not worth more than a bare mention" on
+Jeffreys' scale)."""
 
 FEATURE_LEVEL = 0.01
 """Family-wise level of the per-feature test that locates a gap."""
@@ -198,6 +205,15 @@ class Diagnosis:
         return next((c for c in self.candidates if c.name == self.best), None)
 
     @property
+    def alternatives(self) -> list[str]:
+        """Other candidates that close the gap about as well as the best (:data:`AMBIGUITY`)."""
+        best = self.best_candidate
+        if best is None:
+            return []
+        return [c.name for c in self.candidates if c is not best and c.supported
+                and c.closes_gap and c.likelihood_ratio >= best.likelihood_ratio - AMBIGUITY]
+
+    @property
     def gap_after(self) -> float:
         best = self.best_candidate
         return self.gap_before if best is None else best.fit.gap
@@ -210,6 +226,7 @@ class Diagnosis:
         return {
             "verdict": self.verdict,
             "best": self.best,
+            "alternatives": self.alternatives,
             "gap_before": self.gap_before,
             "gap_after": self.gap_after,
             "shrink": self.shrink,
@@ -247,8 +264,9 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         null_lr = null_likelihood_ratio(baseline, base_cal, emulator, cal, lab.k, seed=seed)
         p = float((1 + np.sum(null_lr >= lr)) / (1 + null_lr.size))
         results.append(CandidateResult(judge(name, emulator, cal, lab, seed=seed), float(lr), p))
-    # strongest evidence first; ties in p (both beyond every null draw) by the ratio itself
-    results.sort(key=lambda c: (c.evidence_p, -c.likelihood_ratio))
+    # every candidate adds one parameter, so the ratio itself ranks them (the p-values only
+    # say whether a ratio is evidence: beyond ~1e-3 they rest on a few null draws and tie)
+    results.sort(key=lambda c: -c.likelihood_ratio)
 
     supported = [c for c in results if c.supported]
     closing = [c for c in supported if c.closes_gap]
