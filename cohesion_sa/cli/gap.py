@@ -97,20 +97,8 @@ def diagnose(
     if as_json:
         typer.echo(json.dumps(result, indent=2, default=float))
         return
-    typer.echo(f"verdict: {result['verdict']}" + (f" ({result['best']})" if result["best"]
-                                                 else ""))
-    regions = result["baseline"]["gap"]["significant_regions"]
-    typer.echo(f"baseline gap: {result['gap_before']:.1%} of peak (RMS), significant in: "
-               f"{', '.join(regions) or 'no region'}")
-    for c in result["candidates"]:
-        typer.echo(f"  {c['name']:<12} dBIC {c['delta_bic']:8.1f}  closes gap: {c['closes_gap']}")
-    if "dem_confirmation" in result:
-        dc = result["dem_confirmation"]
-        after = dc["gap_after"]
-        typer.echo(f"DEM check: gap before {dc['gap_before']:.1%}" +
-                   (f", after {after:.1%} (shrink {dc['shrink']:.0%})" if after is not None
-                    else ""))
-    typer.echo(f"overlay: {result.get('overlay_png')}")
+    typer.echo(result["summary"])
+    typer.echo(f"report: {result.get('report_md')}  overlay: {result.get('overlay_png')}")
 
 
 def register(app: typer.Typer) -> None:

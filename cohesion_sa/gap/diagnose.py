@@ -139,6 +139,7 @@ class ModelFit:
         return {"params": self.calibration.params, "misfit": self.calibration.mahalanobis,
                 "p_value": self.p_value, "fits": self.fits, "gap": self.gap,
                 "significant_regions": list(self.significant_regions),
+                "regions": self.regions,
                 "features": {k: v.to_dict() for k, v in self.features.items()},
                 "responses": self.responses}
 

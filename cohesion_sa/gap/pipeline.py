@@ -38,7 +38,7 @@ from .. import designs
 from ..execution import run_design
 from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
-from .diagnose import Diagnosis, diagnose, gap_size
+from .diagnose import GAP_LEVEL, Diagnosis, diagnose, gap_size
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
 
 CALIBRATED = ("YM", "NS", "NSL")
@@ -283,6 +283,65 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
 FEATURE_LEVEL_LABEL = "family-wise 1 % threshold"
 
 
+def summary_text(result: dict) -> str:
+    """A few lines: the verdict, where the baseline misses, the ranking, the DEM check."""
+    base = result["baseline"]
+    lines = [f"verdict: {result['verdict']}" + (f" ({result['best']})" if result["best"] else "")
+             + (f"; cannot be told from: {', '.join(result['alternatives'])}"
+                if result.get("alternatives") else "")]
+    where = ", ".join(f"{r} ({', '.join(names)})" for r, names in base["regions"].items()
+                      if names)
+    lines.append(f"baseline misfit p = {base['p_value']:.3g} (a gap below {GAP_LEVEL:g}); gap "
+                 f"{result['gap_before']:.2f} replicate sd; significant in: "
+                 f"{where or 'no region'}")
+    for c in result["candidates"]:
+        lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
+                     f"  supported: {c['supported']!s:<5}  closes gap: {c['closes_gap']}")
+    dc = result.get("dem_confirmation")
+    if dc:
+        after = dc["gap_after"]
+        lines.append(f"DEM check ({len(dc['seeds'])} specimens): gap before "
+                     f"{dc['gap_before']:.2f}" + (f", after {after:.2f} (shrink "
+                                                  f"{dc['shrink']:.0%})" if after is not None
+                                                  else ""))
+    return "\n".join(lines)
+
+
+def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
+    """The report: verdict, the feature table (lab, baseline, best candidate), the ranking."""
+    from .features import FEATURES
+
+    best = diagnosis.best_candidate
+    rows = ["| feature | region | lab mean | baseline | z | " +
+            (f"+ {best.name} | z |" if best else ""),
+            "|---|---|---|---|---|" + ("---|---|" if best else "")]
+    for f in FEATURES:
+        g = diagnosis.baseline.features.get(f)
+        if g is None:
+            continue
+        mark = " **gap**" if g.significant else ""
+        row = f"| {f} | {g.region} | {g.lab:.3f} | {g.model:.3f} | {g.z:+.2f}{mark} |"
+        if best is not None and f in best.fit.features:
+            h = best.fit.features[f]
+            row += f" {h.model:.3f} | {h.z:+.2f}{' **gap**' if h.significant else ''} |"
+        rows.append(row)
+    cands = ["| candidate | LR | p | supported | closes gap | magnitude |", "|---|---|---|---|---|---|"]
+    for c in diagnosis.candidates:
+        extra = [n for n in c.calibration.params if n not in diagnosis.baseline.calibration.params]
+        mag = ", ".join(f"{n} = {c.calibration.params[n]:.3g}" for n in extra)
+        cands.append(f"| {c.name} | {c.likelihood_ratio:.1f} | {c.evidence_p:.2g} | "
+                     f"{c.supported} | {c.closes_gap} | {mag} |")
+    params = ", ".join(f"{k} = {v:.4g}" for k, v in diagnosis.baseline.calibration.params.items())
+    return "\n".join([
+        f"# Gap diagnosis of {result['lab']}", "", "```", result["summary"], "```", "",
+        f"Baseline calibrated to: {params}", "",
+        "Features (lab mean of the replicates; models: emulated means at their calibrated "
+        "parameters; z: standardised residual, a gap beyond the family-wise 1 % threshold "
+        f"{next(iter(diagnosis.baseline.features.values())).threshold:.2f})", "",
+        *rows, "", "Candidates (each adds one parameter; LR = J_baseline - J_candidate, p its "
+        "null p-value)", "", *cands, "", "![overlay](overlay.png)", ""])
+
+
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM; write the report."""
@@ -299,9 +358,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
+    result["summary"] = summary_text(result)
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library))
+        result["report_md"] = str(out / "report.md")
+        (out / "report.md").write_text(report_markdown(result, d))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))
     return result

@@ -30,11 +30,23 @@ def test_diagnose_command_reads_a_lab_file_and_writes_its_report(tmp_path, libra
     assert result["verdict"] == "explained" and result["best"] == "residual"
     assert (tmp_path / "report" / "overlay.png").stat().st_size > 10_000
     assert json.loads((tmp_path / "report" / "diagnosis.json").read_text())["best"] == "residual"
+    report = (tmp_path / "report" / "report.md").read_text()
+    assert "| log_ductility | softening |" in report and "| residual |" in report
     # --effects restricts the library: without the true effect the answer is "unexplained"
     rc = main(["diagnose", str(case), "--library", str(library), "--no-confirm",
                "--effects", "rounding", "--out", str(tmp_path / "r2"), "--json"])
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["verdict"] == "unexplained"
+
+
+def test_diagnose_command_prints_a_summary(tmp_path, library, capsys):
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    assert main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+                 "--out", str(tmp_path / "report")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("verdict: explained (residual)")
+    assert "softening (log_ductility)" in out
+    assert "residual" in out and "LR" in out and "report.md" in out
 
 
 def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
