@@ -325,7 +325,8 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
             h = best.fit.features[f]
             row += f" {h.model:.3f} | {h.z:+.2f}{' **gap**' if h.significant else ''} |"
         rows.append(row)
-    cands = ["| candidate | LR | p | supported | closes gap | magnitude |", "|---|---|---|---|---|---|"]
+    cands = ["| candidate | LR | p | supported | closes gap | magnitude |",
+             "|---|---|---|---|---|---|"]
     for c in diagnosis.candidates:
         extra = [n for n in c.calibration.params if n not in diagnosis.baseline.calibration.params]
         mag = ", ".join(f"{n} = {c.calibration.params[n]:.3g}" for n in extra)
