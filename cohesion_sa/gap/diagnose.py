@@ -12,7 +12,10 @@ Steps (DESIGN.md §4), all on the curve features of :mod:`cohesion_sa.gap.featur
    the likelihood ratio LR = J_baseline − J_candidate, judged by its own null distribution
    (:func:`cohesion_sa.gap.calibrate.null_likelihood_ratio`: the drop an extra parameter buys by
    fitting noise — the penalty for the extra parameter). A candidate is *supported* when its
-   LR's p-value is below :data:`EVIDENCE_LEVEL`. Candidates whose LR comes within
+   LR's p-value is below :data:`EXPLAIN_LEVEL` where the baseline already shows a gap (the
+   candidate then only has to be a real improvement that closes it), and below the stricter
+   :data:`EVIDENCE_LEVEL` where it does not (the candidate alone then claims that there is a
+   gap, so it must be strong evidence). Candidates whose LR comes within
    :data:`AMBIGUITY` of the best one's, and which also close the gap, are reported as
    alternatives the data cannot rule out.
 3. Decide:
@@ -60,6 +63,10 @@ AMBIGUITY = 2.0
 """A closing candidate whose LR is within this of the best one's is an alternative the data
 cannot tell apart (a likelihood ratio below e ≈ 2.7, "not worth more than a bare mention" on
 Jeffreys' scale)."""
+
+EXPLAIN_LEVEL = 0.01
+"""Where the baseline's misfit is a gap already, a candidate's likelihood ratio counts as an
+explanation at this null p-value (a closed-testing step: the global test came first)."""
 
 FEATURE_LEVEL = 0.01
 """Family-wise level of the per-feature test that locates a gap."""
@@ -164,6 +171,7 @@ class CandidateResult:
     fit: ModelFit
     likelihood_ratio: float
     evidence_p: float
+    level: float = EVIDENCE_LEVEL
 
     @property
     def name(self) -> str:
@@ -175,7 +183,7 @@ class CandidateResult:
 
     @property
     def supported(self) -> bool:
-        return self.evidence_p < EVIDENCE_LEVEL
+        return self.evidence_p < self.level
 
     @property
     def closes_gap(self) -> bool:
@@ -183,7 +191,8 @@ class CandidateResult:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "likelihood_ratio": self.likelihood_ratio,
-                "evidence_p": self.evidence_p, "supported": self.supported,
+                "evidence_p": self.evidence_p, "evidence_level": self.level,
+                "supported": self.supported,
                 "closes_gap": self.closes_gap, **self.fit.to_dict()}
 
 
@@ -264,7 +273,9 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         lr = base_cal.misfit - cal.misfit
         null_lr = null_likelihood_ratio(baseline, base_cal, emulator, cal, lab.k, seed=seed)
         p = float((1 + np.sum(null_lr >= lr)) / (1 + null_lr.size))
-        results.append(CandidateResult(judge(name, emulator, cal, lab, seed=seed), float(lr), p))
+        level = EVIDENCE_LEVEL if base.fits else EXPLAIN_LEVEL
+        results.append(CandidateResult(judge(name, emulator, cal, lab, seed=seed), float(lr), p,
+                                       level))
     # every candidate adds one parameter, so the ratio itself ranks them (the p-values only
     # say whether a ratio is evidence: beyond ~1e-3 they rest on a few null draws and tie)
     results.sort(key=lambda c: -c.likelihood_ratio)

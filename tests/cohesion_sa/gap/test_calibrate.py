@@ -138,3 +138,24 @@ def test_likelihood_ratio_null_and_power():
 def test_lab_features_need_three_replicates():
     with pytest.raises(ValueError, match="at least 3 replicate"):
         LabFeatures.from_curves({"a": np.zeros((3, 2)), "b": np.zeros((3, 2))})
+
+
+def test_separation_is_the_distance_to_the_baseline_in_replicate_sd():
+    """For the linear model the separation is a weighted least-squares residual: closed form."""
+    from cohesion_sa.gap.identifiability import replicates_needed, separation
+
+    base, cand = LinearEmulator(), LinearEmulator(effect=True)
+    m = 0.5
+    x = np.array([[0.5, 0.5, m]])
+    W = np.diag(1 / SD**2)
+    # min over theta of |m C - A (theta - theta0)|_W^2 (the optimum lies inside [0, 1]^2 here)
+    delta = np.linalg.solve(A.T @ W @ A, A.T @ W @ (m * C))
+    assert np.all(np.abs(0.5 + delta) < 1)
+    r = m * C - A @ delta
+    want = float(r @ W @ r)
+    got = separation(base, cand, x)[0]
+    assert got == pytest.approx(want, rel=1e-3)  # L-BFGS-B tolerance on a quadratic
+    # no effect, no separation; a bigger effect needs fewer replicates
+    assert separation(base, cand, np.array([[0.5, 0.5, 0.0]]))[0] < 1e-3 * want
+    k_small, k_big = replicates_needed([0.5, 5.0], dof=4, level=0.01)
+    assert k_small > k_big >= 3
