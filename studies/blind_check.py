@@ -185,6 +185,46 @@ def score(rows) -> dict:
         "median_diagnosis_seconds": float(np.median([r["seconds"] or 0.0 for r in full]))
         if full else None,
         "by_effect": by_effect,
+        **identifiable_scores(rows),
+    }
+
+
+IDENTIFIABLE_POWER = 0.9
+"""A case counts as identifiable when the predicted detection power of its effect at its
+magnitude and parameters, with its replicates, is at least this
+(:mod:`cohesion_sa.gap.identifiability`)."""
+
+
+def predicted_power(spec, library, replicates) -> float | None:
+    """Predicted power of the diagnosis to see a case's effect (None for effect-free cases)."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+    from cohesion_sa.gap.identifiability import degrees_of_freedom, detection_power, separation
+
+    if spec["effect"] == "none" or spec["effect"] not in library.candidates:
+        return None
+    cand = library.candidates[spec["effect"]]
+    x = [spec["params"].get(n, spec["magnitude"]) for n in cand.space.names]
+    d2 = float(separation(library.baseline, cand, np.array([x]))[0])
+    return float(detection_power(d2, replicates, degrees_of_freedom(library.baseline),
+                                 GAP_LEVEL))
+
+
+def identifiable_scores(rows) -> dict:
+    """The scores restricted to the cases the test can identify (predicted power >= 0.9)."""
+    eff = [r for r in rows if r["variant"] == "full" and r.get("predicted_power") is not None
+           and r["predicted_power"] >= IDENTIFIABLE_POWER]
+    removed = [r for r in rows if r["variant"] == "removed"
+               and r.get("predicted_power") is not None
+               and r["predicted_power"] >= IDENTIFIABLE_POWER]
+    right = [r for r in eff if r["verdict"] == "explained" and r["best"] == r["effect"]]
+    return {
+        "identifiable_cases": len(eff),
+        "top1_accuracy_identifiable": len(right) / len(eff) if eff else None,
+        "gap_detected_identifiable": (sum(r["verdict"] != "no_gap" for r in eff) / len(eff)
+                                      if eff else None),
+        "unexplained_when_removed_identifiable": (
+            sum(r["verdict"] == "unexplained" for r in removed) / len(removed)
+            if removed else None),
     }
 
 
@@ -271,6 +311,9 @@ def main(argv=None) -> dict:
                                 [j[2] for j in jobs]))
     diagnose_seconds = time.perf_counter() - t0
     rows = [_row(s, v, r) for (s, v, _), r in zip(jobs, results, strict=True)]
+    power = {s["name"]: predicted_power(s, lib, args.replicates) for s in specs}
+    for r in rows:
+        r["predicted_power"] = power[r["case"]]
     import pandas as pd
 
     pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)

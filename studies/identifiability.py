@@ -108,8 +108,11 @@ def main(argv=None) -> dict:
         ax.semilogy(m, np.where(np.isfinite(k), k, np.nan), "o-",
                     label=f"{name} ({e['parameter']} to {max(e['magnitudes']):g})")
     ax.axhline(5, color="k", ls=":", lw=1, label="5 replicates")
+    ticks = [3, 5, 10, 20, 50, 100, 200]
+    ax.set_yticks(ticks, [str(t) for t in ticks])
+    ax.minorticks_off()
     ax.set_xlabel("magnitude / top of its range")
-    ax.set_ylabel("replicates for 90 % detection")
+    ax.set_ylabel("replicates for 90 % detection (3 at least)")
     ax.set_title(f"what the quick tensile test can identify (level {GAP_LEVEL:g})", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -59,3 +59,19 @@ def test_scores_count_what_the_issue_asks():
     # the median shrink is over the correctly explained cases only
     assert s["median_shrink_dem"] == pytest.approx(0.8) and s["shrink_cases"] == 2
     assert s["by_effect"]["compliance"]["verdicts"] == ["no_gap", "explained:compliance"]
+
+
+def test_identifiable_scores_keep_only_cases_the_test_can_see():
+    rows = [
+        {**_row("a", "full", "weibull", "explained", "weibull", "weibull"), "predicted_power": 1.0},
+        {**_row("b", "full", "residual", "no_gap"), "predicted_power": 0.2},
+        {**_row("c", "full", "compliance", "unexplained"), "predicted_power": 0.95},
+        {**_row("a", "removed", "weibull", "unexplained"), "predicted_power": 1.0},
+        {**_row("b", "removed", "residual", "no_gap"), "predicted_power": 0.2},
+        {**_row("d", "full", "none", "no_gap"), "predicted_power": None},
+    ]
+    s = blind.identifiable_scores(rows)
+    assert s["identifiable_cases"] == 2
+    assert s["top1_accuracy_identifiable"] == 0.5
+    assert s["gap_detected_identifiable"] == 1.0
+    assert s["unexplained_when_removed_identifiable"] == 1.0
