@@ -283,6 +283,24 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
 FEATURE_LEVEL_LABEL = "family-wise 1 % threshold"
 
 
+def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> dict:
+    """What a "no gap" answer rules out: per candidate, the smallest magnitude that a lab of
+    this many replicates would have detected (90 % power) at the calibrated baseline point
+    (:func:`cohesion_sa.gap.identifiability.detection_limit`); ``limit`` None where no
+    magnitude in the candidate's range would have been."""
+    from .identifiability import detection_limit
+
+    out = {}
+    params = diagnosis.baseline.calibration.params
+    for name in names:
+        cand = library.candidates[name]
+        if getattr(cand, "replicate_sd", None) is None:
+            continue  # an emulator without a specimen scatter of its own (analytic test doubles)
+        lim = detection_limit(library.baseline, cand, params, diagnosis.lab.k, level=GAP_LEVEL)
+        out[name] = {"parameter": lim["parameter"], "limit": lim["limit"]}
+    return out
+
+
 def summary_text(result: dict) -> str:
     """A few lines: the verdict, where the baseline misses, the ranking, the DEM check."""
     base = result["baseline"]
@@ -297,6 +315,12 @@ def summary_text(result: dict) -> str:
     for c in result["candidates"]:
         lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
                      f"  supported: {c['supported']!s:<5}  closes gap: {c['closes_gap']}")
+    limits = result.get("detection_limits")
+    if limits:
+        k = result.get("replicates")
+        lines.append(f"no gap; with {k} replicates these would have been seen (90 %): " + "; ".join(
+            f"{v['parameter']} >= {v['limit']:.3g}" if v["limit"] is not None
+            else f"{v['parameter']}: at no magnitude in its range" for v in limits.values()))
     dc = result.get("dem_confirmation")
     if dc:
         after = dc["gap_after"]
@@ -357,6 +381,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     d = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names}, seed=seed)
     conf = confirm(d, library.config) if confirm_runs else None
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
+    if d.verdict == "no_gap":
+        result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
     result["summary"] = summary_text(result)

@@ -159,3 +159,35 @@ def test_separation_is_the_distance_to_the_baseline_in_replicate_sd():
     assert separation(base, cand, np.array([[0.5, 0.5, 0.0]]))[0] < 1e-3 * want
     k_small, k_big = replicates_needed([0.5, 5.0], dof=4, level=0.01)
     assert k_small > k_big >= 3
+
+
+def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
+    from cohesion_sa.gap.identifiability import (
+        POWER,
+        degrees_of_freedom,
+        detection_limit,
+        detection_power,
+    )
+
+    base, cand = LinearEmulator(), LinearEmulator(effect=True)
+    params = {"a": 0.5, "b": 0.5}
+    out = detection_limit(base, cand, params, 5, level=0.01, n_magnitudes=10)
+    assert out["parameter"] == "m"
+    # the separation of the linear model grows as m^2 (closed form as in the test above)
+    W = np.diag(1 / SD**2)
+    P = np.eye(P_ := len(SD)) - A @ np.linalg.solve(A.T @ W @ A, A.T @ W)
+    c_perp = P @ C
+    mags = np.array(out["magnitudes"])
+    want_d2 = mags**2 * float(c_perp @ W @ c_perp)
+    # where the imitating baseline point stays inside [0, 1]^2 the closed form holds; beyond,
+    # the bounds make the true separation larger
+    delta = np.linalg.solve(A.T @ W @ A, A.T @ W @ C)
+    inside = np.all(np.abs(0.5 + np.outer(mags, delta) - 0.5) <= 0.5, axis=1)
+    assert inside.sum() >= 5
+    got = np.array(out["separation"])
+    np.testing.assert_allclose(got[inside], want_d2[inside], rtol=1e-3, atol=1e-6)
+    assert np.all(got[~inside] >= want_d2[~inside] * (1 - 1e-3))
+    power = detection_power(got, 5, degrees_of_freedom(base), 0.01)
+    first = int(np.argmax(power >= POWER))
+    assert out["limit"] == pytest.approx(mags[first])
+    assert P_ == 6

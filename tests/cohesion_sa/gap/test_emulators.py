@@ -73,3 +73,25 @@ def test_diagnosis_through_emulators_finds_the_residual_effect():
     assert d.verdict == "explained", d.to_dict()
     assert d.best == "residual"
     assert d.shrink > 0.5
+
+
+def test_a_no_gap_answer_says_what_it_rules_out(tmp_path):
+    """diagnose_lab adds the candidates' detection limits to a "no gap" answer."""
+    from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
+    from reference_dem.tensile.curves import write_curves
+
+    def model(effect, n):
+        exact, X, curves = runs(effect, n, seed=2)
+        return ModelEmulator(GPFeatureEmulator.fit(exact.space, X, curves,
+                                                   n_restarts_optimizer=0))
+
+    lib = EmulatorLibrary("analytic", model(None, 40), {"residual": model("residual", 50)})
+    case = write_curves(tmp_path / "case.csv", lab(3))
+    result = diagnose_lab(case, lib, confirm_runs=False)
+    assert result["verdict"] == "no_gap", result["summary"]
+    lim = result["detection_limits"]["residual"]
+    assert lim["parameter"] == "c"
+    # a residual force of c F_p shows once it keeps the record above 0.2 F_max after the peak
+    # (the ductility jumps): five replicates see it from there, not far below
+    assert lim["limit"] is not None and 0.1 <= lim["limit"] <= 0.4
+    assert "would have been seen" in result["summary"]
