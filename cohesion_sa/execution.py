@@ -121,14 +121,27 @@ def _normalise_seeds(seeds) -> tuple[int, ...]:
     return out
 
 
-def plan_runs(model, design: Design, seeds=0, *, independent: bool = False) -> list[RunSpec]:
-    """The runs of ``design`` (row-major: point, then replicate) with seeds and store keys."""
+def plan_runs(model, design: Design, seeds=0, *, independent: bool = False,
+              point_seeds=None) -> list[RunSpec]:
+    """The runs of ``design`` (row-major: point, then replicate) with seeds and store keys.
+
+    ``point_seeds``: one seed per point instead (one run each, replicate 0), e.g. each point on
+    its own packing; a run keeps the key it would have with ``seeds=point_seeds[i]``.
+    """
     from .designs import Design
 
     if not isinstance(design, Design):
         raise ValueError(f"design={design!r}; need a cohesion_sa.designs.Design")
-    seeds = _normalise_seeds(seeds)
     name, version, config = model.name, model.version, model.config()
+    if point_seeds is not None:
+        if independent:
+            raise ValueError("point_seeds and independent=True exclude each other")
+        ps = [_check_int(f"point_seeds[{i}]", s, 0) for i, s in enumerate(point_seeds)]
+        if len(ps) != len(design):
+            raise ValueError(f"point_seeds has {len(ps)} seeds for {len(design)} points")
+        return [RunSpec(i, 0, params, s, run_key(name, version, config, params, s))
+                for i, (params, s) in enumerate(zip(design.points(), ps, strict=True))]
+    seeds = _normalise_seeds(seeds)
     specs = []
     for i, params in enumerate(design.points()):
         for k, s in enumerate(seeds):
@@ -352,7 +365,8 @@ def available_cores() -> int:
 
 
 def run_design(model, design: Design, store, *, seeds=0, independent: bool = False,
-               backend: str = "local", workers: int | None = None, address: str | None = None,
+               point_seeds=None, backend: str = "local", workers: int | None = None,
+               address: str | None = None,
                client=None, threads_per_worker: int | None = None, retry_failed: bool = False,
                write_on_worker: bool | None = None, mp_context: str = "spawn",
                progress: bool = True) -> pd.DataFrame:
@@ -369,6 +383,8 @@ def run_design(model, design: Design, store, *, seeds=0, independent: bool = Fal
         One seed per replicate, shared by all points (see the module docstring).
     independent : bool
         Give every (point, replicate) its own derived seed instead.
+    point_seeds : sequence of int, optional
+        One seed per point instead of ``seeds`` (one run per point; see :func:`plan_runs`).
     backend : {"local", "serial", "dask"}
     workers : int, optional
         Worker processes (``local``; ``dask`` LocalCluster). Default: every available core.
@@ -410,7 +426,7 @@ def run_design(model, design: Design, store, *, seeds=0, independent: bool = Fal
     if backend != "dask" and (address is not None or client is not None):
         raise ValueError(f"address/client are Dask options; backend={backend!r}")
 
-    specs = plan_runs(model, design, seeds, independent=independent)
+    specs = plan_runs(model, design, seeds, independent=independent, point_seeds=point_seeds)
     statuses = store.status_of(dict.fromkeys(s.key for s in specs))
     todo_keys = {k for k, st in statuses.items()
                  if st == "missing" or (retry_failed and st == "failed")}

@@ -117,18 +117,15 @@ def run_training(config, effect, n, store, seed, run_opts):
     # a stable per-model design seed (str hash() is salted per process)
     offset = 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
     design = designs.lhs(space, n, seed=seed + offset)
+    seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
+    frame = run_design(model, design, store, point_seeds=seeds, **run_opts)
     store = open_store(store)
     X, curves = [], []
-    for s, packing in enumerate(TRAINING_SEEDS):
-        rows = np.arange(s, n, len(TRAINING_SEEDS))
-        if rows.size == 0:
-            continue
-        frame = run_design(model, design.subset(rows), store, seeds=packing, **run_opts)
-        for _, row in frame[frame["status"] == "ok"].iterrows():
-            c = store.curve(row["key"])
-            if c is not None and len(c) >= 3:
-                X.append(design.X[rows[int(row["point"])]])
-                curves.append(c)
+    for _, row in frame[frame["status"] == "ok"].iterrows():
+        c = store.curve(row["key"])
+        if c is not None and len(c) >= 3:
+            X.append(design.X[int(row["point"])])
+            curves.append(c)
     return space, np.array(X), curves
 
 
@@ -208,12 +205,11 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS) -> Confir
 
 
 def _emulated_curve(emulator, params, grid):
-    if getattr(emulator, "curves", None) is None and not hasattr(emulator, "predict_curves"):
-        return None
+    """The emulated curve at ``params`` on ``grid``, or None for an emulator without curves."""
     try:
         X = np.array([[params[n] for n in emulator.space.names]])
         return np.column_stack([grid, emulator.predict_curves(X, grid)[0][0]])
-    except ValueError:
+    except (AttributeError, ValueError):
         return None
 
 
@@ -272,15 +268,12 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
                   fontsize=7)
     bx.invert_yaxis()
     bx.set_xlabel("lab − model (standardised)")
-    bx.set_title(f"features (dotted: {FEATURE_LEVEL_LABEL})", fontsize=9)
+    bx.set_title("features (dotted: family-wise 1 % threshold)", fontsize=9)
     bx.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
-
-
-FEATURE_LEVEL_LABEL = "family-wise 1 % threshold"
 
 
 def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> dict:

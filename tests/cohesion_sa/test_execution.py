@@ -127,6 +127,28 @@ def test_seed_assignment_is_explicit_and_reproducible():
     np.testing.assert_array_equal(a.y, b.y)
 
 
+def test_point_seeds_give_each_point_its_own_seed_with_the_usual_keys():
+    d = designs.lhs(SPACE, 6, seed=1)
+    m = Noisy()
+    per_point = plan_runs(m, d, point_seeds=[0, 1, 2, 0, 1, 2])
+    assert [(s.point, s.replicate, s.seed) for s in per_point] == [
+        (i, 0, i % 3) for i in range(6)]
+    # a run keeps the key it has when its point is run alone with that seed
+    for s in (0, 1, 2):
+        sub = d.subset([i for i in range(6) if i % 3 == s])
+        assert [r.key for r in plan_runs(m, sub, s)] == [
+            r.key for r in per_point if r.seed == s]
+    frame = run_design(m, d, MemoryStore(), point_seeds=[5] * 6, backend="serial",
+                       progress=False)
+    assert list(frame.seed) == [5] * 6
+    with pytest.raises(ValueError, match="3 seeds for 6 points"):
+        plan_runs(m, d, point_seeds=[0, 1, 2])
+    with pytest.raises(ValueError, match="exclude each other"):
+        plan_runs(m, d, point_seeds=[0] * 6, independent=True)
+    with pytest.raises(ValueError, match=r"rows=\[7\]"):
+        d.subset([7])
+
+
 @pytest.mark.parametrize("kwargs, match", [
     ({"backend": "gpu"}, "backend='gpu'; allowed: serial, local, dask"),
     ({"workers": 0}, "workers=0; need an integer >= 1"),
