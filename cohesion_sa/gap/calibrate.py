@@ -44,7 +44,7 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from ..space import ParameterSpace
-from .features import FEATURES, SD_FLOOR, feature_matrix
+from .features import SD_FLOOR, feature_matrix
 
 PRIOR_DOF = 4.0
 """Degrees of freedom given to the model's own replicate scatter when it is pooled with the
@@ -346,7 +346,3 @@ def null_likelihood_ratio(base: FeatureEmulator, base_cal: Calibration,
     G_base = jacobian(base, base_cal)[mask]
     G_cand = jacobian(cand, cand_cal)[mask]
     return _wls_min(err, V, G_base)[0] - _wls_min(err, V, G_cand)[0]
-
-
-def feature_names(mask: np.ndarray) -> tuple[str, ...]:
-    return tuple(f for f, m in zip(FEATURES, mask, strict=True) if m)

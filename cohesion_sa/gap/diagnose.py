@@ -116,6 +116,7 @@ class ModelFit:
     p_value: float
     features: dict
     gap: float
+    _space_names: tuple = ()
 
     @property
     def fits(self) -> bool:
@@ -143,7 +144,12 @@ class ModelFit:
         return out
 
     def to_dict(self) -> dict:
-        return {"params": self.calibration.params, "misfit": self.calibration.mahalanobis,
+        names = [n for n in self.calibration.params if n in self._space_names]
+        spread = {n: [float(self.calibration.spread[:, j].min()),
+                      float(self.calibration.spread[:, j].max())]
+                  for j, n in enumerate(names)}
+        return {"params": self.calibration.params, "params_spread": spread,
+                "misfit": self.calibration.mahalanobis,
                 "p_value": self.p_value, "fits": self.fits, "gap": self.gap,
                 "significant_regions": list(self.significant_regions),
                 "regions": self.regions,
@@ -161,7 +167,8 @@ def judge(name: str, emulator: FeatureEmulator, cal: Calibration, lab: LabFeatur
                            float(z[j]), threshold)
              for j, f in enumerate(FEATURES) if cal.mask[j]}
     return ModelFit(name, cal, null.p_value(cal.mahalanobis), feats,
-                    gap_size(lab, cal.features, cal.covariance, cal.mask))
+                    gap_size(lab, cal.features, cal.covariance, cal.mask),
+                    tuple(emulator.space.names))
 
 
 @dataclass(frozen=True)
