@@ -23,6 +23,9 @@ log-determinant keeps the calibration from preferring parameter regions only bec
 emulator is unsure there.
 
 Minimisation: J on a scrambled Sobol' set in the unit cube, then L-BFGS-B from the best few.
+The parameters' uncertainty is the Laplace approximation at the best point: J is −2 log L, so
+their covariance is 2 H⁻¹ with H the Hessian of J (central differences in the unit cube); the
+95 % interval θ̂ ± 1.96 sd is clipped to the parameter range.
 
 Null distributions (:func:`null_draws`). Five replicates estimate their own scatter poorly, so
 neither χ² nor Hotelling quantiles hold for the minimised misfit. Its distribution under "the
@@ -51,9 +54,8 @@ PRIOR_DOF = 4.0
 lab's (the lab's K − 1). Four: as much weight as a second lab of five specimens — the model
 knows its specimen scatter from dozens of packings, but the lab's rig adds its own."""
 
-SPREAD_DELTA = 4.0
-"""Points within this misfit of the best one form the answer's spread (about a 2σ
-likelihood-ratio region in one dimension)."""
+HESSIAN_STEP = 1e-3
+"""Central-difference step in the unit cube for the misfit's Hessian at the best point."""
 
 FD_STEP = 1e-4
 """Finite-difference step in the unit cube for gradients and Jacobians."""
@@ -162,8 +164,9 @@ class Calibration:
     mahalanobis : float
         rᵀ V⁻¹ r at the best point (the part of J that the null distribution judges).
     n_params : int
-    spread : ndarray (k, d)
-        Physical points within SPREAD_DELTA of the best misfit.
+    interval : ndarray (d, 2)
+        Approximate 95 % interval of each parameter (physical; Laplace approximation, clipped
+        to the range; NaN where the misfit is flat or the Hessian not positive there).
     x : ndarray (d,)
         Best point, physical.
     unit : ndarray (d,)
@@ -184,7 +187,7 @@ class Calibration:
     misfit: float
     mahalanobis: float
     n_params: int
-    spread: np.ndarray
+    interval: np.ndarray
     x: np.ndarray
     unit: np.ndarray
     features: np.ndarray
@@ -253,9 +256,40 @@ def calibrate(emulator: FeatureEmulator, lab: LabFeatures, *, n_scan: int = 512,
     _, maha = _misfit(mu, sd, mean, cov_k, mask)
     params = dict(zip(space.names, (float(v) for v in X[best]), strict=True))
     params.update(space.fixed)
-    return Calibration(params, float(J[best]), float(maha[0]), space.dim,
-                       X[J <= J[best] + SPREAD_DELTA], X[best], U[best], mu[0], sd[0], cov, dof,
-                       mask)
+    interval = _laplace_interval(space, lambda V: evaluate(V)[0], U[best])
+    return Calibration(params, float(J[best]), float(maha[0]), space.dim, interval, X[best],
+                       U[best], mu[0], sd[0], cov, dof, mask)
+
+
+def _laplace_interval(space: ParameterSpace, j_unit, u) -> np.ndarray:
+    """(d, 2) physical 95 % intervals from the Hessian of J at ``u`` (module docstring)."""
+    d = space.dim
+    h = HESSIAN_STEP
+    u = np.clip(u, h, 1.0 - h)  # central differences stay inside the cube
+    E = np.eye(d) * h
+    pts = [u]
+    for i in range(d):
+        for j in range(i, d):
+            pts += [u + E[i] + E[j], u + E[i] - E[j], u - E[i] + E[j], u - E[i] - E[j]]
+    Jv = j_unit(np.vstack(pts))
+    H = np.empty((d, d))
+    k = 1
+    for i in range(d):
+        for j in range(i, d):
+            H[i, j] = H[j, i] = (Jv[k] - Jv[k + 1] - Jv[k + 2] + Jv[k + 3]) / (4 * h * h)
+            k += 4
+    out = np.full((d, 2), np.nan)
+    try:
+        w = np.linalg.eigvalsh(H)
+        if np.all(w > 0):
+            sd = np.sqrt(np.diag(2.0 * np.linalg.inv(H)))
+            lo = np.clip(u - 1.96 * sd, 0.0, 1.0)
+            hi = np.clip(u + 1.96 * sd, 0.0, 1.0)
+            out = np.column_stack([space.to_physical(space.from_unit(lo[None]))[0],
+                                   space.to_physical(space.from_unit(hi[None]))[0]])
+    except np.linalg.LinAlgError:
+        pass
+    return out
 
 
 def jacobian(emulator: FeatureEmulator, cal: Calibration) -> np.ndarray:

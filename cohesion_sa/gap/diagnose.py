@@ -144,11 +144,9 @@ class ModelFit:
         return out
 
     def to_dict(self) -> dict:
-        names = [n for n in self.calibration.params if n in self._space_names]
-        spread = {n: [float(self.calibration.spread[:, j].min()),
-                      float(self.calibration.spread[:, j].max())]
-                  for j, n in enumerate(names)}
-        return {"params": self.calibration.params, "params_spread": spread,
+        interval = {n: [float(v) for v in self.calibration.interval[j]]
+                    for j, n in enumerate(self._space_names)}
+        return {"params": self.calibration.params, "params_interval": interval,
                 "misfit": self.calibration.mahalanobis,
                 "p_value": self.p_value, "fits": self.fits, "gap": self.gap,
                 "significant_regions": list(self.significant_regions),

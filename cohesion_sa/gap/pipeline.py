@@ -342,13 +342,13 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
             h = best.fit.features[f]
             row += f" {h.model:.3f} | {h.z:+.2f}{' **gap**' if h.significant else ''} |"
         rows.append(row)
-    cands = ["| candidate | LR | p | supported | closes gap | magnitude (spread) |",
+    cands = ["| candidate | LR | p | supported | closes gap | magnitude (95 % interval) |",
              "|---|---|---|---|---|---|"]
     for c in diagnosis.candidates:
         extra = [n for n in c.calibration.params if n not in diagnosis.baseline.calibration.params]
-        spread = c.fit.to_dict()["params_spread"]
-        mag = ", ".join(f"{n} = {c.calibration.params[n]:.3g} ({spread[n][0]:.3g}–"
-                        f"{spread[n][1]:.3g})" for n in extra)
+        ci = c.fit.to_dict()["params_interval"]
+        mag = ", ".join(f"{n} = {c.calibration.params[n]:.3g} ({ci[n][0]:.3g}–"
+                        f"{ci[n][1]:.3g})" for n in extra)
         cands.append(f"| {c.name} | {c.likelihood_ratio:.1f} | {c.evidence_p:.2g} | "
                      f"{c.supported} | {c.closes_gap} | {mag} |")
     params = ", ".join(f"{k} = {v:.4g}" for k, v in diagnosis.baseline.calibration.params.items())
@@ -359,8 +359,8 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
         "parameters; z: standardised residual, a gap beyond the family-wise 1 % threshold "
         f"{next(iter(diagnosis.baseline.features.values())).threshold:.2f})", "",
         *rows, "", "Candidates (each adds one parameter; LR = J_baseline - J_candidate, p its "
-        "null p-value; spread: the range of the scanned parameter points whose misfit is within "
-        "4 of the best, a picture of what else fits, not a confidence interval)", "", *cands,
+        "null p-value; the interval is the Laplace approximation at the best point, nan where "
+        "the misfit is flat there)", "", *cands,
         "", "![overlay](overlay.png)", ""])
 
 

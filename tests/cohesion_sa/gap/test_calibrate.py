@@ -191,3 +191,24 @@ def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
     first = int(np.argmax(power >= POWER))
     assert out["limit"] == pytest.approx(mags[first])
     assert P_ == 6
+
+
+def test_parameter_interval_is_the_least_squares_one_for_the_linear_model():
+    """J is exactly quadratic here: the Laplace interval is theta ± 1.96 sqrt(diag (A'V^-1 A)^-1).
+
+    Five identical replicates: the lab scatter is 0, so the pooled sd is the model's SD / sqrt(2)
+    (4 dof each), floored per feature; no correlation; V = diag(sd^2) / 5.
+    """
+    from cohesion_sa.gap.features import SD_FLOOR
+
+    em = LinearEmulator()
+    theta = np.array([0.4, 0.6])
+    data = LabFeatures(np.tile(B + A @ theta, (5, 1)), tuple("abcde"))
+    cal = calibrate(em, data, seed=0)
+    sd = np.maximum(SD / np.sqrt(2), SD_FLOOR)
+    Vi = np.diag(5 / sd**2)
+    half = 1.96 * np.sqrt(np.diag(np.linalg.inv(A.T @ Vi @ A)))
+    want = np.column_stack([theta - half, theta + half])
+    assert np.all(want > 0) and np.all(want < 1)  # inside the box: nothing clipped
+    # central differences of a quadratic are exact up to rounding: 1 % on the half-width
+    np.testing.assert_allclose(cal.interval, want, atol=0.01 * half.min())

@@ -90,9 +90,6 @@ def test_the_effect_put_in_the_data_ranks_first_and_closes_the_gap(effect, kw):
     true = next(iter(kw.values()))
     got = best.calibration.params[EFFECTS[effect].name]
     assert abs(got - true) < 0.2 * true
-    # the spread (scanned points within a misfit of 4 of the best) brackets the best point
-    lo, hi = best.fit.to_dict()["params_spread"][EFFECTS[effect].name]
-    assert lo <= got <= hi
     assert d.shrink > 0.8
     assert d.baseline.significant_regions
 

@@ -73,6 +73,9 @@ def test_diagnosis_through_emulators_finds_the_residual_effect():
     assert d.verdict == "explained", d.to_dict()
     assert d.best == "residual"
     assert d.shrink > 0.5
+    # the GP misfit is smooth: the Laplace interval of the magnitude exists and holds the truth
+    lo, hi = d.best_candidate.fit.to_dict()["params_interval"]["c"]
+    assert lo <= 0.25 <= hi and hi - lo < 0.3
 
 
 def test_a_no_gap_answer_says_what_it_rules_out(tmp_path):
