@@ -10,9 +10,14 @@ import os
 
 # the OpenMP layer: TBB slowed down over long runs here and workqueue was slower than serial
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
-# GNU OpenMP's default spin-then-sleep made each parallel region cost ~1-8 ms on this shared
-# 2-core machine (a worker thread had to be rescheduled); passive waiting: ~40 us
+# GNU OpenMP's waiting between parallel regions (two per step). Its default spin-then-sleep
+# made a region cost ~1-8 ms on a loaded 2-core machine (numba's pool plus the main thread are
+# more threads than cores, so libgomp throttles the spin to 1000 rounds); pure passive waiting
+# costs ~40 us a region, which at N ~ 2,000 (a 240 us step) made 2 threads slower than 1.
+# A bounded spin of 10,000 rounds before sleeping: 2 threads 1.34x / 1.72x over 1 at N2000 /
+# N8000 with the other core busy, against 0.84x / 0.78x passive (studies/benchmark_dem.py).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 
 _KERNEL_MODULES = ("arrays.py", "laws.py", "contacts.py", "bondforce.py", "integrator.py",

@@ -179,6 +179,17 @@ class Preparation:
         Young's modulus (MPa) used to compact the cached packing (see :mod:`.preparation`).
     damping : float
         Local (Cundall) damping during preparation, in [0, 1).
+    dt_safety : float
+        Time-step factor C of the run's own stages (re-equilibration at the run's modulus,
+        bonding, release and the pull), Δt = C·min sqrt(m/k), in (0, 1]. The cached compaction
+        keeps the engine's default 0.2 (no packing file depends on this). 0.4, twice the
+        engine's default: on the quick preset at four corners of Table 1's box (middle, all
+        stiff and strong, soft bonds on stiff contacts, soft contacts with stiff bonds) the
+        pull stays stable up to C = 1; from C = 0.2 to 0.4 F_max, energy and stiffness move no
+        more than they do when C changes by 0.1 % (the brittle rupture's own sensitivity: F_max
+        +-1 %, energy +-5 % in the shear-weak corner), and the energy books close within 0.4 %
+        of the grip work (0.17 % at 0.2, 2.6 % at 1.0). The standard preset at the middle
+        levels: F_max 17.40 / 17.57 N, stiffness 3.269 / 3.267 N/mm at 0.2 / 0.4.
     """
 
     prestress: float = 20.0
@@ -188,11 +199,13 @@ class Preparation:
     target_fraction: float = 0.6
     reference_modulus: float = 40.0
     damping: float = 0.7
+    dt_safety: float = 0.4
 
     def __post_init__(self):
         _positive("Preparation", prestress=self.prestress, density=self.density,
                   reference_modulus=self.reference_modulus)
         _fraction("Preparation", True, True, f_ac=self.f_ac, damping=self.damping)
+        _fraction("Preparation", True, False, dt_safety=self.dt_safety)
         if not (0 < self.generation_fraction <= 0.35):
             raise ValueError(f"Preparation.generation_fraction = {self.generation_fraction!r}; "
                              "allowed: 0 < value <= 0.35 (random sequential addition)")

@@ -248,7 +248,8 @@ def prepare(config: TensileConfig, micro: MicroParams, seed: int,
     sim = Simulation(make_particles(pos, rad, prep.density), contact=contact,
                      bond=bond or BondParams(k_n=micro.k_n, k_t=micro.k_t,
                                              sigma_max=micro.sigma_max, tau_max=micro.tau_max),
-                     walls=mould_walls(packing.box), local_damping=prep.damping)
+                     walls=mould_walls(packing.box), local_damping=prep.damping,
+                     dt_safety=prep.dt_safety)
     chunk = servo_chunk(sim, length, micro.E, prep.density)
     equil = servo_grips(sim, prep.prestress * 1e3, area, chunk=chunk, v_max=0.05)
     t_ac = float(sim.time)

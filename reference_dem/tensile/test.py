@@ -42,7 +42,7 @@ from .preparation import (
 )
 from .responses import curve_responses
 
-TENSILE_VERSION = "3"
+TENSILE_VERSION = "4"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
 
 
