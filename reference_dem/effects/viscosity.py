@@ -15,9 +15,9 @@ highest mode has a frequency and a damping ratio several times the single bond's
 has ~6 bonds), so the admissible beta shrinks with the coordination. Measured on the quick bar at
 Table 1's middle levels (contact-limited step, dt omega ~ 0.02): beta = 3 ran clean, beta = 4
 went unstable (grip force ringing to 4-5 x the peak), both at the time-step factor C = 0.2. The
-parameter's upper bound is therefore 2. The test runs at C = 0.4 (``Preparation.dt_safety``); the
+parameter's upper bound is therefore 2. The test runs at C = 0.5 (``Preparation.dt_safety``); the
 dashpot's limit scales as beta C, so this effect lowers the factor to min(C, 0.4 / beta): beta C
-<= 0.4, half the product that went unstable (C stays 0.4 up to beta = 1, and beta = 2 runs at
+<= 0.4, half the product that went unstable (C stays 0.5 up to beta = 0.8, and beta = 2 runs at
 the 0.2 where beta = 3 ran clean).
 At the quasi-static pull speed of the tensile test the effect is mild: beta = 3 raised the work to
 failure by ~13 % and left F_max and the stiffness within 1 % (data/synthetic).

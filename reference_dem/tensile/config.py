@@ -182,14 +182,16 @@ class Preparation:
     dt_safety : float
         Time-step factor C of the run's own stages (re-equilibration at the run's modulus,
         bonding, release and the pull), Δt = C·min sqrt(m/k), in (0, 1]. The cached compaction
-        keeps the engine's default 0.2 (no packing file depends on this). 0.4, twice the
+        keeps the engine's default 0.2 (no packing file depends on this). 0.5, 2.5x the
         engine's default: on the quick preset at four corners of Table 1's box (middle, all
         stiff and strong, soft bonds on stiff contacts, soft contacts with stiff bonds) the
-        pull stays stable up to C = 1; from C = 0.2 to 0.4 F_max, energy and stiffness move no
+        pull stays stable up to C = 1; from C = 0.2 to 0.5 F_max, energy and stiffness move no
         more than they do when C changes by 0.1 % (the brittle rupture's own sensitivity: F_max
-        +-1 %, energy +-5 % in the shear-weak corner), and the energy books close within 0.4 %
-        of the grip work (0.17 % at 0.2, 2.6 % at 1.0). The standard preset at the middle
-        levels: F_max 17.40 / 17.57 N, stiffness 3.269 / 3.267 N/mm at 0.2 / 0.4.
+        +-1 %, energy +-5 % in the shear-weak corner), and the energy books close within 0.5 %
+        of the grip work (0.17 / 0.36 / 0.46 / 0.57 / 2.6 % at C = 0.2 / 0.4 / 0.5 / 0.6 / 1.0
+        in the stiff corner). The standard preset at the middle levels: F_max 17.40 / 17.57 /
+        17.62 N and stiffness 3.269 / 3.267 / 3.266 N/mm at C = 0.2 / 0.4 / 0.5 (17.57 N at
+        0.2002: the same +-1 %). studies/convergence_tensile.py repeats the check over seeds.
     """
 
     prestress: float = 20.0
@@ -199,7 +201,7 @@ class Preparation:
     target_fraction: float = 0.6
     reference_modulus: float = 40.0
     damping: float = 0.7
-    dt_safety: float = 0.4
+    dt_safety: float = 0.5
 
     def __post_init__(self):
         _positive("Preparation", prestress=self.prestress, density=self.density,

@@ -1,15 +1,15 @@
-"""The tensile test's time step: the factor C = Preparation.dt_safety (0.4) is used, converged
+"""The tensile test's time step: the factor C = Preparation.dt_safety (0.5) is used, converged
 and keeps the energy books closed; viscous effects lower it.
 
 Measured on the quick preset (seed 0, the full 40-transit pull), the figures behind the
 tolerances (reference_dem/tensile/config.py, Preparation):
-- middle levels, C = 0.2 vs 0.4: F_max 16.090 / 16.075 N, stiffness 4.764 / 4.761 N/mm, energy
-  0.02951 / 0.02952 J; changing C by 0.1 % moves F_max by up to 0.1 % here (the brittle
+- middle levels, C = 0.2 / 0.4 / 0.5: F_max 16.090 / 16.075 / 16.078 N, stiffness 4.764 /
+  4.761 / 4.765 N/mm, energy 0.02951 / 0.02952 / 0.02949 J; changing C by 0.1 % moves F_max by up to 0.1 % here (the brittle
   rupture's own sensitivity), so 1 % on F_max and 2 % on energy leave room for that and for
   another platform's rounding, and would catch a step that biases the responses.
 - all stiff and strong (YM 60, NS = TS = 1e10, NSL = TSL = 1000): the energy balance drifts by
-  0.17 / 0.36 / 0.57 / 0.95 / 2.6 % of the grip work at C = 0.2 / 0.4 / 0.6 / 0.8 / 1.0; the
-  test allows 0.75 %, which fails for C >= ~0.7.
+  0.17 / 0.36 / 0.46 / 0.57 / 0.95 / 2.6 % of the grip work at C = 0.2 / 0.4 / 0.5 / 0.6 /
+  0.8 / 1.0; the test allows 0.75 %, which fails for C >= ~0.7.
 """
 
 import copy
@@ -55,14 +55,14 @@ def middle():
 
 
 def test_the_run_uses_the_configured_factor(middle):
-    assert get_config("quick").preparation.dt_safety == 0.4
+    assert get_config("quick").preparation.dt_safety == 0.5
     sim = middle.prepared.sim
-    assert sim.dt == pytest.approx(0.4 * _scale(sim), rel=1e-12)
+    assert sim.dt == pytest.approx(0.5 * _scale(sim), rel=1e-12)
 
 
 def test_responses_are_converged_in_the_time_step(middle):
     r_fine, _ = _pull_at(middle, 0.2)
-    r_run, _ = _pull_at(middle, 0.4)
+    r_run, _ = _pull_at(middle, middle.config.preparation.dt_safety)
     a, b = r_fine.responses, r_run.responses
     assert b["F_max"] == pytest.approx(a["F_max"], rel=0.01)
     assert b["stiffness"] == pytest.approx(a["stiffness"], rel=0.005)
@@ -78,7 +78,7 @@ def test_energy_books_close_at_the_run_step_in_the_stiffest_corner():
 
 def test_viscosity_lowers_the_factor():
     cfg = get_config("quick")
-    for beta, want in ((0.5, 0.4), (1.0, 0.4), (2.0, 0.2)):
+    for beta, want in ((0.5, 0.5), (0.8, 0.5), (1.0, 0.4), (2.0, 0.2)):
         got = make_effect("viscosity", beta).adjust_config(cfg).preparation.dt_safety
         assert got == pytest.approx(want, rel=1e-12)
         assert beta * got <= BETA_DT_LIMIT + 1e-12
