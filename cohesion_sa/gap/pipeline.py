@@ -47,7 +47,7 @@ CALIBRATED = ("YM", "NS", "NSL")
 DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 """Candidate effects tried when none are named (see the module docstring)."""
 
-LIBRARY_VERSION = "3"
+LIBRARY_VERSION = "4"
 
 
 def calibration_space() -> ParameterSpace:
@@ -101,6 +101,11 @@ class EmulatorLibrary:
         return doc["library"]
 
 
+N_TRAINING = 128
+"""DEM training runs per model (baseline and each candidate). 64 left the emulators' bias the
+limit of the blind check (session 3: with K = 10 replicates viscosity was named weak_plane 3 of
+3 times); at 128 a quick library is 768 runs, ~15 min on one core (~1.2 s a run)."""
+
 TRAINING_SEEDS = tuple(range(8))
 """Packing seeds of the emulators' training runs: point i of a design runs on packing
 ``TRAINING_SEEDS[i % 8]``, so the emulators see the model's own specimen-to-specimen scatter
@@ -137,7 +142,8 @@ def _train(config, effect, n, store, seed, run_opts):
 
 
 def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDIDATES, *,
-                  n_baseline: int = 64, n_effect: int = 64, store="runs/gap_library",
+                  n_baseline: int = N_TRAINING, n_effect: int = N_TRAINING,
+                  store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
                   progress: bool = True) -> EmulatorLibrary:
     """Run the training designs (reusing stored runs) and fit the emulators."""
