@@ -76,6 +76,18 @@ def test_stiffness_rises_with_NS_and_is_insensitive_to_YM():
     assert abs(s60 / s20 - 1) < 0.15
 
 
+def test_stiffness_rises_with_YM_where_the_contacts_stay_closed():
+    """Stiff, weak bonds (NS 1e10, NSL 100 kPa) break at a strain so small that the contacts
+    compressed by the locked-in prestress are still closed over the whole 10-50 % window: they
+    act in parallel with the bonds and the slope follows YM (measured 82 / 130 / 164 N/mm at
+    YM 20 / 40 / 60 MPa). That is the regime where the paper's finding (YM drives stiffness)
+    holds for this model; at the middle levels the contacts open first and it does not."""
+    corner = {"NS": 1e10, "NSL": 100.0}
+    s = [run(YM=ym, **corner).responses["stiffness"] for ym in (20.0, 40.0, 60.0)]
+    assert s[0] < s[1] < s[2]
+    assert s[2] > 1.5 * s[0]
+
+
 @pytest.mark.parametrize(
     "params, match",
     [
