@@ -128,6 +128,33 @@ def _ledoit_wolf_correlation(z: np.ndarray) -> np.ndarray:
     return cov / np.outer(d, d)
 
 
+def _ledoit_wolf_correlation_batch(z: np.ndarray) -> np.ndarray:
+    """:func:`_ledoit_wolf_correlation` of each of ``z``'s (n, K, p) samples at once (the same
+    Ledoit–Wolf shrinkage as scikit-learn's ``ledoit_wolf``, written for a batch)."""
+    n_b, k, p = z.shape
+    if k < 3 or p < 2:
+        return np.broadcast_to(np.eye(p), (n_b, p, p)).copy()
+    x = z - z.mean(axis=1, keepdims=True)
+    emp = np.einsum("bki,bkj->bij", x, x) / k                       # (n, p, p)
+    x2 = x**2
+    trace = x2.sum(axis=1) / k                                      # (n, p) diagonal of emp
+    mu = trace.sum(axis=1) / p
+    beta_ = np.einsum("bki,bkj->b", x2, x2)                         # sum of (X²)ᵀ X²
+    delta_ = np.einsum("bij,bij->b", emp, emp)                      # sum of (XᵀX/k)²
+    beta = (beta_ / k - delta_) / (p * k)
+    delta = (delta_ - 2.0 * mu * trace.sum(axis=1) + p * mu**2) / p
+    beta = np.minimum(beta, delta)
+    shrink = np.where(beta > 0, beta / np.where(delta > 0, delta, 1.0), 0.0)
+    cov = (1.0 - shrink)[:, None, None] * emp
+    cov = cov + (shrink * mu)[:, None, None] * np.eye(p)[None]
+    d = np.sqrt(np.einsum("bii->bi", cov))
+    ok = np.all(d > 0, axis=1)
+    d = np.where(d > 0, d, 1.0)
+    corr = cov / (d[:, :, None] * d[:, None, :])
+    corr[~ok] = np.eye(p)
+    return corr
+
+
 def replicate_covariance(values: np.ndarray, model_sd: np.ndarray | None,
                          prior_dof: float = PRIOR_DOF) -> tuple[np.ndarray, float]:
     """Pooled replicate covariance (p, p) of ``values`` (K, p) and its degrees of freedom.
@@ -380,3 +407,47 @@ def null_likelihood_ratio(base: FeatureEmulator, base_cal: Calibration,
     G_base = jacobian(base, base_cal)[mask]
     G_cand = jacobian(cand, cand_cal)[mask]
     return _wls_min(err, V, G_base)[0] - _wls_min(err, V, G_cand)[0]
+
+
+def two_sample_p_value(lab: LabFeatures, model_features: np.ndarray, cal: Calibration,
+                       model_sd, *, n: int = N_NULL, seed: int = 0) -> float:
+    """p-value of the gap between the lab's K replicates and m full model runs (``(m, p)``
+    features, e.g. DEM specimens at the calibrated point), judged on the features of
+    ``cal.mask`` that every run has.
+
+    Statistic: T² = rᵀ Σ⁻¹ r / (1/K + 1/m), r the difference of the two means and Σ =
+    ``cal.covariance`` (the per-specimen covariance estimated from the lab pooled with the
+    model's ``model_sd``). Null: both samples drawn from one normal population with that
+    covariance, Σ re-estimated on every draw exactly as it was on the lab (the lab's variances
+    with K − 1 degrees of freedom pooled with ``model_sd``² at :data:`PRIOR_DOF`, floored;
+    Ledoit–Wolf correlations of the draw), so the p-value carries the poor estimate of a
+    covariance from a few replicates. (Holding the correlations, as the calibration's nulls do,
+    rejected 49 of 300 true nulls at the 10 % level in the test; re-estimating them: within
+    binomial scatter.) No emulator enters: both sides are model runs or lab records.
+    """
+    F = np.atleast_2d(np.asarray(model_features, dtype=float))
+    mask = cal.mask & np.all(np.isfinite(F), axis=0)
+    p = int(mask.sum())
+    k, m = lab.k, F.shape[0]
+    if p == 0 or m < 1:
+        raise ValueError(f"two_sample_p_value: {p} usable features, {m} model runs; need both "
+                         "at least 1")
+    cov = cal.covariance[np.ix_(mask, mask)]
+    scale = 1.0 / k + 1.0 / m
+    r = lab.mean[mask] - F[:, mask].mean(axis=0)
+    t2_obs = float(r @ np.linalg.solve(cov, r)) / scale
+    rng = np.random.default_rng([0x2C5, int(seed)])
+    L = np.linalg.cholesky(cov + 1e-12 * np.eye(p))
+    x = rng.standard_normal((n, k, p)) @ L.T
+    y = rng.standard_normal((n, m, p)) @ L.T
+    s2 = np.var(x, axis=1, ddof=1)                                  # (n, p)
+    var = s2
+    if model_sd is not None:
+        m2 = np.asarray(model_sd, dtype=float)[mask] ** 2
+        var = ((k - 1) * s2 + PRIOR_DOF * m2) / (k - 1 + PRIOR_DOF)
+    sd = np.sqrt(np.maximum(var, SD_FLOOR[mask] ** 2))
+    z = (x - x.mean(axis=1, keepdims=True)) / np.sqrt(s2)[:, None, :]
+    V = _ledoit_wolf_correlation_batch(z) * (sd[:, :, None] * sd[:, None, :])
+    rb = x.mean(axis=1) - y.mean(axis=1)
+    t2 = np.einsum("ni,ni->n", rb, np.linalg.solve(V, rb[:, :, None])[:, :, 0]) / scale
+    return float((1 + np.sum(t2 >= t2_obs)) / (1 + n))

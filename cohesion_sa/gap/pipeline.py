@@ -10,7 +10,7 @@ stay in the store, so a rebuild recomputes nothing.
 
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
-calibrated parameters and the best candidate at its own, each on the three packings of
+calibrated parameters and the best candidate at its own, each on the six packings of
 :data:`CONFIRM_SEEDS`. The gap before and after that the report gives are those of the DEM
 runs, not of the emulators.
 
@@ -155,10 +155,20 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
     return EmulatorLibrary(config, base, cands, {"runs": runs, "seed": seed})
 
 
-CONFIRM_SEEDS = (0, 1, 2)
-"""Packings of the DEM confirmation runs: each calibrated model is run on three specimens and
+CONFIRM_SEEDS = (0, 1, 2, 3, 4, 5)
+"""Packings of the DEM confirmation runs: each calibrated model is run on six specimens and
 their features averaged, as a lab averages its replicates (one specimen alone scatters by a
 replicate's standard deviation)."""
+
+CONFIRM_LEVEL = 0.1
+"""The DEM check's veto level. A gap that rests on the baseline's emulated misfit stands only if
+the DEM runs of the calibrated baseline miss the lab too, at p < CONFIRM_LEVEL
+(:func:`cohesion_sa.gap.calibrate.two_sample_p_value`); otherwise the emulators' error, not the
+model, made the gap, and the answer is "no gap". Where the emulators are right the veto costs
+little power (a real gap shows in the DEM too); where they are biased it caps the false alarms
+they cause at the veto level, 10 %, the issue's allowance. Seen before the veto (blind checks
+2028 and 2029, quick, 128-run library): every false alarm had a DEM gap of 0 - 0.5 replicate sd
+at its calibrated point, the emulated gap 0.56 - 0.81."""
 
 
 @dataclass(frozen=True)
@@ -174,6 +184,12 @@ class Confirmation:
     gap_before: float
     extended_curves: list | None
     gap_after: float | None
+    p_before: float = float("nan")
+
+    @property
+    def confirms_gap(self) -> bool:
+        """Whether the DEM runs of the calibrated baseline miss the lab (p < CONFIRM_LEVEL)."""
+        return bool(self.p_before < CONFIRM_LEVEL)
 
     @property
     def shrink(self) -> float:
@@ -183,7 +199,8 @@ class Confirmation:
 
     def to_dict(self) -> dict:
         return {"seeds": list(self.seeds), "gap_before": self.gap_before,
-                "gap_after": self.gap_after, "shrink": self.shrink}
+                "gap_after": self.gap_after, "shrink": self.shrink,
+                "p_before": self.p_before, "confirms_gap": self.confirms_gap}
 
 
 def _dem_gap(config, effect, params, seeds, lab, cal):
@@ -194,20 +211,40 @@ def _dem_gap(config, effect, params, seeds, lab, cal):
     F = feature_matrix(curves)
     mean = np.nanmean(F, axis=0)
     mask = cal.mask & np.all(np.isfinite(F), axis=0)
-    return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds))
+    return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds)), F
 
 
-def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS) -> Confirmation:
-    """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM."""
+def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
+            model_sd=None, seed: int = 0) -> Confirmation:
+    """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM, and
+    the p-value of the baseline's DEM gap (``model_sd``: the baseline's own specimen scatter,
+    pooled into the null as in the calibration)."""
+    from .calibrate import two_sample_p_value
+
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
-    b_curves, before = _dem_gap(config, None, base.params, seeds, lab, base)
+    b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base)
+    p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
     e_curves = after = None
     best = diagnosis.best_candidate
     if best is not None:
         # judged on the baseline's covariance, so that before and after share one yardstick
-        e_curves, after = _dem_gap(config, best.name, best.calibration.params, seeds, lab, base)
-    return Confirmation(tuple(seeds), b_curves, before, e_curves, after)
+        e_curves, after, _ = _dem_gap(config, best.name, best.calibration.params, seeds, lab,
+                                      base)
+    return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before)
+
+
+def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
+    """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
+    becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
+    (:data:`CONFIRM_LEVEL`). A candidate supported while the baseline fits (strong evidence,
+    :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
+    import dataclasses
+
+    if (confirmation is None or diagnosis.verdict == "no_gap" or diagnosis.baseline.fits
+            or confirmation.confirms_gap):
+        return diagnosis
+    return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
 
 def _emulated_curve(emulator, params, grid):
@@ -324,9 +361,15 @@ def summary_text(result: dict) -> str:
     if dc:
         after = dc["gap_after"]
         lines.append(f"DEM check ({len(dc['seeds'])} specimens): gap before "
-                     f"{dc['gap_before']:.2f}" + (f", after {after:.2f} (shrink "
-                                                  f"{dc['shrink']:.0%})" if after is not None
-                                                  else ""))
+                     f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g})"
+                     + (f", after {after:.2f} (shrink {dc['shrink']:.0%})"
+                        if after is not None else ""))
+    veto = result.get("dem_veto")
+    if veto:
+        lines.append(f"the emulators saw a gap ({veto['emulated_verdict']}"
+                     + (f": {veto['emulated_best']}" if veto["emulated_best"] else "")
+                     + f") that the DEM runs of the calibrated baseline do not show (p = "
+                     f"{veto['p_before']:.3g} >= {veto['level']:g}): an emulator error, not a gap")
     return "\n".join(lines)
 
 
@@ -381,9 +424,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if unknown:
         raise ValueError(f"effects {', '.join(unknown)} are not in the emulator library; "
                          f"available: {', '.join(library.candidates)}")
-    d = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names}, seed=seed)
-    conf = confirm(d, library.config) if confirm_runs else None
+    emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
+                        seed=seed)
+    conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed)
+            if confirm_runs else None)
+    d = dem_veto(emulated, conf)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
+    if d is not emulated:
+        result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
+                              "p_before": conf.p_before, "level": CONFIRM_LEVEL}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:

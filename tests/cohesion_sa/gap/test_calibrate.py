@@ -212,3 +212,69 @@ def test_parameter_interval_is_the_least_squares_one_for_the_linear_model():
     assert np.all(want > 0) and np.all(want < 1)  # inside the box: nothing clipped
     # central differences of a quadratic are exact up to rounding: 1 % on the half-width
     np.testing.assert_allclose(cal.interval, want, atol=0.01 * half.min())
+
+
+def _two_sample_trial(rng, shift, k=5, m=6):
+    """A lab of k replicates (mean shifted by ``shift`` replicate sd on the first two
+    features) and m model runs from the unshifted population; the calibration's covariance as
+    the diagnosis estimates it (lab pooled with the model's scatter)."""
+    from types import SimpleNamespace
+
+    mu = B + A @ np.array([0.4, 0.6])
+    values = mu + SD * rng.standard_normal((k, P))
+    values[:, :2] += shift * SD[:2]
+    model = mu + SD * rng.standard_normal((m, P))
+    data = LabFeatures(values, tuple(f"r{i}" for i in range(k)))
+    cov, dof = replicate_covariance(values, SD)
+    cal = SimpleNamespace(mask=np.ones(P, bool), covariance=cov, dof=dof)
+    return data, model, cal
+
+
+def test_two_sample_p_value_is_calibrated_when_lab_and_model_agree():
+    """300 labs of 5 replicates against 6 model runs from one population: the rate of p < 0.1
+    is 0.1 up to binomial scatter (30 expected; 15..47 is +-3 sd) — the null re-estimates the
+    covariance from 5 replicates as the diagnosis does (a fixed-covariance chi-square would
+    reject far too often here)."""
+    from cohesion_sa.gap.calibrate import two_sample_p_value
+
+    rng = np.random.default_rng(41)
+    hits = 0
+    for t in range(300):
+        data, model, cal = _two_sample_trial(rng, 0.0)
+        hits += two_sample_p_value(data, model, cal, SD, n=1000, seed=t) < 0.1
+    assert 15 <= hits <= 47
+
+
+def test_two_sample_p_value_sees_a_real_gap():
+    """Lab means 2 replicate sd off on two features (the size of the blind check's weakest
+    detected effects): p < 0.1 in at least 80 of 100 labs."""
+    from cohesion_sa.gap.calibrate import two_sample_p_value
+
+    rng = np.random.default_rng(42)
+    hits = sum(two_sample_p_value(*_two_sample_trial(rng, 2.0), SD, n=1000, seed=t) < 0.1
+               for t in range(100))
+    assert hits >= 80
+
+
+def test_two_sample_p_value_uses_only_features_every_run_has():
+    from cohesion_sa.gap.calibrate import two_sample_p_value
+
+    rng = np.random.default_rng(43)
+    data, model, cal = _two_sample_trial(rng, 0.0)
+    model_nan = model.copy()
+    model_nan[2, 3] = np.nan
+    cal_wo = type(cal)(mask=cal.mask.copy(), covariance=cal.covariance)
+    cal_wo.mask[3] = False
+    assert two_sample_p_value(data, model_nan, cal, SD, seed=1) == pytest.approx(
+        two_sample_p_value(data, model, cal_wo, SD, seed=1))
+
+
+def test_batched_ledoit_wolf_equals_scikit_learns():
+    from cohesion_sa.gap.calibrate import _ledoit_wolf_correlation, _ledoit_wolf_correlation_batch
+
+    rng = np.random.default_rng(44)
+    for k, p in ((5, 6), (10, 4), (3, 2)):
+        z = rng.standard_normal((30, k, p))
+        z[:, :, 1] += 0.8 * z[:, :, 0]  # some correlation to shrink
+        want = np.stack([_ledoit_wolf_correlation(zb) for zb in z])
+        np.testing.assert_allclose(_ledoit_wolf_correlation_batch(z), want, atol=1e-12)

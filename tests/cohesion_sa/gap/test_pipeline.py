@@ -88,4 +88,30 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     result = diagnose_lab(case, again, confirm_runs=True, out_dir=tmp_path / "out")
     assert result["dem_confirmation"]["seeds"] == list(CONFIRM_SEEDS)
     assert result["dem_confirmation"]["gap_before"] > 1.0
+    assert result["dem_confirmation"]["p_before"] < 0.01  # the DEM confirms it: no veto
     assert result["verdict"] != "no_gap"
+    assert "dem_veto" not in result
+
+
+@pytest.mark.parametrize(
+    "verdict, baseline_p, dem_p, want",
+    [
+        ("explained", 0.001, 0.30, "no_gap"),     # emulated gap, DEM sees none: vetoed
+        ("unexplained", 0.001, 0.30, "no_gap"),
+        ("explained", 0.001, 0.02, "explained"),  # the DEM confirms it
+        ("explained", 0.50, 0.30, "explained"),   # strong evidence while the baseline fits
+        ("no_gap", 0.50, 0.001, "no_gap"),        # the veto only removes gaps
+    ],
+)
+def test_dem_veto(verdict, baseline_p, dem_p, want):
+    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, Confirmation, dem_veto
+
+    base = ModelFit("baseline", None, baseline_p, {}, 0.5)
+    d = Diagnosis(verdict, "weibull" if verdict == "explained" else None, base)
+    conf = Confirmation((0, 1), [], 0.4, None, None, dem_p)
+    assert conf.confirms_gap == (dem_p < CONFIRM_LEVEL)
+    out = dem_veto(d, conf)
+    assert out.verdict == want
+    assert (out.best is None) == (want != "explained")
+    assert dem_veto(d, None) is d  # no DEM runs: the emulated answer stands
