@@ -12,7 +12,9 @@ stay in the store, so a rebuild recomputes nothing.
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
 calibrated parameters and the best candidate at its own, each on the six packings of
 :data:`CONFIRM_SEEDS`. The gap before and after that the report gives are those of the DEM
-runs, not of the emulators.
+runs, not of the emulators. The DEM runs also hold a veto (:func:`dem_veto`): a gap that rests
+on the baseline's emulated misfit stands only if the DEM runs of the calibrated baseline miss
+the lab too (:data:`CONFIRM_LEVEL`).
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
