@@ -367,8 +367,8 @@ def summary_text(result: dict) -> str:
                      + (f", after {after:.2f} (shrink {dc['shrink']:.0%})"
                         if after is not None else ""))
     veto = result.get("dem_veto")
-    if veto:
-        lines.append(f"the emulators saw a gap ({veto['emulated_verdict']}"
+    if veto:  # right under the verdict: the emulated lines below still show that gap
+        lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
                      + (f": {veto['emulated_best']}" if veto["emulated_best"] else "")
                      + f") that the DEM runs of the calibrated baseline do not show (p = "
                      f"{veto['p_before']:.3g} >= {veto['level']:g}): an emulator error, not a gap")
