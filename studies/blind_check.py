@@ -189,6 +189,41 @@ def score(rows) -> dict:
     }
 
 
+VETO_LEVELS = (None, 0.1, 0.2)
+"""Veto levels the scores are also given at (None: no DEM veto; the diagnosis uses
+:data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL`)."""
+
+
+def at_veto_level(res: dict, level) -> dict:
+    """A diagnosis' verdict had the DEM veto (:func:`cohesion_sa.gap.pipeline.dem_veto`) used
+    ``level`` (None: no veto): a function of the emulated verdict, the baseline's emulated fit
+    and the DEM p-value, all in the diagnosis JSON."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+
+    res = dict(res)
+    veto = res.get("dem_veto")
+    ev, eb = (veto["emulated_verdict"], veto["emulated_best"]) if veto else (res["verdict"],
+                                                                            res["best"])
+    p = (res.get("dem_confirmation") or {}).get("p_before")
+    fits = res["baseline"]["p_value"] >= GAP_LEVEL
+    vetoed = level is not None and p is not None and ev != "no_gap" and not fits and p >= level
+    res["verdict"], res["best"] = ("no_gap", None) if vetoed else (ev, eb)
+    return res
+
+
+def veto_sensitivity(jobs, results) -> dict:
+    """The headline scores at each of :data:`VETO_LEVELS`."""
+    keys = ("top1_accuracy", "top_ranked_by_evidence", "gap_detected", "no_false_alarm",
+            "unexplained_when_removed", "median_shrink_dem")
+    out = {}
+    for level in VETO_LEVELS:
+        rows = [_row(s, v, at_veto_level(r, level)) for (s, v, _), r in zip(jobs, results,
+                                                                             strict=True)]
+        sc = score(rows)
+        out["none" if level is None else f"{level:g}"] = {k: sc[k] for k in keys}
+    return out
+
+
 IDENTIFIABLE_POWER = 0.9
 """A case counts as identifiable when the predicted detection power of its effect at its
 magnitude and parameters, with its replicates, is at least this
@@ -323,6 +358,7 @@ def main(argv=None) -> dict:
                    "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
                    "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,
                    "synth_seconds_per_case": [m[1] for m in made],
+                   "veto_sensitivity": veto_sensitivity(jobs, results),
                    "total_seconds": time.perf_counter() - t_start,
                    "confusion_png": str(confusion_png(out / "confusion.png", rows,
                                                       list(lib.candidates)))})
