@@ -34,7 +34,6 @@ from cohesion_sa.space import Parameter
 
 from .base import Effect
 
-
 BETA_DT_LIMIT = 0.4
 """The largest beta x dt_safety a viscous run is given (see the module docstring)."""
 

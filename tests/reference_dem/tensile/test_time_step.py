@@ -4,9 +4,10 @@ and keeps the energy books closed; viscous effects lower it.
 Measured on the quick preset (seed 0, the full 40-transit pull), the figures behind the
 tolerances (reference_dem/tensile/config.py, Preparation):
 - middle levels, C = 0.2 / 0.4 / 0.5: F_max 16.090 / 16.075 / 16.078 N, stiffness 4.764 /
-  4.761 / 4.765 N/mm, energy 0.02951 / 0.02952 / 0.02949 J; changing C by 0.1 % moves F_max by up to 0.1 % here (the brittle
-  rupture's own sensitivity), so 1 % on F_max and 2 % on energy leave room for that and for
-  another platform's rounding, and would catch a step that biases the responses.
+  4.761 / 4.765 N/mm, energy 0.02951 / 0.02952 / 0.02949 J; changing C by 0.1 % moves F_max
+  by up to 0.1 % here (the brittle rupture's own sensitivity), so 1 % on F_max and 2 % on
+  energy leave room for that and for another platform's rounding, and would catch a step
+  that biases the responses.
 - all stiff and strong (YM 60, NS = TS = 1e10, NSL = TSL = 1000): the energy balance drifts by
   0.17 / 0.36 / 0.46 / 0.57 / 0.95 / 2.6 % of the grip work at C = 0.2 / 0.4 / 0.5 / 0.6 /
   0.8 / 1.0; the test allows 0.75 %, which fails for C >= ~0.7.
@@ -87,7 +88,8 @@ def test_viscosity_lowers_the_factor():
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, float("nan")])
 def test_bad_factor(bad):
-    with pytest.raises(ValueError, match=r"Preparation.dt_safety = .*allowed: a number in \(0, 1\]"):
+    with pytest.raises(ValueError,
+                       match=r"Preparation.dt_safety = .*allowed: a number in \(0, 1\]"):
         Preparation(dt_safety=bad)
 
 
