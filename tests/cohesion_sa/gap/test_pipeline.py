@@ -115,3 +115,19 @@ def test_dem_veto(verdict, baseline_p, dem_p, want):
     assert out.verdict == want
     assert (out.best is None) == (want != "explained")
     assert dem_veto(d, None) is d  # no DEM runs: the emulated answer stands
+
+
+def test_summary_puts_a_veto_under_the_verdict():
+    from cohesion_sa.gap.pipeline import summary_text
+
+    result = {"verdict": "no_gap", "best": None, "alternatives": [], "gap_before": 0.8,
+              "baseline": {"p_value": 0.0005, "regions": {"softening": ["log_ductility"]}},
+              "candidates": [], "dem_confirmation": {"seeds": [0, 1, 2, 3, 4, 5],
+                                                     "gap_before": 0.71, "p_before": 0.125,
+                                                     "gap_after": None, "shrink": 0.0},
+              "dem_veto": {"emulated_verdict": "explained", "emulated_best": "compliance",
+                           "p_before": 0.125, "level": 0.1}}
+    lines = summary_text(result).splitlines()
+    assert lines[0] == "verdict: no_gap"
+    assert "explained: compliance" in lines[1] and "p = 0.125 >= 0.1" in lines[1]
+    assert "DEM check (6 specimens): gap before 0.71 (p = 0.125)" in lines[-1]
