@@ -199,6 +199,7 @@ def at_veto_level(res: dict, level) -> dict:
     ``level`` (None: no veto): a function of the emulated verdict, the baseline's emulated fit
     and the DEM p-value, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
+    from cohesion_sa.gap.pipeline import vetoes
 
     res = dict(res)
     veto = res.get("dem_veto")
@@ -206,7 +207,7 @@ def at_veto_level(res: dict, level) -> dict:
                                                                             res["best"])
     p = (res.get("dem_confirmation") or {}).get("p_before")
     fits = res["baseline"]["p_value"] >= GAP_LEVEL
-    vetoed = level is not None and p is not None and ev != "no_gap" and not fits and p >= level
+    vetoed = level is not None and vetoes(ev, fits, p, level)
     res["verdict"], res["best"] = ("no_gap", None) if vetoed else (ev, eb)
     return res
 

@@ -236,6 +236,13 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
     return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before)
 
 
+def vetoes(verdict: str, baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL) -> bool:
+    """The veto rule: a gap verdict that rests on the baseline's emulated misfit (the baseline
+    does not fit) falls when the DEM check's p-value is at least ``level``."""
+    return (verdict != "no_gap" and not baseline_fits and p_before is not None
+            and p_before >= level)
+
+
 def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
     """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
@@ -243,8 +250,8 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnos
     :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
     import dataclasses
 
-    if (confirmation is None or diagnosis.verdict == "no_gap" or diagnosis.baseline.fits
-            or confirmation.confirms_gap):
+    if confirmation is None or not vetoes(diagnosis.verdict, diagnosis.baseline.fits,
+                                          confirmation.p_before):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
