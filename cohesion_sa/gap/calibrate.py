@@ -155,6 +155,16 @@ def _ledoit_wolf_correlation_batch(z: np.ndarray) -> np.ndarray:
     return corr
 
 
+def _pooled_sd(s2, model_sd, k: int, floor, prior_dof: float = PRIOR_DOF):
+    """Replicate sd: the lab's variances ``s2`` (K − 1 dof; any leading batch axes) pooled with
+    ``model_sd``² at ``prior_dof`` (None: the lab's alone), floored at ``floor``."""
+    var = s2
+    if model_sd is not None:
+        var = ((k - 1) * s2 + prior_dof * np.asarray(model_sd, dtype=float) ** 2) / (
+            k - 1 + prior_dof)
+    return np.sqrt(np.maximum(var, np.asarray(floor) ** 2))
+
+
 def replicate_covariance(values: np.ndarray, model_sd: np.ndarray | None,
                          prior_dof: float = PRIOR_DOF) -> tuple[np.ndarray, float]:
     """Pooled replicate covariance (p, p) of ``values`` (K, p) and its degrees of freedom.
@@ -165,12 +175,8 @@ def replicate_covariance(values: np.ndarray, model_sd: np.ndarray | None,
     """
     k = values.shape[0]
     s2 = np.var(values, axis=0, ddof=1)
-    if model_sd is None:
-        var, dof = s2, float(k - 1)
-    else:
-        var = ((k - 1) * s2 + prior_dof * np.asarray(model_sd) ** 2) / (k - 1 + prior_dof)
-        dof = float(k - 1 + prior_dof)
-    sd = np.sqrt(np.maximum(var, SD_FLOOR[: var.size] ** 2))
+    dof = float(k - 1) if model_sd is None else float(k - 1 + prior_dof)
+    sd = _pooled_sd(s2, model_sd, k, SD_FLOOR[: s2.size], prior_dof)
     raw_sd = np.sqrt(np.maximum(s2, 1e-300))
     z = (values - values.mean(axis=0)) / raw_sd
     corr = _ledoit_wolf_correlation(np.where(s2 > 0, z, 0.0))
@@ -354,12 +360,8 @@ def _draw_lab(cal: Calibration, model_sd, k: int, n: int, rng):
     L = np.linalg.cholesky(cov + 1e-12 * np.eye(p))
     x = rng.standard_normal((n, k, p)) @ L.T                      # replicates
     s2 = np.var(x, axis=1, ddof=1)                                  # (n, p)
-    if model_sd is None:
-        var = s2
-    else:
-        m2 = np.asarray(model_sd)[mask] ** 2
-        var = ((k - 1) * s2 + PRIOR_DOF * m2) / (k - 1 + PRIOR_DOF)
-    sd = np.sqrt(np.maximum(var, SD_FLOOR[mask] ** 2))
+    sd = _pooled_sd(s2, None if model_sd is None else np.asarray(model_sd)[mask], k,
+                    SD_FLOOR[mask])
     # correlation as estimated from the draw would need a Ledoit-Wolf fit per draw; the
     # correlation of the fit is used instead (its estimation error is second order next to
     # the variances')
@@ -441,11 +443,8 @@ def two_sample_p_value(lab: LabFeatures, model_features: np.ndarray, cal: Calibr
     x = rng.standard_normal((n, k, p)) @ L.T
     y = rng.standard_normal((n, m, p)) @ L.T
     s2 = np.var(x, axis=1, ddof=1)                                  # (n, p)
-    var = s2
-    if model_sd is not None:
-        m2 = np.asarray(model_sd, dtype=float)[mask] ** 2
-        var = ((k - 1) * s2 + PRIOR_DOF * m2) / (k - 1 + PRIOR_DOF)
-    sd = np.sqrt(np.maximum(var, SD_FLOOR[mask] ** 2))
+    sd = _pooled_sd(s2, None if model_sd is None else np.asarray(model_sd)[mask], k,
+                    SD_FLOOR[mask])
     z = (x - x.mean(axis=1, keepdims=True)) / np.sqrt(s2)[:, None, :]
     V = _ledoit_wolf_correlation_batch(z) * (sd[:, :, None] * sd[:, None, :])
     rb = x.mean(axis=1) - y.mean(axis=1)
