@@ -6,6 +6,10 @@ pool (maximum-variance sampling; within a batch the GP is conditioned on the poi
 chosen with fixed hyperparameters — the "kriging believer" rule, whose variance does not depend on
 the unknown responses). Stop when the error on a fixed held-out set is at or below the target.
 
+:func:`augment_design` spends a fixed budget of runs the same way for several responses at once,
+optionally on the responses' own scale (where a held-out R² is judged), without looking at any
+held-out run.
+
 :func:`one_shot_size` answers the comparison question: how many runs a one-shot space-filling
 design needs for the same held-out error.
 
@@ -15,7 +19,7 @@ caller decides how runs are executed (locally, through the run store, on a clust
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,21 +69,131 @@ class AdaptiveResult:
         return len(self.y)
 
 
-def _batch(surrogate: GPSurrogate, candidates_unit: np.ndarray, size: int) -> np.ndarray:
-    """Indices of ``size`` candidates chosen greedily by largest conditional variance."""
-    gp = surrogate.gp_
-    Xt = gp.X_train_.copy()
+def _believers(surrogates: Sequence[GPSurrogate]) -> list:
+    """One fixed-hyperparameter copy of each surrogate's GP ("kriging believer")."""
+    out = []
+    for sur in surrogates:
+        gp = sur.gp_
+        b = GaussianProcessRegressor(gp.kernel_, alpha=gp.alpha, optimizer=None,
+                                     normalize_y=False)
+        out.append(b)
+    return out
+
+
+def _batch(surrogates, candidates_unit: np.ndarray, size: int,
+           scale: str = "fitted") -> np.ndarray:
+    """Indices of ``size`` candidates chosen greedily by largest conditional variance.
+
+    ``surrogates`` is one :class:`GPSurrogate` or a sequence of them fitted on the same points;
+    the criterion is the sum over surrogates of the predictive variance divided by that
+    surrogate's training variance, so each response counts by its share of ``1 − R²``.
+
+    ``scale="fitted"`` takes the variance on the scale the GP was fitted on (``log y`` for
+    ``log_y`` surrogates); ``scale="response"`` the log-normal variance on the response's own
+    scale, ``m² (exp(s²) − 1) exp(s²)`` with the current latent mean ``m`` — the scale a held-out R²
+    is judged on, which sends runs where the response is both large and uncertain. The conditional
+    variance does not depend on the unknown responses; the latent mean is held at the current
+    fit's.
+    """
+    if scale not in ("fitted", "response"):
+        raise ValueError(f"scale={scale!r}; allowed: fitted, response")
+    if isinstance(surrogates, GPSurrogate):
+        surrogates = [surrogates]
+    surrogates = list(surrogates)
+    Xt = surrogates[0].gp_.X_train_.copy()
+    for sur in surrogates[1:]:
+        if sur.gp_.X_train_.shape != Xt.shape or not np.allclose(sur.gp_.X_train_, Xt):
+            raise ValueError("the surrogates of one batch must be fitted on the same points")
+    weights, means = [], []
+    for sur in surrogates:
+        y_t = sur.gp_.y_train_ * sur.y_scale_ + sur.y_mean_  # fitted scale
+        if scale == "response" and sur.log_y:
+            mu, _ = sur._latent_unit(candidates_unit)
+            means.append(mu)
+            weights.append(1.0 / max(float(np.var(np.exp(y_t))), 1e-300))
+        else:
+            means.append(None)
+            weights.append(1.0 / max(float(np.var(y_t)), 1e-300))
+    believers = _believers(surrogates)
     chosen = []
     for _ in range(size):
-        believer = GaussianProcessRegressor(gp.kernel_, alpha=gp.alpha, optimizer=None,
-                                            normalize_y=False)
-        believer.fit(Xt, np.zeros(len(Xt)))  # variance does not depend on the responses
-        _, sd = believer.predict(candidates_unit, return_std=True)
-        sd[chosen] = -1.0
-        j = int(np.argmax(sd))
+        crit = np.zeros(len(candidates_unit))
+        for sur, b, w, mu in zip(surrogates, believers, weights, means, strict=True):
+            b.fit(Xt, np.zeros(len(Xt)))  # the variance does not depend on the responses
+            _, sd = b.predict(candidates_unit, return_std=True)
+            var = np.maximum((sd * sur.y_scale_) ** 2 - sur.noise_variance_, 0.0)  # latent
+            if mu is not None:
+                var = np.exp(2 * mu + var) * np.expm1(var)
+            crit += w * var
+        crit[chosen] = -np.inf
+        j = int(np.argmax(crit))
         chosen.append(j)
         Xt = np.vstack([Xt, candidates_unit[j]])
     return np.array(chosen)
+
+
+def augment_design(evaluate: Callable[[Design], Mapping[str, np.ndarray]],
+                   space: ParameterSpace, design: Design, Y: Mapping[str, np.ndarray], *,
+                   runs: int, batch_size: int = 16, n_candidates: int = 4096,
+                   scale: str = "response",
+                   make_surrogate: Callable[[str], GPSurrogate] | None = None,
+                   seed: int = 0) -> tuple[Design, dict[str, np.ndarray], pd.DataFrame]:
+    """Add ``runs`` points to ``design`` where the responses' surrogates are least certain.
+
+    A fixed budget, not a held-out stopping rule: the held-out runs stay held out and judge the
+    result. Each batch refits one surrogate per response on everything run so far and picks the
+    ``batch_size`` candidates of a scrambled Sobol' pool with the largest summed conditional
+    variance (:func:`_batch`, on ``scale``).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(design) -> {response: ndarray (len(design),)}`` for the new points.
+    design, Y : Design and {response: ndarray}
+        The runs made so far (e.g. a Latin hypercube) and their responses.
+    make_surrogate : callable, optional
+        ``make_surrogate(response) -> unfitted GPSurrogate``; default Matérn 5/2 with ``log_y``.
+
+    Returns
+    -------
+    (design, Y, history): all points (the given ones first), their responses, and one row per
+    added batch (``n_runs``, ``batch``, and the largest criterion value left).
+    """
+    for name, v, lo in (("runs", runs, 0), ("batch_size", batch_size, 1),
+                        ("n_candidates", n_candidates, 1)):
+        if isinstance(v, bool) or int(v) != v or v < lo:
+            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
+    if runs > n_candidates:
+        raise ValueError(f"runs={runs} exceeds n_candidates={n_candidates}")
+    if scale not in ("fitted", "response"):
+        raise ValueError(f"scale={scale!r}; allowed: fitted, response")
+    make_surrogate = make_surrogate or (lambda name: GPSurrogate(
+        bounds=space.design_bounds, log_y=True, n_restarts_optimizer=1, random_state=seed))
+    Y = {r: np.asarray(v, dtype=float) for r, v in Y.items()}
+    for r, v in Y.items():
+        if len(v) != len(design):
+            raise ValueError(f"Y[{r!r}] has {len(v)} values for {len(design)} design points")
+    pool = qmc.Sobol(space.dim, scramble=True, seed=seed + 1).random(n_candidates)
+    used = np.zeros(n_candidates, bool)
+    rows = []
+    added = 0
+    while added < runs:
+        surs = [make_surrogate(r).fit(design.X_design, Y[r]) for r in Y]
+        size = min(batch_size, runs - added)
+        free = np.flatnonzero(~used)
+        cand = surs[0]._unit(space.from_unit(pool[free]))
+        pick = free[_batch(surs, cand, size, scale=scale)]
+        used[pick] = True
+        new = given(space, space.to_physical(space.from_unit(pool[pick])))
+        got = evaluate(new)
+        missing = set(Y) - set(got)
+        if missing:
+            raise ValueError(f"evaluate returned no {', '.join(sorted(missing))}")
+        Y = {r: np.concatenate([Y[r], np.asarray(got[r], dtype=float)]) for r in Y}
+        design = design.concat(new)
+        added += size
+        rows.append({"n_runs": len(design), "batch": len(rows) + 1})
+    return design, Y, pd.DataFrame(rows)
 
 
 def adaptive_design(evaluate: Callable[[Design], np.ndarray], space: ParameterSpace,

@@ -242,15 +242,32 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         direct_design = plan.saltelli
         sal_frame = run_design(plan.model, plan.saltelli, store, seeds=plan.seeds, **run_opts)
         sal_frame.to_parquet(out / "saltelli.parquet", index=False)
+    validation_direct = []
     if direct_design is not None:
         sal_frame = sal_frame[sal_frame["replicate"] == sal_frame["replicate"].min()]
+        sal_frame = sal_frame.sort_values("point")
         for r in plan.responses:
-            y = sal_frame.sort_values("point")[r].to_numpy(dtype=float)
+            y = sal_frame[r].to_numpy(dtype=float)
             if not np.all(np.isfinite(y)):
                 continue
             direct = sobol_direct(direct_design, y, response=r, seed=seed)
             sobol.append(direct)
             comparisons[f"{r}: direct Saltelli vs GP"] = compare_indices(direct, gp_results[r])
+            if not on_main:
+                # The same GP drawn on the direct design's own points: the two estimates share
+                # their Monte-Carlo sample, so the difference is the surrogate's error alone.
+                paired = sobol_gp(surrogates.models[r], plan.space, response=r,
+                                  n_draws=plan.gp_draws, n_train=len(X_fit), seed=seed,
+                                  design=direct_design)
+                comparisons[f"{r}: direct Saltelli vs GP on the same points"] = compare_indices(
+                    direct, paired, labels=("direct", "gp_paired"))
+        if not on_main:
+            # the GPs never saw the direct design's runs: a second, large held-out set
+            Xs, goods = _ok_rows(sal_frame, direct_design, plan.responses)
+            if len(goods):
+                validation_direct = validate_set(
+                    surrogates, Xs, {r: goods[r].to_numpy(dtype=float) for r in plan.responses})
+                parity_plot(validation_direct, out / "parity_direct.png")
         lap("sobol_direct")
 
     notes = (f"Model {plan.model.name} v{plan.model.version}, config "
@@ -261,9 +278,13 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
              f"Held-out design: {len(plan.validation) if plan.validation is not None else 0} "
              "Latin-hypercube points, never used in fitting.",
              *plan.extra_notes)
+    validation_sets = {"held-out Latin-hypercube runs": validation}
+    if validation_direct:
+        validation_sets[f"the direct Saltelli design's {validation_direct[0].n} runs "
+                        "(never used in fitting)"] = validation_direct
     report = build_report(out / "report.html", title=plan.title, sobol=sobol,
                           comparisons=comparisons, paper_fits=paper_fits,
-                          quadratic_fits=quad_fits, validation=validation,
+                          quadratic_fits=quad_fits, validation=validation_sets,
                           main_effects=(plan.design, frame, list(plan.responses))
                           if plan.design.scheme == "factorial" else None,
                           notes=notes)
@@ -273,6 +294,10 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         "runs": len(frame), "failed": n_failed,
         "validation": (validation_table(validation).reset_index().to_dict(orient="records")
                        if validation else []),
+        "validation_direct": [v.scores() for v in validation_direct],
+        "comparisons": {label: {f"{idx}({name})": float(row[f"{idx}_diff"])
+                                for name, row in frame.iterrows() for idx in ("S1", "ST")}
+                        for label, frame in comparisons.items()},
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
         "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
                    "S1": dict(zip(res.names, map(float, res.S1), strict=True)),

@@ -131,7 +131,8 @@ def build_report(path, *, title: str = "Sensitivity report",
                  comparisons: Mapping[str, pd.DataFrame] | None = None,
                  paper_fits: Mapping[str, PolynomialFit] | None = None,
                  quadratic_fits: Mapping[str, PolynomialFit] | None = None,
-                 validation: Sequence[ValidationResult] = (),
+                 validation: Sequence[ValidationResult]
+                 | Mapping[str, Sequence[ValidationResult]] = (),
                  main_effects: tuple[Design, pd.DataFrame, Sequence[str]] | None = None,
                  notes: Sequence[str] = ()) -> Path:
     """Write the report to ``path`` (HTML, self-contained) and return the path.
@@ -146,8 +147,8 @@ def build_report(path, *, title: str = "Sensitivity report",
         The paper's forms; R² table next to the paper's values and coefficient tables.
     quadratic_fits : {response: PolynomialFit}
         Full quadratics; ANOVA effect charts and the agreement statements with the paper.
-    validation : ValidationResult sequence
-        Held-out scores and parity plots.
+    validation : ValidationResult sequence, or {label: sequence}
+        Held-out scores and parity plots (one section per labelled set; empty sets are left out).
     main_effects : (design, frame, responses)
         seaborn main-effect plots of ``frame[responses]`` over the design's parameters.
     notes : str sequence
@@ -183,10 +184,13 @@ def build_report(path, *, title: str = "Sensitivity report",
         for name, fit in quadratic_fits.items():
             parts.append(f"<h3>{html.escape(name)} — ANOVA (type II)</h3>")
             parts.append(_table(fit.anova))
-    if validation:
-        parts.append("<h2>Surrogate validation on held-out runs</h2>")
-        parts.append(_table(validation_table(validation)))
-        parts.append(_img(parity_figure(validation), "parity plots"))
+    sets = validation if isinstance(validation, Mapping) else {"held-out runs": validation}
+    for label, results in sets.items():
+        if not results:
+            continue
+        parts.append(f"<h2>Surrogate validation on {html.escape(label)}</h2>")
+        parts.append(_table(validation_table(results)))
+        parts.append(_img(parity_figure(results), f"parity plots, {label}"))
     if main_effects is not None:
         design, frame, responses = main_effects
         parts.append("<h2>Main effects</h2>")

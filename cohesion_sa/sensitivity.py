@@ -152,7 +152,8 @@ def sobol_direct(design: Design, y, *, response: str = "y", num_resamples: int =
 
 def sobol_gp(surrogate, space: ParameterSpace, *, response: str = "y", N: int = 2048,
              n_draws: int = 100, num_resamples: int = 100, conf_level: float = 0.95,
-             n_train: int | None = None, seed: int = 0) -> SobolResult:
+             n_train: int | None = None, seed: int = 0,
+             design: Design | None = None) -> SobolResult:
     """Sobol' indices of a GP surrogate with its own uncertainty (Marrel et al. 2009).
 
     Marrel, A., Iooss, B., Laurent, B., Roustant, O. (2009). Calculations of Sobol indices for
@@ -173,11 +174,24 @@ def sobol_gp(surrogate, space: ParameterSpace, *, response: str = "y", N: int = 
     space : ParameterSpace
     n_train : int, optional
         Runs the surrogate was trained on (reported as ``n_evals``).
+    design : Design, optional
+        A ``'saltelli'`` design (no second order) of ``space`` to draw the surrogate on instead of
+        a fresh one of ``N`` base rows — e.g. the direct DEM design's own points. Sharing the
+        Monte-Carlo sample with :func:`sobol_direct` ("common random numbers") makes the
+        difference of the two estimates the surrogate's error alone: with a heavy-tailed
+        response two independent samples can differ by more than the surrogate does.
     """
     if not 0 < conf_level < 1:
         raise ValueError(f"conf_level={conf_level!r}; need 0 < conf_level < 1")
     d = space.dim
-    design = saltelli(space, N, calc_second_order=False, seed=seed)
+    if design is None:
+        design = saltelli(space, N, calc_second_order=False, seed=seed)
+    else:
+        design.require("saltelli", calc_second_order=False)
+        if design.space.names != space.names:
+            raise ValueError(f"design is over {design.space.names}, the surrogate's space over "
+                             f"{space.names}")
+        N = int(design.options["N"])
     draws = surrogate.sample_posterior(design.X_design, n_draws, random_state=seed)
     draws = draws - draws.mean(axis=1, keepdims=True)  # centred per draw, as SALib centres Y
     f_a, f_b, f_ab = split_saltelli(draws, d)  # (D, N), (D, N), (D, d, N)

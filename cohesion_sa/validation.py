@@ -132,13 +132,27 @@ def parity_plot(results: Sequence[ValidationResult], path) -> Path:
     results = list(results)
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 4.0), squeeze=False)
     for ax, r in zip(axes[0], results, strict=True):
-        yerr = np.vstack([r.y_pred - r.y_low, r.y_high - r.y_pred])
         inside = (r.y_low <= r.y_true) & (r.y_true <= r.y_high)
-        ax.errorbar(r.y_true[inside], r.y_pred[inside], yerr=yerr[:, inside], fmt="o", ms=3,
-                    color="tab:blue", ecolor="0.7", elinewidth=0.8, label="inside interval")
-        ax.errorbar(r.y_true[~inside], r.y_pred[~inside], yerr=yerr[:, ~inside], fmt="o",
-                    ms=3, color="tab:red", ecolor="tab:red", elinewidth=0.8,
-                    label="outside interval")
+        if r.n <= 200:
+            yerr = np.vstack([r.y_pred - r.y_low, r.y_high - r.y_pred])
+            ax.errorbar(r.y_true[inside], r.y_pred[inside], yerr=yerr[:, inside], fmt="o",
+                        ms=3, color="tab:blue", ecolor="0.7", elinewidth=0.8,
+                        label="inside interval")
+            ax.errorbar(r.y_true[~inside], r.y_pred[~inside], yerr=yerr[:, ~inside], fmt="o",
+                        ms=3, color="tab:red", ecolor="tab:red", elinewidth=0.8,
+                        label="outside interval")
+        else:  # thousands of points: bars would hide the cloud; log axes show every decade
+            ax.scatter(r.y_true[inside], r.y_pred[inside], s=3, alpha=0.4, color="tab:blue",
+                       label="inside interval")
+            ax.scatter(r.y_true[~inside], r.y_pred[~inside], s=4, alpha=0.8, color="tab:red",
+                       label="outside interval")
+            if min(r.y_true.min(), r.y_pred.min()) > 0:
+                from matplotlib.ticker import NullFormatter
+
+                ax.set_xscale("log")
+                ax.set_yscale("log")
+                ax.xaxis.set_minor_formatter(NullFormatter())
+                ax.yaxis.set_minor_formatter(NullFormatter())
         lo = min(r.y_true.min(), r.y_pred.min())
         hi = max(r.y_true.max(), r.y_pred.max())
         ax.plot([lo, hi], [lo, hi], "k--", lw=1)

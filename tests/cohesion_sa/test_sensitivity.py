@@ -98,3 +98,45 @@ def test_gp_interval_widens_when_the_surrogate_knows_less():
         widths.append(res.extra["S1_sd_gp"].sum())
     # The GP share of the uncertainty must fall as training runs are added (30 -> 150 runs).
     assert widths[1] < widths[0]
+
+
+class _ExactSurrogate:
+    """A 'surrogate' whose every posterior draw is the true function (no surrogate error)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def sample_posterior(self, X_design, n_draws, random_state=None):
+        y = self.model(self.model.space().to_physical(X_design))
+        return np.tile(y, (int(n_draws), 1))
+
+
+def test_gp_route_on_the_direct_design_shares_its_sample():
+    # On the direct design's own points the surrogate route must reproduce the direct estimate
+    # exactly when the surrogate is exact: the only difference left is the surrogate's error.
+    model = Ishigami()
+    space = model.space()
+    design = designs.saltelli(space, 128, seed=5)
+    direct = sobol_direct(design, model(design.X), num_resamples=10)
+    paired = sobol_gp(_ExactSurrogate(model), space, n_draws=3, num_resamples=10,
+                      design=design)
+    np.testing.assert_allclose(paired.S1, direct.S1, atol=1e-10)
+    np.testing.assert_allclose(paired.ST, direct.ST, atol=1e-10)
+    assert paired.extra["N"] == 128
+    # A fresh sample of the same size gives a different Monte-Carlo estimate (N = 128: the
+    # estimators' standard error is ~0.05, so the two differ by far more than 1e-10).
+    fresh = sobol_gp(_ExactSurrogate(model), space, N=128, n_draws=3, num_resamples=10, seed=6)
+    assert np.max(np.abs(fresh.ST - direct.ST)) > 1e-3
+
+
+def test_gp_route_refuses_a_design_the_estimator_cannot_use():
+    model = Ishigami()
+    space = model.space()
+    with pytest.raises(ValueError, match="'saltelli' design; got a 'lhs'"):
+        sobol_gp(_ExactSurrogate(model), space, design=designs.lhs(space, 40))
+    with pytest.raises(ValueError, match="calc_second_order=False"):
+        sobol_gp(_ExactSurrogate(model), space,
+                 design=designs.saltelli(space, 16, calc_second_order=True))
+    other = SobolG().space()
+    with pytest.raises(ValueError, match="design is over"):
+        sobol_gp(_ExactSurrogate(model), space, design=designs.saltelli(other, 16))
