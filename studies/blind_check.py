@@ -105,7 +105,8 @@ def _make_case(spec, out_dir, replicates, config):
 
 
 def _diagnose(spec, out_dir, library_path, variant, effects):
-    """One diagnosis: ``variant`` "full" (all candidates, DEM confirmation) or "removed"."""
+    """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
+    (the true effect left out of the library)."""
     from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
 
     out = Path(out_dir) / "diagnoses" / f"{spec['name']}_{variant}"
@@ -115,7 +116,7 @@ def _diagnose(spec, out_dir, library_path, variant, effects):
     lib = EmulatorLibrary.load(library_path)
     t0 = time.perf_counter()
     result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
-                          effects=effects, confirm_runs=(variant == "full"), out_dir=out)
+                          effects=effects, confirm_runs=True, out_dir=out)
     result["seconds"] = time.perf_counter() - t0
     done.write_text(json.dumps(result, indent=2, default=float))
     return result

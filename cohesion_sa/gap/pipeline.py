@@ -178,7 +178,10 @@ class Confirmation:
     """DEM runs of the calibrated baseline and of the recalibrated best candidate.
 
     ``gap_before`` / ``gap_after``: :func:`cohesion_sa.gap.diagnose.gap_size` of the mean
-    features of the runs (m = len(seeds) specimens) against the lab.
+    features of the runs (m = len(seeds) specimens) against the lab; ``p_before`` /
+    ``p_after``: the p-values of those two gaps
+    (:func:`cohesion_sa.gap.calibrate.two_sample_p_value`, one yardstick: the baseline's
+    calibration covariance).
     """
 
     seeds: tuple
@@ -187,6 +190,7 @@ class Confirmation:
     extended_curves: list | None
     gap_after: float | None
     p_before: float = float("nan")
+    p_after: float = float("nan")
 
     @property
     def confirms_gap(self) -> bool:
@@ -202,7 +206,8 @@ class Confirmation:
     def to_dict(self) -> dict:
         return {"seeds": list(self.seeds), "gap_before": self.gap_before,
                 "gap_after": self.gap_after, "shrink": self.shrink,
-                "p_before": self.p_before, "confirms_gap": self.confirms_gap}
+                "p_before": self.p_before, "p_after": self.p_after,
+                "confirms_gap": self.confirms_gap}
 
 
 def _dem_gap(config, effect, params, seeds, lab, cal):
@@ -228,12 +233,14 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
     b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base)
     p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
     e_curves = after = None
+    p_after = float("nan")
     best = diagnosis.best_candidate
     if best is not None:
         # judged on the baseline's covariance, so that before and after share one yardstick
-        e_curves, after, _ = _dem_gap(config, best.name, best.calibration.params, seeds, lab,
-                                      base)
-    return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before)
+        e_curves, after, F_ext = _dem_gap(config, best.name, best.calibration.params, seeds,
+                                          lab, base)
+        p_after = two_sample_p_value(lab, F_ext, base, model_sd, seed=seed)
+    return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after)
 
 
 def vetoes(verdict: str, baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL) -> bool:
