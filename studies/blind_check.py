@@ -136,6 +136,7 @@ def _row(spec, variant, res) -> dict:
         "gap_regions": ",".join(res["baseline"]["significant_regions"]),
         "gap_before_emulated": res["gap_before"], "gap_after_emulated": res["gap_after"],
         "gap_before_dem": conf.get("gap_before"), "gap_after_dem": conf.get("gap_after"),
+        "p_before_dem": conf.get("p_before"), "p_after_dem": conf.get("p_after"),
         "shrink_dem": conf.get("shrink"), "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
     }
@@ -194,36 +195,58 @@ VETO_LEVELS = (None, 0.1, 0.2)
 """Veto levels the scores are also given at (None: no DEM veto; the diagnosis uses
 :data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL`)."""
 
+CLOSE_LEVELS = (None, 0.01, 0.05, 0.1)
+"""Levels of the DEM's closing rule the scores are also given at (None: off; the diagnosis uses
+:data:`cohesion_sa.gap.pipeline.CLOSE_LEVEL`)."""
 
-def at_veto_level(res: dict, level) -> dict:
+_OFF = "off"
+
+
+def at_levels(res: dict, veto_level, close_level=_OFF) -> dict:
     """A diagnosis' verdict had the DEM veto (:func:`cohesion_sa.gap.pipeline.dem_veto`) used
-    ``level`` (None: no veto): a function of the emulated verdict, the baseline's emulated fit
-    and the DEM p-value, all in the diagnosis JSON."""
+    ``veto_level`` and the closing rule (:func:`cohesion_sa.gap.pipeline.dem_close`)
+    ``close_level`` (None: no veto / no closing rule): a function of the emulated verdict, the
+    baseline's emulated fit and the DEM p-values, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import vetoes
+    from cohesion_sa.gap.pipeline import leaves_gap, vetoes
 
     res = dict(res)
-    veto = res.get("dem_veto")
-    ev, eb = (veto["emulated_verdict"], veto["emulated_best"]) if veto else (res["verdict"],
-                                                                            res["best"])
-    p = (res.get("dem_confirmation") or {}).get("p_before")
+    veto, close = res.get("dem_veto"), res.get("dem_close")
+    if veto:
+        ev, eb = veto["emulated_verdict"], veto["emulated_best"]
+    elif close:
+        ev, eb = "explained", close["emulated_best"]
+    else:
+        ev, eb = res["verdict"], res["best"]
+    conf = res.get("dem_confirmation") or {}
     fits = res["baseline"]["p_value"] >= GAP_LEVEL
-    vetoed = level is not None and vetoes(ev, fits, p, level)
-    res["verdict"], res["best"] = ("no_gap", None) if vetoed else (ev, eb)
+    if veto_level is not None and vetoes(ev, fits, conf.get("p_before"), veto_level):
+        ev, eb = "no_gap", None
+    if close_level is _OFF:
+        close_level = None
+    if close_level is not None and leaves_gap(ev, conf.get("p_after"), close_level):
+        ev, eb = "unexplained", None
+    res["verdict"], res["best"] = ev, eb
     return res
 
 
-def veto_sensitivity(jobs, results) -> dict:
-    """The headline scores at each of :data:`VETO_LEVELS`."""
+def level_sensitivity(jobs, results) -> dict:
+    """The headline scores at each veto level (closing rule off) and at each closing level (veto
+    at :data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL`)."""
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
+
     keys = ("top1_accuracy", "top_ranked_by_evidence", "gap_detected", "no_false_alarm",
             "unexplained_when_removed", "median_shrink_dem")
-    out = {}
-    for level in VETO_LEVELS:
-        rows = [_row(s, v, at_veto_level(r, level)) for (s, v, _), r in zip(jobs, results,
-                                                                             strict=True)]
+
+    def scores_at(veto, close):
+        rows = [_row(s, v, at_levels(r, veto, close)) for (s, v, _), r in zip(jobs, results,
+                                                                               strict=True)]
         sc = score(rows)
-        out["none" if level is None else f"{level:g}"] = {k: sc[k] for k in keys}
-    return out
+        return {k: sc[k] for k in keys}
+
+    tag = lambda x: "none" if x is None else f"{x:g}"  # noqa: E731
+    return {"veto": {tag(v): scores_at(v, None) for v in VETO_LEVELS},
+            "close": {tag(c): scores_at(CONFIRM_LEVEL, c) for c in CLOSE_LEVELS}}
 
 
 IDENTIFIABLE_POWER = 0.9
@@ -360,7 +383,7 @@ def main(argv=None) -> dict:
                    "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
                    "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,
                    "synth_seconds_per_case": [m[1] for m in made],
-                   "veto_sensitivity": veto_sensitivity(jobs, results),
+                   "level_sensitivity": level_sensitivity(jobs, results),
                    "total_seconds": time.perf_counter() - t_start,
                    "confusion_png": str(confusion_png(out / "confusion.png", rows,
                                                       list(lib.candidates)))})
