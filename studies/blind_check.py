@@ -196,35 +196,63 @@ VETO_LEVELS = (None, 0.1, 0.2)
 :data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL`)."""
 
 CLOSE_LEVELS = (None, 0.01, 0.05, 0.1)
-"""Levels of the DEM's closing rule the scores are also given at (None: off; the diagnosis uses
-:data:`cohesion_sa.gap.pipeline.CLOSE_LEVEL`)."""
+"""Levels of a DEM closing rule the scores are also given at (None: off, as in the diagnosis):
+a named effect would stand only if the DEM runs of the recalibrated extended model fit the lab,
+p_after >= level (:func:`leaves_gap`). Scored on the seen sets 2028-2030 at 0.01: top-1 25/48
+against 26/48 without, "unexplained when removed" 19/48 against 18/48 -- no gain, so the
+diagnosis does not use it; the table keeps the evidence."""
 
-_OFF = "off"
+def leaves_gap(verdict: str, p_after, level) -> bool:
+    """The DEM closing rule scored here: an "explained" verdict falls when the DEM runs of the
+    recalibrated best candidate still miss the lab, p_after < ``level`` (None: off)."""
+    if level is None or verdict != "explained" or p_after is None:
+        return False
+    return bool(np.isfinite(p_after) and p_after < level)
 
 
-def at_levels(res: dict, veto_level, close_level=_OFF) -> dict:
+def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
+    """The emulated verdict and best candidate had a candidate needed a recalibrated misfit
+    p-value of at least ``fit_level`` to close the gap
+    (:data:`cohesion_sa.gap.diagnose.CLOSE_LEVEL`); the decision rule of
+    :func:`cohesion_sa.gap.diagnose.diagnose`, from the candidates in the diagnosis JSON (ranked
+    by likelihood ratio there)."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+
+    fits = res["baseline"]["p_value"] >= GAP_LEVEL
+    supported = [c for c in res["candidates"] if c["supported"]]
+    closing = [c for c in supported if c["p_value"] >= fit_level]
+    if not fits or supported:
+        return ("explained", closing[0]["name"]) if closing else ("unexplained", None)
+    return "no_gap", None
+
+
+def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     """A diagnosis' verdict had the DEM veto (:func:`cohesion_sa.gap.pipeline.dem_veto`) used
-    ``veto_level`` and the closing rule (:func:`cohesion_sa.gap.pipeline.dem_close`)
-    ``close_level`` (None: no veto / no closing rule): a function of the emulated verdict, the
+    ``veto_level``, a DEM closing rule (:func:`leaves_gap`) ``close_level`` (None: no veto / no
+    DEM closing rule) and, if given, the emulated closing level ``fit_level``
+    (:func:`emulated_answer`; None: the diagnosis' own): a function of the candidates, the
     baseline's emulated fit and the DEM p-values, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import leaves_gap, vetoes
+    from cohesion_sa.gap.pipeline import vetoes
 
     res = dict(res)
-    veto, close = res.get("dem_veto"), res.get("dem_close")
-    if veto:
+    veto = res.get("dem_veto")
+    if fit_level is not None:
+        ev, eb = emulated_answer(res, fit_level)
+    elif veto:
         ev, eb = veto["emulated_verdict"], veto["emulated_best"]
-    elif close:
-        ev, eb = "explained", close["emulated_best"]
     else:
         ev, eb = res["verdict"], res["best"]
     conf = res.get("dem_confirmation") or {}
+    confirmed = veto["emulated_best"] if veto else res["best"]
+    if conf and eb != confirmed:
+        # another candidate than the one the DEM ran: its DEM gap after is not known
+        conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
+        res["dem_confirmation"] = conf
     fits = res["baseline"]["p_value"] >= GAP_LEVEL
     if veto_level is not None and vetoes(ev, fits, conf.get("p_before"), veto_level):
         ev, eb = "no_gap", None
-    if close_level is _OFF:
-        close_level = None
-    if close_level is not None and leaves_gap(ev, conf.get("p_after"), close_level):
+    if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
     res["verdict"], res["best"] = ev, eb
     return res

@@ -23,7 +23,7 @@ Steps (DESIGN.md §4), all on the curve features of :mod:`cohesion_sa.gap.featur
    ``no_gap``       the baseline's misfit is within its null (p ≥ :data:`GAP_LEVEL`) and no
                     candidate is supported;
    ``explained``    a candidate is supported and, recalibrated, leaves no gap (its own misfit's
-                    p ≥ :data:`GAP_LEVEL`); the best such candidate is the answer;
+                    p ≥ :data:`CLOSE_LEVEL`); the best such candidate is the answer;
    ``unexplained``  otherwise: there is a gap and no candidate in the library closes it.
 
 Gap size. ``gap`` is the Mahalanobis distance between the lab's mean features and the model's,
@@ -67,6 +67,15 @@ Jeffreys' scale)."""
 EXPLAIN_LEVEL = 0.01
 """Where the baseline's misfit is a gap already, a candidate's likelihood ratio counts as an
 explanation at this null p-value (a closed-testing step: the global test came first)."""
+
+CLOSE_LEVEL = 0.05
+"""A supported candidate closes the gap when its own recalibrated misfit has a null p-value of at
+least this. Stricter than :data:`GAP_LEVEL`: the candidate is the best of several fits, each with
+a free extra parameter, so a wrong effect that bends its parameters far enough imitates the lab
+at a misfit p just above 1 % (seen: the imitations, when the true effect was left out of the
+library, had p 0.03 - 0.8; the true effects 0.06 - 0.85). Set on the blind checks 2028, 2029
+(K = 10) and 2030 against 0.01: "unexplained" when the true effect was removed 18/48 against
+15/48, top-1 26/48 both, no false alarm 23/24 both; checked on fresh cases in docs/STATUS.md."""
 
 FEATURE_LEVEL = 0.01
 """Family-wise level of the per-feature test that locates a gap."""
@@ -192,7 +201,7 @@ class CandidateResult:
 
     @property
     def closes_gap(self) -> bool:
-        return self.fit.fits
+        return self.fit.p_value >= CLOSE_LEVEL
 
     def to_dict(self) -> dict:
         return {"name": self.name, "likelihood_ratio": self.likelihood_ratio,

@@ -172,10 +172,6 @@ they cause at the veto level, 10 %, the issue's allowance. Seen before the veto 
 2028 and 2029, quick, 128-run library): every false alarm had a DEM gap of 0 - 0.5 replicate sd
 at its calibrated point, the emulated gap 0.56 - 0.81."""
 
-CLOSE_LEVEL = None
-"""The DEM's closing level (:func:`dem_close`): a named effect stands only if the DEM runs of the
-recalibrated extended model fit the lab at p >= CLOSE_LEVEL. None: off."""
-
 
 @dataclass(frozen=True)
 class Confirmation:
@@ -265,27 +261,6 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnos
                                           confirmation.p_before):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
-
-
-def leaves_gap(verdict: str, p_after, level) -> bool:
-    """The closing rule by the DEM: an "explained" verdict falls when the DEM runs of the
-    recalibrated best candidate still miss the lab, p_after < ``level`` (None: the rule is
-    off)."""
-    if level is None or verdict != "explained" or p_after is None:
-        return False
-    return bool(np.isfinite(p_after) and p_after < level)
-
-
-def dem_close(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
-    """The diagnosis after the DEM's closing rule (:func:`leaves_gap`): a named effect whose
-    own DEM runs, at its recalibrated parameters, do not fit the lab becomes "unexplained" —
-    the emulators let it imitate the lab, the DEM does not."""
-    import dataclasses
-
-    if confirmation is None or not leaves_gap(diagnosis.verdict, confirmation.p_after,
-                                              CLOSE_LEVEL):
-        return diagnosis
-    return dataclasses.replace(diagnosis, verdict="unexplained", best=None)
 
 
 def _emulated_curve(emulator, params, grid):
@@ -405,11 +380,6 @@ def summary_text(result: dict) -> str:
                      f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g})"
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
-    close = result.get("dem_close")
-    if close:
-        lines.insert(1, f"the emulators named {close['emulated_best']}, but its DEM runs at the "
-                     f"recalibrated parameters still miss the lab (p = {close['p_after']:.3g} < "
-                     f"{close['level']:g}): no candidate in the library closes the gap")
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -474,15 +444,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                         seed=seed)
     conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed)
             if confirm_runs else None)
-    vetoed = dem_veto(emulated, conf)
-    d = dem_close(vetoed, conf)
+    d = dem_veto(emulated, conf)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
-    if vetoed is not emulated:
+    if d is not emulated:
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL}
-    if d is not vetoed:
-        result["dem_close"] = {"emulated_best": vetoed.best, "p_after": conf.p_after,
-                               "level": CLOSE_LEVEL}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:

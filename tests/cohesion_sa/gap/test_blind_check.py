@@ -77,30 +77,35 @@ def test_identifiable_scores_keep_only_cases_the_test_can_see():
     assert s["unexplained_when_removed_identifiable"] == 1.0
 
 
-def _result(verdict, best, baseline_p, p_before, p_after, veto=None, close=None):
+
+def _result(verdict, best, baseline_p, p_before, p_after, veto=None, candidates=()):
     res = {"verdict": verdict, "best": best, "baseline": {"p_value": baseline_p},
-           "dem_confirmation": {"p_before": p_before, "p_after": p_after}}
+           "dem_confirmation": {"p_before": p_before, "p_after": p_after, "gap_after": 0.3,
+                                "shrink": 0.7},
+           "candidates": [{"name": n, "supported": s, "p_value": p} for n, s, p in candidates]}
     if veto:
         res["dem_veto"] = veto
-    if close:
-        res["dem_close"] = close
     return res
 
 
-def test_rescoring_at_other_levels_starts_from_the_emulated_verdict():
+def test_rescoring_at_other_levels_starts_from_the_emulated_answer():
     # vetoed at 0.1 (DEM p_before 0.15 >= 0.1): no veto or a 0.2 veto -> the emulated answer
     r = _result("no_gap", None, 0.001, 0.15, 0.5,
                 veto={"emulated_verdict": "explained", "emulated_best": "weibull"})
     assert blind.at_levels(r, None)["verdict"] == "explained"
     assert blind.at_levels(r, 0.2)["best"] == "weibull"
     assert blind.at_levels(r, 0.1)["verdict"] == "no_gap"
-    assert blind.at_levels(r, 0.1, 0.01)["verdict"] == "no_gap"  # the veto comes first
-    # closed by the DEM rule (p_after 0.004): off -> the emulated answer, at 0.001 it stands
-    c = _result("unexplained", None, 0.001, 0.01, 0.004,
-                close={"emulated_best": "viscosity", "p_after": 0.004, "level": 0.01})
-    assert blind.at_levels(c, 0.1, None)["best"] == "viscosity"
+    # a DEM closing rule: the named effect's own DEM runs miss the lab at p_after 0.004
+    c = _result("explained", "viscosity", 0.001, 0.01, 0.004)
+    assert blind.at_levels(c, 0.1)["best"] == "viscosity"
     assert blind.at_levels(c, 0.1, 0.001)["verdict"] == "explained"
     assert blind.at_levels(c, 0.1, 0.01)["verdict"] == "unexplained"
-    # an answer the DEM agrees with passes every closing level
-    ok = _result("explained", "weibull", 0.001, 0.01, 0.4)
-    assert all(blind.at_levels(ok, 0.1, lv)["best"] == "weibull" for lv in (None, 0.01, 0.1))
+    # the emulated closing level: the best (by LR) closes at p 0.03, the second at 0.2
+    e = _result("explained", "residual", 0.001, 0.01, 0.3,
+                candidates=[("residual", True, 0.03), ("weak_plane", True, 0.2),
+                            ("weibull", False, 0.9)])
+    assert blind.at_levels(e, 0.1, None, 0.01)["best"] == "residual"
+    moved = blind.at_levels(e, 0.1, None, 0.05)
+    assert moved["best"] == "weak_plane"  # the next supported candidate that closes
+    assert moved["dem_confirmation"]["shrink"] is None  # the DEM ran residual, not weak_plane
+    assert blind.at_levels(e, 0.1, None, 0.5)["verdict"] == "unexplained"

@@ -112,3 +112,16 @@ def test_responses_report_lab_and_model_values():
     assert r["F_max"]["lab"] == pytest.approx(15.0, rel=0.07)
     assert r["stiffness"]["lab"] == pytest.approx(10.0, rel=0.07)
     assert not any(v["significant"] for v in r.values())
+
+
+def test_a_candidate_closes_the_gap_only_at_the_stricter_closing_level():
+    from cohesion_sa.gap.diagnose import CLOSE_LEVEL, GAP_LEVEL, CandidateResult, ModelFit
+
+    assert CLOSE_LEVEL > GAP_LEVEL  # a selected candidate must fit better than a bare model
+
+    def cand(p):
+        return CandidateResult(ModelFit("weibull", None, p, {}, 0.3), 50.0, 0.0002, 0.01)
+
+    # p 0.03: no gap by the baseline's yardstick, but too close to it for a selected candidate
+    assert cand(0.03).fit.fits and not cand(0.03).closes_gap
+    assert cand(CLOSE_LEVEL).closes_gap and cand(0.5).closes_gap

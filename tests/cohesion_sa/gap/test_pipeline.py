@@ -133,42 +133,17 @@ def test_summary_puts_a_veto_under_the_verdict():
     assert "DEM check (6 specimens): gap before 0.71 (p = 0.125)" in lines[-1]
 
 
-@pytest.mark.parametrize(
-    "verdict, p_after, level, want",
-    [
-        ("explained", 0.003, 0.01, "unexplained"),  # its own DEM runs still miss the lab
-        ("explained", 0.30, 0.01, "explained"),     # the DEM agrees: the effect closes the gap
-        ("explained", 0.003, None, "explained"),    # the rule switched off
-        ("explained", float("nan"), 0.01, "explained"),  # no DEM runs of the candidate
-        ("no_gap", 0.003, 0.01, "no_gap"),          # the rule only judges a named effect
-    ],
-)
-def test_dem_closing_rule(monkeypatch, verdict, p_after, level, want):
-    from cohesion_sa.gap import pipeline
-    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
 
-    monkeypatch.setattr(pipeline, "CLOSE_LEVEL", level)
-    base = ModelFit("baseline", None, 0.001, {}, 0.5)
-    d = Diagnosis(verdict, "weibull" if verdict == "explained" else None, base)
-    conf = pipeline.Confirmation((0, 1), [], 0.9, [], 0.2, 0.001, p_after)
-    out = pipeline.dem_close(d, conf)
-    assert out.verdict == want
-    assert (out.best is None) == (want != "explained")
-    assert pipeline.dem_close(d, None) is d
-    assert pipeline.leaves_gap(verdict, p_after, level) == (want != verdict)
-
-
-def test_summary_says_when_the_dem_does_not_close_the_gap():
+def test_summary_gives_the_dem_p_values_before_and_after():
     from cohesion_sa.gap.pipeline import summary_text
 
-    result = {"verdict": "unexplained", "best": None, "alternatives": [], "gap_before": 1.3,
+    result = {"verdict": "explained", "best": "viscosity", "alternatives": [], "gap_before": 1.3,
               "baseline": {"p_value": 0.0005, "regions": {"peak": ["log_F_max"]}},
               "candidates": [], "dem_confirmation": {"seeds": [0, 1, 2, 3, 4, 5],
                                                      "gap_before": 1.2, "p_before": 0.002,
                                                      "gap_after": 0.9, "p_after": 0.004,
-                                                     "shrink": 0.25},
-              "dem_close": {"emulated_best": "viscosity", "p_after": 0.004, "level": 0.01}}
+                                                     "shrink": 0.25}}
     lines = summary_text(result).splitlines()
-    assert lines[0] == "verdict: unexplained"
-    assert "named viscosity" in lines[1] and "p = 0.004 < 0.01" in lines[1]
-    assert "after 0.90 (p = 0.004, shrink 25%)" in lines[-1]
+    assert lines[0] == "verdict: explained (viscosity)"
+    assert lines[-1] == ("DEM check (6 specimens): gap before 1.20 (p = 0.002), after 0.90 "
+                         "(p = 0.004, shrink 25%)")
