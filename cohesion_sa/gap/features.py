@@ -19,19 +19,13 @@ feature            region     definition (F_max, u_peak, stiffness k, u_failure 
 ``log_energy``     peak       ln W (W in J: the work to failure)
 ``log_ductility``  softening  ln((u_failure - u_peak) / u_peak): how far past its peak the
                               record travels before the force falls below 0.2 F_max
-``log_tail``       tail       ln((u_end - u_peak) / u_peak), u_end the record's last
-                              displacement: how far it travels before break detection
-                              ends it (the force below 0.1 F_max to stay)
 =================  =========  ===========================================================
 
 Logarithms make the specimen-to-specimen scatter of the positive quantities roughly Gaussian
-and of one size over the parameter space (it is multiplicative). The tail is read from where the
-record ends: the tensile test ends it once the force stays below 0.1 F_max, as a testing
-machine's break detection does, so a record with no force left past its crack ends soon after
-u_failure, while one whose crack still carries a little force (between 0.1 and 0.2 F_max, or
-dipping below 0.2 F_max and back) travels on. Where the crack closes at once the two features
-agree; they part where a weak tail holds. A region of the curve is judged by its features
-(:data:`REGION_OF`).
+and of one size over the parameter space (it is multiplicative). The tail beyond failure is not a
+feature: the tensile test ends its record at the first point below 0.1 F_max, as a testing
+machine's break detection does, so neither a DEM record nor a lab record carries a tail to
+compare. A region of the curve is judged by its features (:data:`REGION_OF`).
 """
 
 from __future__ import annotations
@@ -41,11 +35,10 @@ import numpy as np
 from reference_dem.tensile.responses import check_curve, curve_responses
 
 FEATURES = ("log_stiffness", "nonlinearity", "drops", "log_F_max", "log_energy",
-            "log_ductility", "log_tail")
+            "log_ductility")
 REGION_OF = {"log_stiffness": "pre_peak", "nonlinearity": "pre_peak", "drops": "pre_peak",
-             "log_F_max": "peak", "log_energy": "peak", "log_ductility": "softening",
-             "log_tail": "tail"}
-REGIONS = ("pre_peak", "peak", "softening", "tail")
+             "log_F_max": "peak", "log_energy": "peak", "log_ductility": "softening"}
+REGIONS = ("pre_peak", "peak", "softening")
 
 DROP_LEVEL = 0.03
 """A load drop counts when the force falls this fraction of F_max below the local maximum it
@@ -53,7 +46,7 @@ falls from. Three per cent is six times the 0.5 % force noise of a typical soil 
 this range (and of the synthetic cases), so noise alone does not count, while the bursts of a
 heterogeneous bond population (several per cent each in the quick bar) do."""
 
-SD_FLOOR = np.array([0.01, 0.01, 0.25, 0.01, 0.01, 0.01, 0.01])
+SD_FLOOR = np.array([0.01, 0.01, 0.25, 0.01, 0.01, 0.01])
 """Smallest replicate standard deviation admitted for each feature (FEATURES order): 1 % on the
 log features, 0.01 on the nonlinearity, and 0.25 on the log drop count, whose values are the
 integers' log1p (0, 0.69, 1.10, ...): a set of replicates that all show no drop still cannot
@@ -102,7 +95,6 @@ def curve_features(curve) -> np.ndarray:
     k, u_p = r.stiffness, r.u_peak
     nonlinearity = r.F_max / (k * u_p) if (np.isfinite(k) and k > 0 and u_p > 0) else np.nan
     ductility = (r.u_failure - u_p) / u_p if u_p > 0 else np.nan
-    tail = (c[-1, 0] - u_p) / u_p if u_p > 0 else np.nan
     drops = count_drops(c[: r.i_peak + 1, 1], DROP_LEVEL * r.F_max)
     return np.array([
         np.log(k) if np.isfinite(k) and k > 0 else np.nan,
@@ -111,7 +103,6 @@ def curve_features(curve) -> np.ndarray:
         np.log(r.F_max),
         np.log(r.energy) if r.energy > 0 else np.nan,
         np.log(max(ductility, MIN_DUCTILITY)) if np.isfinite(ductility) else np.nan,
-        np.log(max(tail, MIN_DUCTILITY)) if np.isfinite(tail) else np.nan,
     ])
 
 

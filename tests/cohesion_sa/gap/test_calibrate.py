@@ -17,11 +17,11 @@ from cohesion_sa.space import Parameter, ParameterSpace
 
 P = len(FEATURES)
 RNG = np.random.default_rng(12)
-A = RNG.normal(size=(P, 2))            # how the two parameters move the seven features
+A = RNG.normal(size=(P, 2))            # how the two parameters move the six features
 A[FEATURES.index("nonlinearity")] = 0.0  # ...but one, as the DEM's do not bend its rise
 B = RNG.normal(size=P)
 C = RNG.normal(size=P)                 # the candidate effect's direction
-SD = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3, 0.3])  # replicate scatter of each feature
+SD = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3])  # replicate scatter of each feature
 
 
 class LinearEmulator:
@@ -190,7 +190,7 @@ def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
     power = detection_power(got, 5, degrees_of_freedom(base), 0.01)
     first = int(np.argmax(power >= POWER))
     assert out["limit"] == pytest.approx(mags[first])
-    assert P_ == len(FEATURES)
+    assert P_ == 6
 
 
 def test_parameter_interval_is_the_least_squares_one_for_the_linear_model():

@@ -84,19 +84,3 @@ def test_a_curve_that_never_fails_gets_a_lower_bound_ductility():
     f = named(c)
     assert np.isfinite(f["log_F_max"])
     assert f["log_ductility"] == pytest.approx(np.log(1e-4))
-
-
-def test_the_tail_reads_how_far_the_record_runs_past_its_peak():
-    # a brittle record that ends where the force is gone: the tail is the whole drop (the peak
-    # is found on the 1e-3 mm grid near u_p = 1.5 mm: 2e-3 relative)
-    c = brittle(k=10.0, f_p=15.0, soft=0.4)
-    f = named(c)
-    u_p = 1.5
-    assert np.exp(f["log_tail"]) == pytest.approx(0.4 / u_p, rel=2e-3)
-    # a weak residual force after the crack (0.15 F_max, between break detection's 0.1 and
-    # failure's 0.2) carries the record on: ductility stays, the tail grows
-    u = np.linspace(0.0, 3.0, 3001)
-    force = np.where(u <= u_p, 10.0 * u, np.maximum(15.0 * (1 - (u - u_p) / 0.4), 2.25))
-    g = named(np.column_stack([u, force]))
-    assert g["log_ductility"] == pytest.approx(f["log_ductility"], abs=1e-3)
-    assert np.exp(g["log_tail"]) == pytest.approx((3.0 - u_p) / u_p, rel=2e-3)
