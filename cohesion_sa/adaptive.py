@@ -71,13 +71,8 @@ class AdaptiveResult:
 
 def _believers(surrogates: Sequence[GPSurrogate]) -> list:
     """One fixed-hyperparameter copy of each surrogate's GP ("kriging believer")."""
-    out = []
-    for sur in surrogates:
-        gp = sur.gp_
-        b = GaussianProcessRegressor(gp.kernel_, alpha=gp.alpha, optimizer=None,
-                                     normalize_y=False)
-        out.append(b)
-    return out
+    return [GaussianProcessRegressor(s.gp_.kernel_, alpha=s.gp_.alpha, optimizer=None,
+                                     normalize_y=False) for s in surrogates]
 
 
 def _batch(surrogates, candidates_unit: np.ndarray, size: int,
@@ -90,10 +85,10 @@ def _batch(surrogates, candidates_unit: np.ndarray, size: int,
 
     ``scale="fitted"`` takes the variance on the scale the GP was fitted on (``log y`` for
     ``log_y`` surrogates); ``scale="response"`` the log-normal variance on the response's own
-    scale, ``m² (exp(s²) − 1) exp(s²)`` with the current latent mean ``m`` — the scale a held-out R²
-    is judged on, which sends runs where the response is both large and uncertain. The conditional
-    variance does not depend on the unknown responses; the latent mean is held at the current
-    fit's.
+    scale, ``exp(2μ + s²) (exp(s²) − 1)`` with μ the current latent mean of ``log y`` and s² the
+    conditional latent variance — the scale a held-out R² is judged on, which sends runs where
+    the response is both large and uncertain. The conditional variance does not depend on the
+    unknown responses; μ is held at the current fit's.
     """
     if scale not in ("fitted", "response"):
         raise ValueError(f"scale={scale!r}; allowed: fitted, response")
@@ -157,7 +152,7 @@ def augment_design(evaluate: Callable[[Design], Mapping[str, np.ndarray]],
     Returns
     -------
     (design, Y, history): all points (the given ones first), their responses, and one row per
-    added batch (``n_runs``, ``batch``, and the largest criterion value left).
+    added batch (``n_runs`` after it, ``batch`` number).
     """
     for name, v, lo in (("runs", runs, 0), ("batch_size", batch_size, 1),
                         ("n_candidates", n_candidates, 1)):

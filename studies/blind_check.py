@@ -202,6 +202,7 @@ p_after >= level (:func:`leaves_gap`). Scored on the seen sets 2028-2030 at 0.01
 against 26/48 without, "unexplained when removed" 19/48 against 18/48 -- no gain, so the
 diagnosis does not use it; the table keeps the evidence."""
 
+
 def leaves_gap(verdict: str, p_after, level) -> bool:
     """The DEM closing rule scored here: an "explained" verdict falls when the DEM runs of the
     recalibrated best candidate still miss the lab, p_after < ``level`` (None: off)."""
@@ -212,18 +213,13 @@ def leaves_gap(verdict: str, p_after, level) -> bool:
 
 def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     """The emulated verdict and best candidate had a candidate needed a recalibrated misfit
-    p-value of at least ``fit_level`` to close the gap
-    (:data:`cohesion_sa.gap.diagnose.CLOSE_LEVEL`); the decision rule of
-    :func:`cohesion_sa.gap.diagnose.diagnose`, from the candidates in the diagnosis JSON (ranked
-    by likelihood ratio there)."""
-    from cohesion_sa.gap.diagnose import GAP_LEVEL
+    p-value of at least ``fit_level`` to close the gap: the diagnosis' own decision rule
+    (:func:`cohesion_sa.gap.diagnose.decide`) on the candidates of the diagnosis JSON (ranked by
+    likelihood ratio there)."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL, decide
 
-    fits = res["baseline"]["p_value"] >= GAP_LEVEL
-    supported = [c for c in res["candidates"] if c["supported"]]
-    closing = [c for c in supported if c["p_value"] >= fit_level]
-    if not fits or supported:
-        return ("explained", closing[0]["name"]) if closing else ("unexplained", None)
-    return "no_gap", None
+    ranked = [(c["name"], c["supported"], c["p_value"]) for c in res["candidates"]]
+    return decide(res["baseline"]["p_value"] >= GAP_LEVEL, ranked, fit_level)
 
 
 def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:

@@ -294,13 +294,16 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
     # say whether a ratio is evidence: beyond ~1e-3 they rest on a few null draws and tie)
     results.sort(key=lambda c: -c.likelihood_ratio)
 
-    supported = [c for c in results if c.supported]
-    closing = [c for c in supported if c.closes_gap]
-    if not base.fits or supported:
-        if closing:
-            verdict, best = "explained", closing[0].name
-        else:
-            verdict, best = "unexplained", None
-    else:
-        verdict, best = "no_gap", None
+    verdict, best = decide(base.fits, [(c.name, c.supported, c.fit.p_value) for c in results])
     return Diagnosis(verdict, best, base, results, lab)
+
+
+def decide(baseline_fits: bool, ranked, close_level: float = CLOSE_LEVEL):
+    """The verdict (module docstring, step 3) and the best candidate's name (or None) from the
+    baseline's fit and the candidates ranked by likelihood ratio, as ``(name, supported,
+    misfit p-value)``; a supported candidate closes the gap at p ≥ ``close_level``."""
+    supported = [(name, p) for name, ok, p in ranked if ok]
+    closing = [name for name, p in supported if p >= close_level]
+    if not baseline_fits or supported:
+        return ("explained", closing[0]) if closing else ("unexplained", None)
+    return "no_gap", None

@@ -7,8 +7,8 @@ import pytest
 
 from cohesion_sa import designs
 from cohesion_sa.adaptive import adaptive_design, augment_design, normalised_rmse, one_shot_size
-from cohesion_sa.surrogates import GPSurrogate
 from cohesion_sa.space import Parameter, ParameterSpace
+from cohesion_sa.surrogates import GPSurrogate
 
 SPACE = ParameterSpace((Parameter("a", 0.0, 1.0), Parameter("b", 0.0, 1.0),
                         Parameter("c", 0.0, 1.0)))
