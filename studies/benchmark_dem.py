@@ -9,7 +9,8 @@ Fields: particles, bonds, contacts (touching pairs at the end), neighbour_pairs,
 (timed runs of ``steps`` steps), wall_s (best run) and wall_s_median, cpu_s (best run, all
 threads), particle_steps_per_s (best run) and particle_steps_per_s_median,
 particle_steps_per_cpu_s, step_us (best run), serial_stage_us (one serial call each of the
-contact loop, the vectorised particle-bond loop and the per-particle gather, us),
+contact loop, the vectorised particle-bond loop and the per-particle gather, us, less the
+Python-to-numba dispatch of the call, which it lists as dispatch_us),
 ns_per_bond_update and ns_per_contact_update (the same bond and contact loops per bond / per
 Verlet-list pair), threads, dt, grip_force_N, load_avg (the machine is shared: read the figures
 against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
@@ -67,13 +68,7 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
     wall_ch = np.zeros((1, W.point.shape[1], 6))
     npb, n = sim._n_particle_bonds, P.radius.shape[0]
     force, torque = P.force.copy(), P.torque.copy()
-    out = {}
-    for name, fn in (
-        ("contacts", lambda: contact_chunk(0, n, n, 0, P, C, prm, 0.0, acc)),
-        ("bonds", lambda: bond_block_chunk(0, npb, n, 0, P, B, prm, 0.0, sim.time, acc)),
-        ("gather", lambda: finish_chunk(0, n, 0, P, C, B, W, prm, 0.0, False, False, acc,
-                                        wall_ch)),
-    ):
+    def best_us(fn):
         fn()
         best = np.inf
         for _ in range(5):  # best of 5: the machine is shared
@@ -81,7 +76,21 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
             for _ in range(reps):
                 fn()
             best = min(best, (time.perf_counter() - t) / reps)
-        out[name] = best * 1e6
+        return best * 1e6
+
+    out, dispatch = {}, {}
+    for name, fn in (
+        ("contacts", lambda m: contact_chunk(0, m, n, 0, P, C, prm, 0.0, acc)),
+        ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, prm, 0.0, sim.time,
+                                             acc)),
+        ("gather", lambda m: finish_chunk(0, m, 0, P, C, B, W, prm, 0.0, False, False, acc,
+                                          wall_ch)),
+    ):
+        # a call from Python unboxes every array of the NamedTuples (9-12 us, measured on an
+        # empty range); inside the compiled step loop that cost does not exist, so it is taken off
+        dispatch[name] = best_us(lambda fn=fn: fn(0))
+        out[name] = max(best_us(lambda fn=fn: fn(n)) - dispatch[name], 0.0)
+    out["dispatch_us"] = dispatch
     P.force[:] = force  # the timing loops added into the force arrays: restore them
     P.torque[:] = torque
     out["ns_per_contact_update"] = out["contacts"] * 1e3 / max(C.pj.shape[0], 1)
@@ -117,6 +126,7 @@ def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> 
         "ns_per_contact_update": round(st["ns_per_contact_update"], 2),
         "step_us": round(step_us, 1),
         "serial_stage_us": {k: round(st[k], 1) for k in ("contacts", "bonds", "gather")},
+        "dispatch_us": {k: round(v, 1) for k, v in st["dispatch_us"].items()},
         "threads": threads, "dt": sim.dt, "grip_force_N": float(sim.particle_forces()[
             sim.particles.fixed & (sim.particles.positions[:, 0] > sim.particles.positions[
                 :, 0].mean())][:, 0].sum()),
