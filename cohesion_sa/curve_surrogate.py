@@ -90,8 +90,8 @@ class CurveSurrogate(BaseEstimator):
         self.n_restarts_optimizer = n_restarts_optimizer
         self.random_state = random_state
 
-    def _gp(self):
-        return GPSurrogate(kernel=self.kernel, bounds=self.bounds, noise=True,
+    def _gp(self, log_y: bool = False):
+        return GPSurrogate(kernel=self.kernel, bounds=self.bounds, log_y=log_y, noise=True,
                            n_restarts_optimizer=self.n_restarts_optimizer,
                            random_state=self.random_state)
 
@@ -125,9 +125,7 @@ class CurveSurrogate(BaseEstimator):
         recon = self.mean_ + scores @ self.components_
         self.residual_var_ = np.mean((F - recon) ** 2, axis=0)
         self.score_models_ = [self._gp().fit(X, scores[:, j]) for j in range(k)]
-        self.u_end_model_ = GPSurrogate(kernel=self.kernel, bounds=self.bounds, log_y=True,
-                                        n_restarts_optimizer=self.n_restarts_optimizer,
-                                        random_state=self.random_state).fit(X, u_end)
+        self.u_end_model_ = self._gp(log_y=True).fit(X, u_end)
         self.n_features_in_ = X.shape[1]
         return self
 
