@@ -399,6 +399,26 @@ class Simulation:
             raise ValueError(f"local_damping = {alpha!r}; allowed range [0, 1)")
         self._local_damping = a
 
+    def set_dt_safety(self, dt_safety):
+        """Set the time-step factor C (dt = C·min sqrt(m/k), see :meth:`critical_time_step`) in
+        (0, 1] and recompute the step, e.g. a smaller step for a run that went unstable. A
+        requested fixed ``dt`` above the new critical step is refused (the factor is kept)."""
+        c = float(dt_safety)
+        if not (math.isfinite(c) and 0.0 < c <= 1.0):
+            raise ValueError(f"dt_safety = {dt_safety!r}; allowed range (0, 1]")
+        old = self._dt_safety
+        self._dt_safety = c
+        try:
+            self._update_dt()
+        except ValueError:
+            self._dt_safety = old
+            raise
+
+    @property
+    def dt_safety(self) -> float:
+        """Time-step factor C in use."""
+        return self._dt_safety
+
     @property
     def local_damping(self) -> float:
         """Cundall local damping coefficient in use."""

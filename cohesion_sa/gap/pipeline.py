@@ -147,9 +147,11 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
                   n_baseline: int = N_TRAINING, n_effect: int = N_TRAINING,
                   store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
-                  progress: bool = True) -> EmulatorLibrary:
-    """Run the training designs (reusing stored runs) and fit the emulators."""
-    run_opts = {"backend": backend, "workers": workers, "progress": progress}
+                  progress: bool = True, retry_failed: bool = False) -> EmulatorLibrary:
+    """Run the training designs (reusing stored runs; ``retry_failed`` recomputes the ones
+    stored as failed) and fit the emulators."""
+    run_opts = {"backend": backend, "workers": workers, "progress": progress,
+                "retry_failed": retry_failed}
     base, meta = _train(config, None, n_baseline, store, seed, run_opts)
     cands, runs = {}, {"baseline": meta}
     for name in effects:

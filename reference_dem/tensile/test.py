@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from reference_dem.errors import LostParticleError
+from reference_dem.errors import LostParticleError, UnstableError
 
 from .config import TensileConfig, get_config
 from .frames import frame_from_simulation
@@ -44,6 +44,16 @@ from .responses import curve_responses
 
 TENSILE_VERSION = "4"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
+
+PULL_RETRIES = 2
+"""Times a pull that goes numerically unstable (:class:`reference_dem.errors.UnstableError`: a
+particle moved more than half the Verlet skin in one step) is started again from the prepared
+sample with the time step halved. The step factor C = ``Preparation.dt_safety`` (0.5) was
+checked at the corners of the quick preset and the middle of the standard one; a standard run
+with soft contacts and soft, strong bonds (YM 21 MPa, NS 1.7e8 N/m^3, NSL 926 kPa, Weibull cov
+0.62) went unstable after its peak at C = 0.5 and 0.4 and ran to rupture at 0.25. Only runs that
+would have failed take the retry, so every finished run keeps its numbers; the record's meta
+says when one was needed (``unstable_retries``, ``dt_safety_pull``)."""
 
 
 class Breaks(NamedTuple):
@@ -185,6 +195,10 @@ def pull_sample(sample: PreparedSample, effects: Sequence = (), *, effect_seed: 
                 frames: bool = True, copy: bool = True) -> TensileResult:
     """Pull a prepared sample (a deep copy unless ``copy=False``) with ``effects``.
 
+    A pull that goes unstable is started again from the prepared state with half the time step,
+    up to :data:`PULL_RETRIES` times (the result's meta then has ``unstable_retries``); with
+    ``copy=False`` the sample's own simulation is the one pulled unless a retry was needed.
+
     ``effects`` must be the ones the sample was prepared with, up to effects that act after
     bonding only (bond limits, curve transforms): one prepared sample serves those.
     """
@@ -206,7 +220,24 @@ def pull_sample(sample: PreparedSample, effects: Sequence = (), *, effect_seed: 
     if copy:
         prepared = prepared._replace(sim=_copy.deepcopy(prepared.sim))
     n_limits = apply_bond_limits(prepared.sim, effects, effect_rng(sample.seed, effect_seed))
-    r = _pull(prepared, sample.micro, sample.config, sample.seed, frames)
+    c0 = prepared.sim.dt_safety
+    # the pull consumes its sample: a retry starts again from a copy taken before the first try
+    backup = _copy.deepcopy(prepared.sim)
+    for attempt in range(PULL_RETRIES + 1):
+        this = prepared
+        if attempt:
+            this = prepared._replace(sim=_copy.deepcopy(backup) if attempt < PULL_RETRIES
+                                     else backup)
+            this.sim.set_dt_safety(c0 * 0.5**attempt)
+        try:
+            r = _pull(this, sample.micro, sample.config, sample.seed, frames)
+            break
+        except UnstableError:
+            if attempt == PULL_RETRIES:
+                raise
+    if attempt:
+        r = r._replace(meta={**r.meta, "unstable_retries": attempt,
+                             "dt_safety_pull": c0 * 0.5**attempt})
     curve = r.curve
     for e in effects:
         curve = e.transform_curve(curve)

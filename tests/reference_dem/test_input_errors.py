@@ -149,3 +149,21 @@ def test_nan_and_lost_particle_flags_raise():
     sim._P.vel[0, 0] = np.nan
     with pytest.raises(NaNError, match="NaN"):
         sim.step(2)
+
+
+def test_set_dt_safety_rescales_the_step_and_refuses_bad_factors():
+    sim = pair()
+    before, c = sim.dt, sim.dt_safety
+    sim.set_dt_safety(c / 2)
+    assert sim.dt_safety == c / 2
+    assert sim.dt == pytest.approx(before / 2, rel=1e-12)  # dt = C · min sqrt(m/k)
+    for bad in (0.0, -0.1, 1.5, np.nan):
+        with pytest.raises(ValueError, match=r"dt_safety = .*allowed range \(0, 1\]"):
+            sim.set_dt_safety(bad)
+    assert sim.dt_safety == c / 2  # a refused factor changes nothing
+    # a requested fixed dt above the new critical step is refused, the factor kept
+    probe = pair()
+    fixed = pair(dt=0.9 * probe.critical_time_step())
+    with pytest.raises(TimeStepError, match="critical"):
+        fixed.set_dt_safety(probe.dt_safety / 2)
+    assert fixed.dt_safety == probe.dt_safety

@@ -40,8 +40,7 @@ def _pull_at(sample, safety):
     """Pull a copy of ``sample`` at time-step factor ``safety``; (result, energy drift / grip
     work)."""
     sim = copy.deepcopy(sample.prepared.sim)
-    sim._dt_safety = safety
-    sim._update_dt()
+    sim.set_dt_safety(safety)
     s = sample._replace(prepared=sample.prepared._replace(sim=sim))
     e0 = sim.energies()
     r = pull_sample(s, copy=False, frames=False)
@@ -104,3 +103,37 @@ def test_viscous_run_at_the_bound_stays_bounded():
     assert np.all(np.isfinite(f))
     assert f.min() > -0.01 * f.max()
     assert r.meta["stopped"] == "rupture"
+
+
+def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
+    import reference_dem.tensile.test as tensile_test
+    from reference_dem.errors import UnstableError
+
+    real, seen = tensile_test._pull, []
+
+    def flaky(prepared, *args, fail=1):
+        seen.append((prepared.sim.dt_safety, prepared.sim.dt))
+        if len(seen) <= fail:
+            prepared.sim.step(5)  # a failed pull leaves its sample part-way: the retry must not
+            raise UnstableError("a particle moved more than half the Verlet skin in one step")
+        return real(prepared, *args)
+
+    plain = pull_sample(middle, frames=False)
+    monkeypatch.setattr(tensile_test, "_pull", flaky)
+    r = pull_sample(middle, frames=False)
+    c = middle.config.preparation.dt_safety
+    assert [s for s, _ in seen] == [c, c / 2]
+    assert seen[1][1] == pytest.approx(seen[0][1] / 2, rel=1e-12)
+    assert r.meta["unstable_retries"] == 1 and r.meta["dt_safety_pull"] == c / 2
+    assert r.meta["dt_s"] == pytest.approx(plain.meta["dt_s"] / 2, rel=1e-12)
+    assert "unstable_retries" not in plain.meta  # a stable pull is untouched
+    # the retry started from the prepared sample, not from where the failed pull stopped
+    assert r.meta["pull_steps"] > 1.5 * plain.meta["pull_steps"]
+    assert r.responses["F_max"] == pytest.approx(plain.responses["F_max"], rel=0.02)
+    # every retry unstable too: the error reaches the caller after PULL_RETRIES + 1 tries
+    seen.clear()
+    monkeypatch.setattr(tensile_test, "_pull",
+                        lambda p, *a: flaky(p, *a, fail=tensile_test.PULL_RETRIES + 1))
+    with pytest.raises(UnstableError):
+        pull_sample(middle, frames=False)
+    assert len(seen) == tensile_test.PULL_RETRIES + 1
