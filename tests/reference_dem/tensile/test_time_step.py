@@ -137,3 +137,18 @@ def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
     with pytest.raises(UnstableError):
         pull_sample(middle, frames=False)
     assert len(seen) == tensile_test.PULL_RETRIES + 1
+
+
+@pytest.mark.slow
+def test_a_pull_unstable_at_the_run_step_finishes_with_the_retry():
+    """The standard run that failed in the library training (seed 0; 'a particle moved more
+    than half the Verlet skin' after the peak at C = 0.5 and 0.4): with the retry it reaches
+    rupture at C = 0.25 (about 90 s on one core)."""
+    from reference_dem.effects.model import EffectTensileModel
+
+    params = {"YM": 21.364675391136917, "NS": 174087072.40753075, "NSL": 926.2912991011765,
+              "weibull_cov": 0.624774567887585, "TS": 1e9, "TSL": 500.0}
+    r = EffectTensileModel("standard", effects=("weibull",)).evaluate(params, 0)
+    assert r.meta["unstable_retries"] == 1 and r.meta["dt_safety_pull"] == 0.25
+    assert r.meta["stopped"].startswith("rupture")
+    assert 5.0 < r.responses["F_max"] < 30.0  # a whole curve, not a fragment of one
