@@ -19,7 +19,10 @@ Magnitudes: uniform over the upper part of each effect's range (:data:`MAGNITUDE
 asks whether a clear effect is found, not where the detection limit lies (the scores list each
 case's magnitude, so the limit can be read off). Packing seeds: case c uses seeds 1000 + 10 c ..,
 never seeds 0..7 (the packings of the emulators' training runs), so no replicate is a training
-run.
+run. With ``--packing-pool P`` (for the standard preset, whose packings take minutes each to
+compact) the replicates come from a pool of P packings instead, seeds 1000 .. 1000 + P - 1:
+case c's replicate r is packing 1000 + (K c + r) mod P, so a case's K specimens are distinct
+and cases share specimens only every P/K cases; each case keeps its own noise stream.
 
 Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
 "unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
@@ -87,6 +90,18 @@ def draw_cases(n: int, seed: int, effects) -> list[dict]:
     return cases
 
 
+POOL_BASE = 1000
+"""First packing seed of ``--packing-pool``."""
+
+
+def pool_packing_seeds(case_index: int, replicates: int, pool: int) -> list[int]:
+    """Packing seeds of case ``case_index``'s replicates drawn from a pool of ``pool``."""
+    if not (isinstance(pool, int) and pool >= replicates):
+        raise ValueError(f"packing pool = {pool!r}; need an integer >= replicates "
+                         f"({replicates}), so that a case's specimens are distinct")
+    return [POOL_BASE + (replicates * case_index + r) % pool for r in range(replicates)]
+
+
 def _make_case(spec, out_dir, replicates, config):
     from cohesion_sa.gap.synth import DEMRunner, synth_case, write_case
     from reference_dem.tensile.packing import PackingCache
@@ -98,7 +113,8 @@ def _make_case(spec, out_dir, replicates, config):
     # the cases' packings (fresh seeds) are cached beside them, not in data/packings
     runner = DEMRunner(cache=PackingCache(Path(out_dir) / "packings"))
     case = synth_case(spec["effect"], spec["magnitude"], replicates=replicates,
-                      seed=spec["seed"], config=config, params=spec["params"], runner=runner)
+                      seed=spec["seed"], config=config, params=spec["params"], runner=runner,
+                      packing_seeds=spec.get("packing_seeds"))
     path.parent.mkdir(parents=True, exist_ok=True)
     write_case(path, case)
     return str(path), time.perf_counter() - t0
@@ -351,6 +367,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--config", default="quick")
     ap.add_argument("--out", default="out/blind")
+    ap.add_argument("--packing-pool", type=int, default=0,
+                    help="draw the replicates from a pool of this many packings (0: fresh "
+                         "packings for every case)")
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
@@ -378,6 +397,9 @@ def main(argv=None) -> dict:
                          "delete it to rebuild")
 
     specs = draw_cases(args.cases, args.seed, effects)
+    if args.packing_pool:
+        for c, spec in enumerate(specs):
+            spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool)
     (out / "specs.json").write_text(json.dumps(specs, indent=2))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
@@ -403,6 +425,7 @@ def main(argv=None) -> dict:
     pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)
     scores = score(rows)
     scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
+                   "packing_pool": args.packing_pool,
                    "library": str(lib_path), "candidates": list(lib.candidates),
                    "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
                    "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,

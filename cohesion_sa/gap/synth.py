@@ -144,7 +144,8 @@ def _effects(effect: str, magnitude: float, settings: Mapping | None):
 def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: int = 5,
                seed: int = 0, config: str = "quick", params: Mapping[str, float] | None = None,
                noise: Noise | None = None, settings: Mapping | None = None,
-               runner: Runner | None = None) -> SynthCase:
+               runner: Runner | None = None,
+               packing_seeds: Sequence[int] | None = None) -> SynthCase:
     """Make one synthetic case (see the module docstring).
 
     Parameters
@@ -167,11 +168,24 @@ def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: i
         Effect settings (e.g. ``{"position": 0.3}`` for a weak plane).
     runner : callable, optional
         ``runner(params, config, packing_seed, effects) -> curve``; default a :class:`DEMRunner`.
+    packing_seeds : sequence of int, optional
+        The replicates' packing seeds (distinct, one per replicate) instead of ``seed + r``, e.g.
+        specimens drawn from a pool of packings already compacted; the noise stream stays
+        seeded by ``seed``.
     """
     if not (isinstance(replicates, int | np.integer) and 2 <= replicates <= 50):
         raise ValueError(f"replicates = {replicates!r}; allowed: an integer from 2 to 50")
     if not (isinstance(seed, int | np.integer) and 0 <= seed < 2**31 - 100):
         raise ValueError(f"seed = {seed!r}; allowed: an integer from 0 to 2**31 - 101")
+    if packing_seeds is None:
+        packing_seeds = [int(seed) + r for r in range(int(replicates))]
+    else:
+        given = list(packing_seeds)
+        if (len(given) != replicates or len(set(given)) != len(given)
+                or not all(isinstance(k, int | np.integer) and 0 <= k < 2**31 for k in given)):
+            raise ValueError(f"packing_seeds = {given!r}; need {replicates} distinct integers "
+                             "from 0 to 2**31 - 1, one per replicate")
+        packing_seeds = [int(k) for k in given]
     try:
         magnitude = float(magnitude)
     except (TypeError, ValueError):
@@ -184,7 +198,7 @@ def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: i
     runner = DEMRunner() if runner is None else runner
     curves, seeds = {}, []
     for r in range(int(replicates)):
-        packing_seed = int(seed) + r
+        packing_seed = packing_seeds[r]
         model = np.asarray(runner(params, config, packing_seed, effects), dtype=float)
         rng = np.random.default_rng([NOISE_STREAM, int(seed), r])
         curves[f"R{r + 1}"] = add_noise(model, noise, rng)

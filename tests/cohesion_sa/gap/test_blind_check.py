@@ -29,6 +29,17 @@ def test_draws_are_seeded_balanced_and_inside_the_space():
     assert len({c["seed"] for c in a}) == 9
 
 
+def test_pool_packings_are_distinct_within_a_case_and_never_training_seeds():
+    seeds = [blind.pool_packing_seeds(c, 5, 20) for c in range(8)]
+    assert seeds[0] == [1000, 1001, 1002, 1003, 1004] and seeds[3] == [1015, 1016, 1017, 1018,
+                                                                        1019]
+    assert seeds[4] == seeds[0]  # the pool wraps after P / K cases
+    assert all(len(set(s)) == 5 and min(s) >= 1000 and max(s) < 1020 for s in seeds)
+    assert len(set(blind.pool_packing_seeds(1, 5, 7))) == 5  # wraps inside a case: distinct
+    with pytest.raises(ValueError, match=r"packing pool = 4; need an integer >= replicates"):
+        blind.pool_packing_seeds(0, 5, 4)
+
+
 def _row(case, variant, effect, verdict, best=None, top=None, shrink=None):
     return {"case": case, "variant": variant, "effect": effect, "magnitude": 0.5,
             "verdict": verdict, "best": best, "top_ranked": top, "shrink_dem": shrink,

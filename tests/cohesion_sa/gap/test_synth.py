@@ -35,6 +35,18 @@ class FakeRunner:
 QUIET = S.Noise(0.0, 0.0, 0.0, 0.0)
 
 
+def test_given_packing_seeds_replace_seed_plus_r_and_bad_ones_are_named():
+    a = S.synth_case("none", replicates=3, seed=10, runner=(ra := FakeRunner()),
+                     packing_seeds=[1007, 1003, 1005])
+    b = S.synth_case("none", replicates=3, seed=10, runner=FakeRunner())
+    assert [call[2] for call in ra.calls] == [1007, 1003, 1005]
+    assert a.label["packing_seeds"] == [1007, 1003, 1005] and a.label["seed"] == 10
+    assert not np.array_equal(a.curves["R1"], b.curves["R1"])  # other specimens
+    for bad in ([1, 1, 2], [1, 2], [1, 2, -3]):
+        with pytest.raises(ValueError, match=r"packing_seeds = .*need 3 distinct integers"):
+            S.synth_case("none", replicates=3, seed=10, runner=FakeRunner(), packing_seeds=bad)
+
+
 def test_same_seed_same_case_and_packing_seeds_per_replicate():
     a = S.synth_case("weibull", 0.3, replicates=4, seed=10, runner=(ra := FakeRunner()))
     b = S.synth_case("weibull", 0.3, replicates=4, seed=10, runner=FakeRunner())
