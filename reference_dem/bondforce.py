@@ -85,6 +85,71 @@ def _residual_bridge(b, i, j, own, pos, vel, residual, res_force, res_dmax, forc
             + fz * (vel[2, i] - vel[2, j])) * dt_inc
 
 
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz, cn, ct):
+    """Keep bond b's viscous force on i, F_v = -c_n v_n n - c_t v_t (at the bond centre), its
+    torques on i, a_i n x F_v, and on j, a_j n x F_v, and its dissipation rate -F_v · v_rel, for
+    :func:`viscous_rates`."""
+    fx = -cn * vn * nx - ct * vtx
+    fy = -cn * vn * ny - ct * vty
+    fz = -cn * vn * nz - ct * vtz
+    cx = ny * fz - nz * fy
+    cy = nz * fx - nx * fz
+    cz = nx * fy - ny * fx
+    visc[0, b] = fx
+    visc[1, b] = fy
+    visc[2, b] = fz
+    visc[3, b] = ai * cx
+    visc[4, b] = ai * cy
+    visc[5, b] = ai * cz
+    visc[6, b] = aj * cx
+    visc[7, b] = aj * cy
+    visc[8, b] = aj * cz
+    visc[9, b] = cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def viscous_rates(P, B):
+    """(R, G) of the bonds' viscous forces F_v as the last force evaluation left them
+    (``B.viscous``), for the energy books of damped runs (:func:`reference_dem.integrator.
+    book_viscous`): R = Σ_b -F_v · v_rel, the dissipation rate at the velocities the forces
+    were computed from, W; G = -Σ_b F_v · a_rel, a_rel the relative acceleration at the bond
+    centre that the particles' total forces and torques give (F/m, T/I; zero for fixed
+    particles and walls), W/s. A half kick of length h from those velocities then dissipates
+    h R + h² G / 2 exactly, the next one h R + 3 h² G / 2."""
+    force = P.force
+    torque = P.torque
+    inv_mass = P.inv_mass
+    inv_inertia = P.inv_inertia
+    fixed = P.fixed
+    bi = B.i
+    bj = B.j
+    intact = B.intact
+    visc = B.viscous
+    rate = 0.0
+    grow = 0.0
+    for b_ in range(bi.shape[0]):
+        b = np.uintp(b_)
+        if not intact[b]:
+            continue
+        rate += visc[9, b]
+        i = np.uintp(bi[b])
+        p = 0.0
+        if not fixed[i]:
+            for c in range(3):
+                p += (visc[c, b] * force[c, i] * inv_mass[i]
+                      + visc[3 + c, b] * torque[c, i] * inv_inertia[i])
+        jb = bj[b]
+        if jb >= 0:
+            j = np.uintp(jb)
+            if not fixed[j]:
+                for c in range(3):
+                    p += (-visc[c, b] * force[c, j] * inv_mass[j]
+                          + visc[6 + c, b] * torque[c, j] * inv_inertia[j])
+        grow -= p
+    return rate, grow
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
     """Evaluate the bonds lo <= b < hi (all of one chunk's particles i); energies into
@@ -137,6 +202,7 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
     res_force = B.residual_force
     res_range = B.residual_range
     res_dmax = B.residual_dmax
+    visc = B.viscous
     w_active = W.active
     w_normal = W.normal
     w_point = W.point
@@ -190,6 +256,8 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
                 for c in range(3):
                     out_f[c, b] = 0.0
                     out_ti[c, b] = 0.0
+                for c in range(10):
+                    visc[c, b] = 0.0
                 continue
             nx = -w_normal[0, w]
             ny = -w_normal[1, w]
@@ -302,6 +370,7 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             cn = c_n[b]
             ct = c_t[b]
             e_v += (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+            _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz, cn, ct)
             gx -= ct * vtx
             gy -= ct * vty
             gz -= ct * vtz
@@ -472,6 +541,30 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
     return e_v
 
 
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _block_viscous(S, k, K, b, visc):
+    """:func:`_store_viscous` for lane k of a block, from its gathered data in S (the same
+    geometry and relative velocity as :func:`_bond_block_math`); damped runs only."""
+    dx = S[k]
+    dy = S[BLK + k]
+    dz = S[2 * BLK + k]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    nx = dx / d
+    ny = dy / d
+    nz = dz / d
+    ai = d * K[K_RATIO, b]
+    aj = d - ai
+    sx = ai * S[6 * BLK + k] + aj * S[9 * BLK + k]
+    sy = ai * S[7 * BLK + k] + aj * S[10 * BLK + k]
+    sz = ai * S[8 * BLK + k] + aj * S[11 * BLK + k]
+    vx = S[3 * BLK + k] + (sy * nz - sz * ny)
+    vy = S[4 * BLK + k] + (sz * nx - sx * nz)
+    vz = S[5 * BLK + k] + (sx * ny - sy * nx)
+    vn = vx * nx + vy * ny + vz * nz
+    _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vx - vn * nx, vy - vn * ny, vz - vn * nz,
+                   K[K_C_N, b], K[K_C_T, b])
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     """Particle bonds lo <= b < hi, vectorised in blocks (see above): the same contract as
@@ -499,6 +592,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     res_force = B.residual_force
     res_range = B.residual_range
     res_dmax = B.residual_dmax
+    visc = B.viscous
+    damped = prm.damped
     mom = 1.0 if prm.moments else 0.0
     own = np.uintp(own_hi)
     S = np.zeros(N_S * BLK)
@@ -579,6 +674,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 else:
                     n_s += 1.0
                 continue
+            if damped:
+                _block_viscous(S, k, K, b, visc)
             s_t[0, b] = Q[10 * BLK + k]
             s_t[1, b] = Q[11 * BLK + k]
             s_t[2, b] = Q[12 * BLK + k]

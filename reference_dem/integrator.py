@@ -39,12 +39,13 @@ from .arrays import (
     A_PHASE,
     A_STEP,
     A_TIME,
+    A_VISCOUS_PENDING,
     A_WORK_DRIVEN,
     A_WORK_GRAVITY,
     A_WORK_RESIDUAL,
     A_WORK_WALLS,
 )
-from .bondforce import bond_block_chunk, bond_chunk
+from .bondforce import bond_block_chunk, bond_chunk, viscous_rates
 from .contacts import contact_chunk
 from .laws import FASTMATH, coulomb, rotate_tangential, series, walton_braun
 
@@ -488,6 +489,34 @@ def evaluate(P, C, B, W, prm, dt_inc, kick, drift, time, acc, ch_acc, wall_ch):
 
 
 @njit(**KERNEL)
+def book_viscous(P, B, acc, h, kicked, drifted):
+    """Book the bonds' viscous work at the half kicks that do it (damped runs).
+
+    A force evaluated from velocities v acts in the half kick that ends its step and in the next
+    one, and dissipates h R + h² G / 2 and h R + 3 h² G / 2 in them (:func:`reference_dem.
+    bondforce.viscous_rates`; h = dt/2): together dt (R + h G), the work at the full-step
+    velocity, which the bond kernel's dt R misses by first order in dt. After a step
+    (``kicked``) the ending half kick is done; the next one too if ``drifted``, else its share
+    waits in ``acc[A_VISCOUS_PENDING]`` for :func:`run_steps` to book when it kicks, so the books
+    close at every pause. After a re-evaluation of the forces without a step the forces act
+    first in that next half kick, from the current velocities (h R + h² G / 2); any share
+    pending from the forces they replace is dropped, as those forces never act again.
+    """
+    rate, grow = viscous_rates(P, B)
+    if kicked:
+        # the bond kernel booked dt R = 2 h R for this step
+        acc[A_BOND_VISCOUS] += -h * rate + 0.5 * h * h * grow
+        nxt = h * rate + 1.5 * h * h * grow
+        if drifted:
+            acc[A_BOND_VISCOUS] += nxt
+            acc[A_VISCOUS_PENDING] = 0.0
+        else:
+            acc[A_VISCOUS_PENDING] = nxt
+    else:
+        acc[A_VISCOUS_PENDING] = h * rate + 0.5 * h * h * grow
+
+
+@njit(**KERNEL)
 def _after_drift(W, prm, acc):
     move_walls(W, prm.dt)
     acc[A_TIME] += prm.dt
@@ -514,6 +543,8 @@ def run_steps(P, C, B, W, prm, acc, n_steps, nch):
     n = P.radius.shape[0]
     lost = False
     if acc[A_PHASE] == 0.0:
+        acc[A_BOND_VISCOUS] += acc[A_VISCOUS_PENDING]  # this first half kick's share
+        acc[A_VISCOUS_PENDING] = 0.0
         if nch > 1:
             _drift_par(P, prm, ch_acc)
         else:
@@ -528,6 +559,8 @@ def run_steps(P, C, B, W, prm, acc, n_steps, nch):
         more = done + 1 < n_steps and not lost
         nan, lost_next, disp = evaluate(P, C, B, W, prm, prm.dt, True, more, acc[A_TIME], acc,
                                         ch_acc, wall_ch)
+        if prm.damped:
+            book_viscous(P, B, acc, 0.5 * prm.dt, True, more)
         done += 1
         acc[A_PHASE] = 0.0
         if lost:

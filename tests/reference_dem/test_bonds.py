@@ -6,9 +6,9 @@ one and the closed forms hold to rounding, apart from the stated discretisation 
 
 import numpy as np
 import pytest
-from dem_helpers import R, bond_constants, bonded_pair
+from dem_helpers import RHO, R, bond_constants, bonded_pair
 
-from reference_dem import BondParams, ContactParams
+from reference_dem import BondParams, ContactParams, Simulation, make_particles
 
 GAP = 2e-5  # m: bonded (gap < 0.05 * 2R) but not touching, so no contact force in parallel
 
@@ -138,6 +138,49 @@ def test_viscous_bond_damping_dissipates():
     # energy balance holds (stored + dissipated = initial kinetic), O(dt) integration error
     ke0 = 0.5 * sim.particles.mass[1] * 1e-6
     assert e["balance"] == pytest.approx(ke0, rel=1e-2)
+
+
+def _free_damped_pair(damping, dt_safety, **kick):
+    p = make_particles([[0.0, 0.0, 0.0], [2 * R, 0.0, 0.0]], [R, R], RHO,
+                       fixed=np.array([False, False]))
+    sim = Simulation(p, bond=BondParams(damping=damping), dt_safety=dt_safety)
+    sim.activate_bonds(f_ac=0.05)
+    sim.set_particle_velocity([1], **kick)
+    return sim
+
+
+def _books_drift(damping, dt_safety, pauses=(0.3, 0.7), **kick):
+    """Balance drift over the ring-down of a free damped pair, per initial kinetic energy; the
+    run pauses at the given fractions and its velocities are set again (a state re-evaluation)
+    at the first pause."""
+    sim = _free_damped_pair(damping, dt_safety, **kick)
+    e0 = sim.energies()
+    steps = int(round(20000 * 0.2 / dt_safety))
+    done = 0
+    for k, f in enumerate((*pauses, 1.0)):
+        sim.step(int(f * steps) - done)
+        done = int(f * steps)
+        if k == 0:  # the same velocities again: forces are re-evaluated from them
+            sim.set_particle_velocity([0, 1], velocity=sim.particles.velocities[[0, 1]].copy())
+    e = sim.energies()
+    assert e["bond_viscous"] > 0.1 * e0["kinetic"]  # the damper did take energy out
+    return (e["balance"] - e0["balance"]) / e0["kinetic"]
+
+
+@pytest.mark.parametrize("kick", [{"velocity": (1e-3, 0, 0)}, {"velocity": (0, 1e-3, 0)},
+                                  {"omega": (0, 0, 1.0)}], ids=["normal", "shear", "spin"])
+def test_viscous_books_close_to_second_order_in_dt(kick):
+    # The viscous work is booked at the half kicks that do it, at the full-step velocity
+    # (integrator.book_viscous). Measured at damping 0.5 (C = 0.2 / 0.1): drift 7e-5 / 2e-5 of
+    # the kinetic energy (normal), 3e-6 / 3e-7 (shear), 7e-6 / 1e-6 (spin); the half-step booking
+    # it replaces drifted by 5e-3 / 2.5e-3 (normal), 4.6e-3 / 2.4e-3, 1.1e-2 / 6e-3 -- first order.
+    # Bounds: 3e-4 (a tenth of the old first-order drift at C = 0.2, four times the worst
+    # measured) and a drop by at least 3x when dt halves (second order gives 4x).
+    coarse = _books_drift(0.5, 0.2, **kick)
+    fine = _books_drift(0.5, 0.1, **kick)
+    assert abs(coarse) < 3e-4 and abs(fine) < 3e-4
+    if "velocity" in kick and kick["velocity"][0]:
+        assert abs(fine) < abs(coarse) / 3
 
 
 def test_residual_cohesion_after_breakage_is_optional():
