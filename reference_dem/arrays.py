@@ -87,9 +87,8 @@ class BondArrays(NamedTuple):
     out_f: np.ndarray  # (3, B) N, force on i (wall bonds and deferred bonds)
     out_ti: np.ndarray  # (3, B) N m
     out_tj: np.ndarray  # (3, B) N m
-    viscous: np.ndarray  # (10, B) the viscous force of the bond on i (0-2), its torques on
-    #   i (3-5) and j (6-8), and its dissipation rate c_n v_n^2 + c_t |v_t|^2 (9), W, at the last
-    #   force evaluation; written only in damped runs (the energy books)
+    viscous: np.ndarray  # (9, B) what the viscous force was computed from at the last force
+    #   evaluation: v_n (0), v_t (1-3), n (4-6), lever arms a_i, a_j (7, 8); damped runs only
     residual: np.ndarray  # (B,) uint8, residual cohesion bridge active (broken bonds)
     residual_force: np.ndarray  # (B,) N, attraction of the bridge (0: effect off)
     residual_range: np.ndarray  # (B,) m, the bridge acts while d < d_break + range
@@ -157,8 +156,7 @@ A_BROKEN_S = 11
 A_STEP = 12
 A_WORK_RESIDUAL = 13
 A_DRIFTS = 14  # drifts since the last neighbour-list build
-A_VISCOUS_PENDING = 15  # bond viscous work of the next first half kick, booked when it is done
-N_ACC = 16
+N_ACC = 15
 
 
 # rows of BondArrays.consts (read by the blocked bond kernel through one base pointer)

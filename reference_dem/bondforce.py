@@ -86,68 +86,122 @@ def _residual_bridge(b, i, j, own, pos, vel, residual, res_force, res_dmax, forc
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz, cn, ct):
-    """Keep bond b's viscous force on i, F_v = -c_n v_n n - c_t v_t (at the bond centre), its
-    torques on i, a_i n x F_v, and on j, a_j n x F_v, and its dissipation rate -F_v · v_rel, for
-    :func:`viscous_rates`."""
-    fx = -cn * vn * nx - ct * vtx
-    fy = -cn * vn * ny - ct * vty
-    fz = -cn * vn * nz - ct * vtz
-    cx = ny * fz - nz * fy
-    cy = nz * fx - nx * fz
-    cz = nx * fy - ny * fx
-    visc[0, b] = fx
-    visc[1, b] = fy
-    visc[2, b] = fz
-    visc[3, b] = ai * cx
-    visc[4, b] = ai * cy
-    visc[5, b] = ai * cz
-    visc[6, b] = aj * cx
-    visc[7, b] = aj * cy
-    visc[8, b] = aj * cz
-    visc[9, b] = cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)
+def _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz):
+    """Keep what bond b's viscous force was computed from -- the normal and tangential relative
+    velocity at the bond centre, the unit normal and the two lever arms -- for the energy
+    books (:func:`viscous_rates`, :func:`viscous_kick_work`). Copies only: no arithmetic
+    shared with the force, so the force is compiled exactly as without the books."""
+    visc[0, b] = vn
+    visc[1, b] = vtx
+    visc[2, b] = vty
+    visc[3, b] = vtz
+    visc[4, b] = nx
+    visc[5, b] = ny
+    visc[6, b] = nz
+    visc[7, b] = ai
+    visc[8, b] = aj
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _viscous_force(visc, c_n, c_t, b):
+    """Bond b's viscous force on i, F_v = -c_n v_n n - c_t v_t, and n x F_v (from
+    :func:`_store_viscous`)."""
+    vn = visc[0, b]
+    nx = visc[4, b]
+    ny = visc[5, b]
+    nz = visc[6, b]
+    fx = -c_n[b] * vn * nx - c_t[b] * visc[1, b]
+    fy = -c_n[b] * vn * ny - c_t[b] * visc[2, b]
+    fz = -c_n[b] * vn * nz - c_t[b] * visc[3, b]
+    return fx, fy, fz, ny * fz - nz * fy, nz * fx - nx * fz, nx * fy - ny * fx
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def viscous_rates(P, B):
-    """(R, G) of the bonds' viscous forces F_v as the last force evaluation left them
-    (``B.viscous``), for the energy books of damped runs (:func:`reference_dem.integrator.
-    book_viscous`): R = Σ_b -F_v · v_rel, the dissipation rate at the velocities the forces
-    were computed from, W; G = -Σ_b F_v · a_rel, a_rel the relative acceleration at the bond
-    centre that the particles' total forces and torques give (F/m, T/I; zero for fixed
-    particles and walls), W/s. A half kick of length h from those velocities then dissipates
-    h R + h² G / 2 exactly, the next one h R + 3 h² G / 2."""
+def _viscous_sums(P, B, W, current):
+    """(R, G) over the intact bonds' viscous forces F_v as the last force evaluation left
+    them: G = -Σ_b F_v · a_rel, a_rel the relative acceleration at the bond centre that the
+    particles' total forces and torques give (F/m, T/I; zero for fixed particles and walls);
+    R = -Σ_b F_v · v_rel with v_rel the velocity the forces were computed from, or with
+    ``current`` the relative velocity the particles (and walls) have now. A half kick of
+    length h from velocity v dissipates h R + h² G / 2 exactly (the work of F over it is
+    h F · (v + h a / 2))."""
     force = P.force
     torque = P.torque
+    vel = P.vel
+    om = P.omega
     inv_mass = P.inv_mass
     inv_inertia = P.inv_inertia
     fixed = P.fixed
     bi = B.i
     bj = B.j
+    bwall = B.wall
+    c_n = B.c_n
+    c_t = B.c_t
     intact = B.intact
     visc = B.viscous
+    w_vel = W.vel
     rate = 0.0
     grow = 0.0
     for b_ in range(bi.shape[0]):
         b = np.uintp(b_)
         if not intact[b]:
             continue
-        rate += visc[9, b]
+        fx, fy, fz, cx, cy, cz = _viscous_force(visc, c_n, c_t, b)
+        ai = visc[7, b]
+        aj = visc[8, b]
         i = np.uintp(bi[b])
+        jb = bj[b]
+        j = np.uintp(jb if jb >= 0 else 0)
+        if current:
+            nx = visc[4, b]
+            ny = visc[5, b]
+            nz = visc[6, b]
+            if jb >= 0:
+                sx = ai * om[0, i] + aj * om[0, j]
+                sy = ai * om[1, i] + aj * om[1, j]
+                sz = ai * om[2, i] + aj * om[2, j]
+                vx = vel[0, i] - vel[0, j] + (sy * nz - sz * ny)
+                vy = vel[1, i] - vel[1, j] + (sz * nx - sx * nz)
+                vz = vel[2, i] - vel[2, j] + (sx * ny - sy * nx)
+            else:
+                w = np.uintp(bwall[b])
+                sx = ai * om[0, i]
+                sy = ai * om[1, i]
+                sz = ai * om[2, i]
+                vx = vel[0, i] - w_vel[0, w] + (sy * nz - sz * ny)
+                vy = vel[1, i] - w_vel[1, w] + (sz * nx - sx * nz)
+                vz = vel[2, i] - w_vel[2, w] + (sx * ny - sy * nx)
+        else:
+            vn = visc[0, b]
+            vx = vn * visc[4, b] + visc[1, b]
+            vy = vn * visc[5, b] + visc[2, b]
+            vz = vn * visc[6, b] + visc[3, b]
+        rate -= fx * vx + fy * vy + fz * vz
         p = 0.0
         if not fixed[i]:
-            for c in range(3):
-                p += (visc[c, b] * force[c, i] * inv_mass[i]
-                      + visc[3 + c, b] * torque[c, i] * inv_inertia[i])
-        jb = bj[b]
-        if jb >= 0:
-            j = np.uintp(jb)
-            if not fixed[j]:
-                for c in range(3):
-                    p += (-visc[c, b] * force[c, j] * inv_mass[j]
-                          + visc[6 + c, b] * torque[c, j] * inv_inertia[j])
+            p += ((fx * force[0, i] + fy * force[1, i] + fz * force[2, i]) * inv_mass[i]
+                  + ai * (cx * torque[0, i] + cy * torque[1, i] + cz * torque[2, i])
+                  * inv_inertia[i])
+        if jb >= 0 and not fixed[j]:
+            p += (-(fx * force[0, j] + fy * force[1, j] + fz * force[2, j]) * inv_mass[j]
+                  + aj * (cx * torque[0, j] + cy * torque[1, j] + cz * torque[2, j])
+                  * inv_inertia[j])
         grow -= p
     return rate, grow
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def viscous_rates(P, B, W):
+    """(R, G) of :func:`_viscous_sums` at the velocities the forces were computed from."""
+    return _viscous_sums(P, B, W, False)
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def viscous_kick_work(P, B, W, h):
+    """Viscous work of the next half kick of length h, from the velocities the particles have
+    now and the forces in place (however they were set: a step, or a re-evaluation), J."""
+    rate, grow = _viscous_sums(P, B, W, True)
+    return h * rate + 0.5 * h * h * grow
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -256,7 +310,7 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
                 for c in range(3):
                     out_f[c, b] = 0.0
                     out_ti[c, b] = 0.0
-                for c in range(10):
+                for c in range(9):
                     visc[c, b] = 0.0
                 continue
             nx = -w_normal[0, w]
@@ -370,7 +424,7 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             cn = c_n[b]
             ct = c_t[b]
             e_v += (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
-            _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz, cn, ct)
+            _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz)
             gx -= ct * vtx
             gy -= ct * vty
             gz -= ct * vtz
@@ -544,7 +598,8 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _block_viscous(S, k, K, b, visc):
     """:func:`_store_viscous` for lane k of a block, from its gathered data in S (the same
-    geometry and relative velocity as :func:`_bond_block_math`); damped runs only."""
+    geometry and relative velocity as :func:`_bond_block_math`, recomputed here, outside the
+    vectorised block); damped runs only."""
     dx = S[k]
     dy = S[BLK + k]
     dz = S[2 * BLK + k]
@@ -561,8 +616,7 @@ def _block_viscous(S, k, K, b, visc):
     vy = S[4 * BLK + k] + (sz * nx - sx * nz)
     vz = S[5 * BLK + k] + (sx * ny - sy * nx)
     vn = vx * nx + vy * ny + vz * nz
-    _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vx - vn * nx, vy - vn * ny, vz - vn * nz,
-                   K[K_C_N, b], K[K_C_T, b])
+    _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vx - vn * nx, vy - vn * ny, vz - vn * nz)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")

@@ -39,13 +39,12 @@ from .arrays import (
     A_PHASE,
     A_STEP,
     A_TIME,
-    A_VISCOUS_PENDING,
     A_WORK_DRIVEN,
     A_WORK_GRAVITY,
     A_WORK_RESIDUAL,
     A_WORK_WALLS,
 )
-from .bondforce import bond_block_chunk, bond_chunk, viscous_rates
+from .bondforce import bond_block_chunk, bond_chunk, viscous_kick_work, viscous_rates
 from .contacts import contact_chunk
 from .laws import FASTMATH, coulomb, rotate_tangential, series, walton_braun
 
@@ -489,31 +488,22 @@ def evaluate(P, C, B, W, prm, dt_inc, kick, drift, time, acc, ch_acc, wall_ch):
 
 
 @njit(**KERNEL)
-def book_viscous(P, B, acc, h, kicked, drifted):
-    """Book the bonds' viscous work at the half kicks that do it (damped runs).
+def book_viscous(P, B, W, acc, h, drifted):
+    """Book the bonds' viscous work of a step's half kicks (damped runs; after its forces).
 
-    A force evaluated from velocities v acts in the half kick that ends its step and in the next
-    one, and dissipates h R + h² G / 2 and h R + 3 h² G / 2 in them (:func:`reference_dem.
-    bondforce.viscous_rates`; h = dt/2): together dt (R + h G), the work at the full-step
-    velocity, which the bond kernel's dt R misses by first order in dt. After a step
-    (``kicked``) the ending half kick is done; the next one too if ``drifted``, else its share
-    waits in ``acc[A_VISCOUS_PENDING]`` for :func:`run_steps` to book when it kicks, so the books
-    close at every pause. After a re-evaluation of the forces without a step the forces act
-    first in that next half kick, from the current velocities (h R + h² G / 2); any share
-    pending from the forces they replace is dropped, as those forces never act again.
+    A viscous force evaluated from velocities v acts in the half kick that ends its step and in
+    the next one, which dissipate h R + h² G / 2 and h R + 3 h² G / 2
+    (:func:`reference_dem.bondforce.viscous_rates`; h = dt/2): together dt (R + h G), the work
+    at the full-step velocity, where the bond kernel books dt R (first order in dt). The next
+    half kick is booked here only if it was done in the same sweep (``drifted``); otherwise
+    :func:`run_steps` books it when it kicks (:func:`reference_dem.bondforce.
+    viscous_kick_work`, from the velocities and forces of that moment), so the books close at
+    every pause, whatever is changed before the run goes on.
     """
-    rate, grow = viscous_rates(P, B)
-    if kicked:
-        # the bond kernel booked dt R = 2 h R for this step
-        acc[A_BOND_VISCOUS] += -h * rate + 0.5 * h * h * grow
-        nxt = h * rate + 1.5 * h * h * grow
-        if drifted:
-            acc[A_BOND_VISCOUS] += nxt
-            acc[A_VISCOUS_PENDING] = 0.0
-        else:
-            acc[A_VISCOUS_PENDING] = nxt
-    else:
-        acc[A_VISCOUS_PENDING] = h * rate + 0.5 * h * h * grow
+    rate, grow = viscous_rates(P, B, W)
+    acc[A_BOND_VISCOUS] += -h * rate + 0.5 * h * h * grow  # the kernel booked 2 h R
+    if drifted:
+        acc[A_BOND_VISCOUS] += h * rate + 1.5 * h * h * grow
 
 
 @njit(**KERNEL)
@@ -543,8 +533,8 @@ def run_steps(P, C, B, W, prm, acc, n_steps, nch):
     n = P.radius.shape[0]
     lost = False
     if acc[A_PHASE] == 0.0:
-        acc[A_BOND_VISCOUS] += acc[A_VISCOUS_PENDING]  # this first half kick's share
-        acc[A_VISCOUS_PENDING] = 0.0
+        if prm.damped:  # this first half kick's viscous work (book_viscous)
+            acc[A_BOND_VISCOUS] += viscous_kick_work(P, B, W, 0.5 * prm.dt)
         if nch > 1:
             _drift_par(P, prm, ch_acc)
         else:
@@ -560,7 +550,7 @@ def run_steps(P, C, B, W, prm, acc, n_steps, nch):
         nan, lost_next, disp = evaluate(P, C, B, W, prm, prm.dt, True, more, acc[A_TIME], acc,
                                         ch_acc, wall_ch)
         if prm.damped:
-            book_viscous(P, B, acc, 0.5 * prm.dt, True, more)
+            book_viscous(P, B, W, acc, 0.5 * prm.dt, more)
         done += 1
         acc[A_PHASE] = 0.0
         if lost:

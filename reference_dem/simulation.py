@@ -31,14 +31,7 @@ from .bonds import (
 )
 from .contacts import reset_wall_history
 from .errors import Flag, TimeStepError, raise_for_flags
-from .integrator import (
-    F_REBUILD,
-    N_CH_ACC,
-    book_viscous,
-    evaluate,
-    run_steps,
-    stored_energies,
-)
+from .integrator import F_REBUILD, N_CH_ACC, evaluate, run_steps, stored_energies
 from .neighbours import spatial_order
 from .params import BondParams, ContactParams, Wall
 from .state import Particles, check_particles
@@ -631,11 +624,8 @@ class Simulation:
         keep = self._acc[[A.A_HYST, A.A_FRICTION]].copy()
         ch_acc = np.zeros((self._nch, N_CH_ACC))
         wall_ch = np.zeros((self._nch, self.n_walls, 6))
-        prm = self._params()
-        nan, _, _ = evaluate(self._P, self._C, self._B, self._W, prm, 0.0, False,
+        nan, _, _ = evaluate(self._P, self._C, self._B, self._W, self._params(), 0.0, False,
                              False, self._acc[A.A_TIME], self._acc, ch_acc, wall_ch)
-        if prm.damped:
-            book_viscous(self._P, self._B, self._acc, 0.5 * prm.dt, False, False)
         self._acc[[A.A_HYST, A.A_FRICTION]] = keep
         self._forces_valid = True
         if nan:

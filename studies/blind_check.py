@@ -20,9 +20,10 @@ asks whether a clear effect is found, not where the detection limit lies (the sc
 case's magnitude, so the limit can be read off). Packing seeds: case c uses seeds 1000 + 10 c ..,
 never seeds 0..7 (the packings of the emulators' training runs), so no replicate is a training
 run. With ``--packing-pool P`` (for the standard preset, whose packings take minutes each to
-compact) the replicates come from a pool of P packings instead, seeds 1000 .. 1000 + P - 1:
-case c's replicate r is packing 1000 + (K c + r) mod P, so a case's K specimens are distinct
-and cases share specimens only every P/K cases; each case keeps its own noise stream.
+compact) the replicates come from a pool of P packings instead, seeds 1000 .. 1000 + P - 1,
+compacted first, once each: case c's replicate r is packing 1000 + (K c + r) mod P, so a case's
+K specimens are distinct (P >= K) and consecutive cases take the next K of the pool (with K
+dividing P, case c and c + P/K have the same specimens); each case keeps its own noise stream.
 
 Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
 "unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
@@ -108,6 +109,15 @@ def _make_case(spec, out_dir, replicates, config):
 
     path = Path(out_dir) / "cases" / f"{spec['name']}.csv"
     if path.is_file():
+        from cohesion_sa.gap.synth import label_path
+
+        label = json.loads(label_path(path).read_text())
+        want = spec.get("packing_seeds") or [spec["seed"] + r for r in range(replicates)]
+        if label.get("packing_seeds") != want or label.get("config") != config:
+            raise SystemExit(f"{path} was made with other specimens or another preset "
+                             f"(packing seeds {label.get('packing_seeds')}, config "
+                             f"{label.get('config')!r}; this check wants {want}, {config!r}): "
+                             "use another --out")
         return str(path), 0.0
     t0 = time.perf_counter()
     # the cases' packings (fresh seeds) are cached beside them, not in data/packings
@@ -118,6 +128,17 @@ def _make_case(spec, out_dir, replicates, config):
     path.parent.mkdir(parents=True, exist_ok=True)
     write_case(path, case)
     return str(path), time.perf_counter() - t0
+
+
+def _compact(seed, out_dir, config):
+    """Compact (or find) the packing of ``seed`` in the check's packing folder; seconds."""
+    from reference_dem.tensile.config import get_config
+    from reference_dem.tensile.packing import PackingCache
+    from reference_dem.tensile.preparation import compact
+
+    t0 = time.perf_counter()
+    PackingCache(Path(out_dir) / "packings").get(get_config(config), seed, compact)
+    return time.perf_counter() - t0
 
 
 def _diagnose(spec, out_dir, library_path, variant, effects):
@@ -403,6 +424,9 @@ def main(argv=None) -> dict:
     (out / "specs.json").write_text(json.dumps(specs, indent=2))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
+        if args.packing_pool:  # each pool packing once, before two cases could race for it
+            seeds = sorted({k for s in specs for k in s["packing_seeds"]})
+            list(pool.map(_compact, seeds, [out] * len(seeds), [args.config] * len(seeds)))
         made = list(pool.map(_make_case, specs, [out] * len(specs),
                              [args.replicates] * len(specs), [args.config] * len(specs)))
     synth_seconds = time.perf_counter() - t0

@@ -182,7 +182,8 @@ def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: i
     else:
         given = list(packing_seeds)
         if (len(given) != replicates or len(set(given)) != len(given)
-                or not all(isinstance(k, int | np.integer) and 0 <= k < 2**31 for k in given)):
+                or not all(isinstance(k, int | np.integer) and not isinstance(k, bool)
+                           and 0 <= k < 2**31 for k in given)):
             raise ValueError(f"packing_seeds = {given!r}; need {replicates} distinct integers "
                              "from 0 to 2**31 - 1, one per replicate")
         packing_seeds = [int(k) for k in given]

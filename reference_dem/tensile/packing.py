@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import NamedTuple
 
@@ -321,7 +322,9 @@ def write_packing_file(path: Path, positions, radii, box, meta: dict) -> None:
     lines = ["# cohesion-sa tensile packing", "# " + json.dumps(head, sort_keys=True)]
     lines += [f"{x:.7g} {y:.7g} {z:.7g} {r:.7g}" for (x, y, z), r in zip(positions, radii,
                                                                           strict=True)]
-    tmp = path.with_suffix(".tmp")
+    # a name of this process's own: two processes that make the same packing at once do not
+    # write into one temporary file
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)  # atomic: a concurrent reader never sees half a file
 

@@ -220,24 +220,30 @@ def pull_sample(sample: PreparedSample, effects: Sequence = (), *, effect_seed: 
     if copy:
         prepared = prepared._replace(sim=_copy.deepcopy(prepared.sim))
     n_limits = apply_bond_limits(prepared.sim, effects, effect_rng(sample.seed, effect_seed))
-    c0 = prepared.sim.dt_safety
+    c0, dt0 = prepared.sim.dt_safety, prepared.sim.dt
     # the pull consumes its sample: a retry starts again from a copy taken before the first try
     backup = _copy.deepcopy(prepared.sim)
+    t_all = time.perf_counter()
+    unstable = None
     for attempt in range(PULL_RETRIES + 1):
         this = prepared
         if attempt:
             this = prepared._replace(sim=_copy.deepcopy(backup) if attempt < PULL_RETRIES
                                      else backup)
             this.sim.set_dt_safety(c0 * 0.5**attempt)
+            if not this.sim.dt < dt0:  # a fixed requested dt: the same pull again would fail
+                raise unstable
         try:
             r = _pull(this, sample.micro, sample.config, sample.seed, frames)
             break
-        except UnstableError:
+        except UnstableError as exc:
             if attempt == PULL_RETRIES:
                 raise
+            unstable = exc
     if attempt:
         r = r._replace(meta={**r.meta, "unstable_retries": attempt,
-                             "dt_safety_pull": c0 * 0.5**attempt})
+                             "dt_safety_pull": c0 * 0.5**attempt,
+                             "pull_seconds_all_tries": round(time.perf_counter() - t_all, 3)})
     curve = r.curve
     for e in effects:
         curve = e.transform_curve(curve)

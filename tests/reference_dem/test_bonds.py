@@ -149,38 +149,66 @@ def _free_damped_pair(damping, dt_safety, **kick):
     return sim
 
 
-def _books_drift(damping, dt_safety, pauses=(0.3, 0.7), **kick):
-    """Balance drift over the ring-down of a free damped pair, per initial kinetic energy; the
-    run pauses at the given fractions and its velocities are set again (a state re-evaluation)
-    at the first pause."""
+def _books_drift(damping, dt_safety, **kick):
+    """Balance drift over the ring-down of a free damped pair, per initial kinetic energy. The
+    run pauses twice; at the first pause the velocities are changed and the forces re-evaluated
+    (set_contact), so the books must follow a kick from a state they did not step to."""
     sim = _free_damped_pair(damping, dt_safety, **kick)
     e0 = sim.energies()
     steps = int(round(20000 * 0.2 / dt_safety))
-    done = 0
-    for k, f in enumerate((*pauses, 1.0)):
-        sim.step(int(f * steps) - done)
-        done = int(f * steps)
-        if k == 0:  # the same velocities again: forces are re-evaluated from them
-            sim.set_particle_velocity([0, 1], velocity=sim.particles.velocities[[0, 1]].copy())
+    sim.step(int(0.3 * steps))
+    v, w = sim.particles.velocities, sim.particles.omega
+    e_mid = sim.energies()
+    sim.set_particle_velocity([0, 1], velocity=0.9 * v, omega=0.9 * w)
+    sim.set_contact(ContactParams())  # the same parameters: a re-evaluation of the forces
+    jump = sim.energies()["kinetic"] - e_mid["kinetic"]  # put in by hand, not by the books
+    sim.step(int(0.4 * steps))
+    sim.step(steps - int(0.3 * steps) - int(0.4 * steps))
     e = sim.energies()
     assert e["bond_viscous"] > 0.1 * e0["kinetic"]  # the damper did take energy out
-    return (e["balance"] - e0["balance"]) / e0["kinetic"]
+    return (e["balance"] - e0["balance"] - jump) / e0["kinetic"]
 
 
 @pytest.mark.parametrize("kick", [{"velocity": (1e-3, 0, 0)}, {"velocity": (0, 1e-3, 0)},
                                   {"omega": (0, 0, 1.0)}], ids=["normal", "shear", "spin"])
 def test_viscous_books_close_to_second_order_in_dt(kick):
-    # The viscous work is booked at the half kicks that do it, at the full-step velocity
-    # (integrator.book_viscous). Measured at damping 0.5 (C = 0.2 / 0.1): drift 7e-5 / 2e-5 of
-    # the kinetic energy (normal), 3e-6 / 3e-7 (shear), 7e-6 / 1e-6 (spin); the half-step booking
-    # it replaces drifted by 5e-3 / 2.5e-3 (normal), 4.6e-3 / 2.4e-3, 1.1e-2 / 6e-3 -- first order.
-    # Bounds: 3e-4 (a tenth of the old first-order drift at C = 0.2, four times the worst
-    # measured) and a drop by at least 3x when dt halves (second order gives 4x).
+    # The viscous work is booked at the half kicks that do it (integrator.book_viscous,
+    # bondforce.viscous_kick_work). Measured at damping 0.5, C = 0.2 / 0.1 (without the pause
+    # and re-evaluation): drift 7e-5 / 2e-5 of the kinetic energy (normal), 3e-6 / 3e-7
+    # (shear), 7e-6 / 1e-6 (spin); the half-step booking it replaces drifted by 5e-3 / 2.5e-3,
+    # 4.6e-3 / 2.4e-3, 1.1e-2 / 6e-3 -- first order. Bounds: 3e-4 (a tenth of the old drift at
+    # C = 0.2, four times the worst measured) and a drop by at least 3x when dt halves (second
+    # order gives 4x).
     coarse = _books_drift(0.5, 0.2, **kick)
     fine = _books_drift(0.5, 0.1, **kick)
     assert abs(coarse) < 3e-4 and abs(fine) < 3e-4
     if "velocity" in kick and kick["velocity"][0]:
         assert abs(fine) < abs(coarse) / 3
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_viscous_books_with_wall_bonds_and_a_driven_particle(threads):
+    # a damped chain bonded to a wall at one end and pulled by a driven particle at the other:
+    # the books close (stored + dissipated = work of the driver and the walls) to 3e-4 of the
+    # energy put in (measured 4.8e-5 on 1 and 2 threads; the first-order booking missed 5.5e-3)
+    from reference_dem import Wall
+
+    pos = [[0.0, 0.0, R + 1e-6 + 2 * R * k] for k in range(6)]
+    p = make_particles(pos, [R] * 6, RHO, fixed=np.array([False] * 5 + [True]))
+    sim = Simulation(p, bond=BondParams(damping=0.5), walls=[Wall(normal=(0, 0, 1))],
+                     threads=threads)
+    assert sim.activate_bonds(0.05, walls=(0,)) == {"particle": 5, "wall": 1}
+    rng = np.random.default_rng(3)
+    sim.set_particle_velocity(np.arange(5), velocity=rng.normal(0, 1e-3, (5, 3)),
+                              omega=rng.normal(0, 1.0, (5, 3)))
+    sim.set_particle_velocity([5], velocity=(0, 0, 1e-4))
+    e0 = sim.energies()
+    for n in (3000, 5000, 4000):
+        sim.step(n)
+    e = sim.energies()
+    put_in = e0["kinetic"] + abs(e["work_driven"] - e0["work_driven"])
+    assert e["bond_viscous"] > 0.1 * put_in
+    assert abs(e["balance"] - e0["balance"]) < 3e-4 * put_in
 
 
 def test_residual_cohesion_after_breakage_is_optional():

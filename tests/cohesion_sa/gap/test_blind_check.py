@@ -40,6 +40,23 @@ def test_pool_packings_are_distinct_within_a_case_and_never_training_seeds():
         blind.pool_packing_seeds(0, 5, 4)
 
 
+def test_a_case_made_with_other_specimens_is_not_reused(tmp_path):
+    import json
+
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    (cases / "case000.csv").write_text("displacement_mm,force_N,replicate\n")
+    (cases / "case000.json").write_text(json.dumps({"packing_seeds": [1000, 1001],
+                                                    "config": "quick"}))
+    same = {"name": "case000", "seed": 1000}
+    assert blind._make_case(same, tmp_path, 2, "quick")[1] == 0.0  # reused as it is
+    pooled = {**same, "packing_seeds": [1004, 1005]}
+    with pytest.raises(SystemExit, match=r"made with other specimens or another preset"):
+        blind._make_case(pooled, tmp_path, 2, "quick")
+    with pytest.raises(SystemExit, match=r"another preset"):
+        blind._make_case(same, tmp_path, 2, "standard")
+
+
 def _row(case, variant, effect, verdict, best=None, top=None, shrink=None):
     return {"case": case, "variant": variant, "effect": effect, "magnitude": 0.5,
             "verdict": verdict, "best": best, "top_ranked": top, "shrink_dem": shrink,

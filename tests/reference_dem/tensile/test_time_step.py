@@ -112,7 +112,8 @@ def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
     real, seen = tensile_test._pull, []
 
     def flaky(prepared, *args, fail=1):
-        seen.append((prepared.sim.dt_safety, prepared.sim.dt))
+        seen.append((prepared.sim.dt_safety, prepared.sim.dt, prepared.sim.step_count,
+                     prepared.sim.time))
         if len(seen) <= fail:
             prepared.sim.step(5)  # a failed pull leaves its sample part-way: the retry must not
             raise UnstableError("a particle moved more than half the Verlet skin in one step")
@@ -122,13 +123,14 @@ def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
     monkeypatch.setattr(tensile_test, "_pull", flaky)
     r = pull_sample(middle, frames=False)
     c = middle.config.preparation.dt_safety
-    assert [s for s, _ in seen] == [c, c / 2]
+    assert [s[0] for s in seen] == [c, c / 2]
     assert seen[1][1] == pytest.approx(seen[0][1] / 2, rel=1e-12)
+    # the retry started from the prepared sample, not from where the failed pull stopped
+    assert seen[1][2:] == seen[0][2:]
     assert r.meta["unstable_retries"] == 1 and r.meta["dt_safety_pull"] == c / 2
     assert r.meta["dt_s"] == pytest.approx(plain.meta["dt_s"] / 2, rel=1e-12)
     assert "unstable_retries" not in plain.meta  # a stable pull is untouched
-    # the retry started from the prepared sample, not from where the failed pull stopped
-    assert r.meta["pull_steps"] > 1.5 * plain.meta["pull_steps"]
+    assert r.meta["pull_steps"] > 1.5 * plain.meta["pull_steps"]  # at half the step
     assert r.responses["F_max"] == pytest.approx(plain.responses["F_max"], rel=0.02)
     # every retry unstable too: the error reaches the caller after PULL_RETRIES + 1 tries
     seen.clear()
