@@ -152,8 +152,11 @@ def _diagnose(spec, out_dir, library_path, variant, effects):
         return json.loads(done.read_text())
     lib = EmulatorLibrary.load(library_path)
     t0 = time.perf_counter()
+    # confirmation runs through the library's store: the full and the removed diagnosis of a
+    # case calibrate the baseline alike and share its six runs
     result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
-                          effects=effects, confirm_runs=True, out_dir=out)
+                          effects=effects, confirm_runs=True, out_dir=out,
+                          store=Path(library_path).parent)
     result["seconds"] = time.perf_counter() - t0
     done.write_text(json.dumps(result, indent=2, default=float))
     return result

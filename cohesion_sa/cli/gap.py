@@ -92,8 +92,9 @@ def diagnose(
     else:
         raise FileNotFoundError(f"emulator library {library} does not exist "
                                 "(drop --no-build-library to build it)")
+    # the confirming DEM runs are kept in the library's run store (a rerun reuses them)
     result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
-                          out_dir=out or lab.with_suffix(""))
+                          out_dir=out or lab.with_suffix(""), store=library.parent)
     if as_json:
         typer.echo(json.dumps(result, indent=2, default=float))
         return

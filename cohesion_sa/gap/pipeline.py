@@ -212,11 +212,29 @@ class Confirmation:
                 "confirms_gap": self.confirms_gap}
 
 
-def _dem_gap(config, effect, params, seeds, lab, cal):
+def _dem_runs(config, effect, params, seeds, store=None):
+    """Curves of the model at ``params`` on each packing of ``seeds``: evaluated here, or with
+    ``store`` through it (runs already there are reused, new ones kept), in this process."""
+    model = _model(config, effect)
+    if store is None:
+        return [model.evaluate(params, s).curve for s in seeds]
+    space = _space(effect)
+    point = [float(params[n]) for n in space.names]
+    design = designs.given(space, [point] * len(seeds))
+    frame = run_design(model, design, store, point_seeds=list(seeds), backend="serial",
+                       progress=False).sort_values("point")
+    bad = frame[frame["status"] != "ok"]
+    if len(bad):
+        raise RuntimeError(f"DEM confirmation run(s) failed at {params} on packing(s) "
+                           f"{bad['seed'].tolist()}: {bad['reason'].iloc[0]}")
+    opened = open_store(store)
+    return [opened.curve(k) for k in frame["key"]]
+
+
+def _dem_gap(config, effect, params, seeds, lab, cal, store=None):
     from .features import feature_matrix
 
-    model = _model(config, effect)
-    curves = [model.evaluate(params, s).curve for s in seeds]
+    curves = _dem_runs(config, effect, params, seeds, store)
     F = feature_matrix(curves)
     mean = np.nanmean(F, axis=0)
     mask = cal.mask & np.all(np.isfinite(F), axis=0)
@@ -224,15 +242,16 @@ def _dem_gap(config, effect, params, seeds, lab, cal):
 
 
 def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
-            model_sd=None, seed: int = 0) -> Confirmation:
+            model_sd=None, seed: int = 0, store=None) -> Confirmation:
     """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM, and
     the p-value of the baseline's DEM gap (``model_sd``: the baseline's own specimen scatter,
-    pooled into the null as in the calibration)."""
+    pooled into the null as in the calibration). With ``store`` the runs go through that run
+    store: a second diagnosis that lands on the same parameters reuses them."""
     from .calibrate import two_sample_p_value
 
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
-    b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base)
+    b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base, store)
     p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
     e_curves = after = None
     p_after = float("nan")
@@ -240,7 +259,7 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
     if best is not None:
         # judged on the baseline's covariance, so that before and after share one yardstick
         e_curves, after, F_ext = _dem_gap(config, best.name, best.calibration.params, seeds,
-                                          lab, base)
+                                          lab, base, store)
         p_after = two_sample_p_value(lab, F_ext, base, model_sd, seed=seed)
     return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after)
 
@@ -432,8 +451,10 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
 
 
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
-                 confirm_runs: bool = True, seed: int = 0, out_dir=None) -> dict:
-    """Diagnose one lab file with the library; optionally confirm by DEM; write the report."""
+                 confirm_runs: bool = True, seed: int = 0, out_dir=None,
+                 store=None) -> dict:
+    """Diagnose one lab file with the library; optionally confirm by DEM (through the run
+    ``store`` if given); write the report."""
     from .synth import read_lab_curves
 
     curves = read_lab_curves(lab_path)
@@ -444,8 +465,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed)
-    conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed)
-            if confirm_runs else None)
+    conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed,
+                    store=store) if confirm_runs else None)
     d = dem_veto(emulated, conf)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
     if d is not emulated:

@@ -147,3 +147,21 @@ def test_summary_gives_the_dem_p_values_before_and_after():
     assert lines[0] == "verdict: explained (viscosity)"
     assert lines[-1] == ("DEM check (6 specimens): gap before 1.20 (p = 0.002), after 0.90 "
                          "(p = 0.004, shrink 25%)")
+
+
+def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tmp_path):
+    from cohesion_sa.gap.pipeline import _dem_runs
+
+    params = calibration_space().point({"YM": 40.0, "NS": 1e9, "NSL": 500.0})
+    direct = _dem_runs("quick", None, params, (0, 1))
+    stored = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
+    for a, b in zip(direct, stored, strict=True):
+        np.testing.assert_array_equal(a, b)  # the store keeps the curves exactly
+    runs = lambda: sorted((tmp_path / "store" / "runs").rglob("*.json"))  # noqa: E731
+    first = runs()
+    assert len(first) == 2
+    again = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
+    assert runs() == first and [f.stat().st_mtime for f in runs()] == [
+        f.stat().st_mtime for f in first]  # reused, not run again
+    for a, b in zip(direct, again, strict=True):
+        np.testing.assert_array_equal(a, b)
