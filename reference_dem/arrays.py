@@ -87,7 +87,7 @@ class BondArrays(NamedTuple):
     out_f: np.ndarray  # (3, B) N, force on i (wall bonds and deferred bonds)
     out_ti: np.ndarray  # (3, B) N m
     out_tj: np.ndarray  # (3, B) N m
-    viscous: np.ndarray  # (9, B) what the viscous force was computed from at the last force
+    viscous: np.ndarray  # (B, 9) what the viscous force was computed from at the last force
     #   evaluation: v_n (0), v_t (1-3), n (4-6), lever arms a_i, a_j (7, 8); damped runs only
     residual: np.ndarray  # (B,) uint8, residual cohesion bridge active (broken bonds)
     residual_force: np.ndarray  # (B,) N, attraction of the bridge (0: effect off)

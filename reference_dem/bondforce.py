@@ -91,28 +91,28 @@ def _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vtx, vty, vtz):
     velocity at the bond centre, the unit normal and the two lever arms -- for the energy
     books (:func:`viscous_rates`, :func:`viscous_kick_work`). Copies only: no arithmetic
     shared with the force, so the force is compiled exactly as without the books."""
-    visc[0, b] = vn
-    visc[1, b] = vtx
-    visc[2, b] = vty
-    visc[3, b] = vtz
-    visc[4, b] = nx
-    visc[5, b] = ny
-    visc[6, b] = nz
-    visc[7, b] = ai
-    visc[8, b] = aj
+    visc[b, 0] = vn
+    visc[b, 1] = vtx
+    visc[b, 2] = vty
+    visc[b, 3] = vtz
+    visc[b, 4] = nx
+    visc[b, 5] = ny
+    visc[b, 6] = nz
+    visc[b, 7] = ai
+    visc[b, 8] = aj
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _viscous_force(visc, c_n, c_t, b):
     """Bond b's viscous force on i, F_v = -c_n v_n n - c_t v_t, and n x F_v (from
     :func:`_store_viscous`)."""
-    vn = visc[0, b]
-    nx = visc[4, b]
-    ny = visc[5, b]
-    nz = visc[6, b]
-    fx = -c_n[b] * vn * nx - c_t[b] * visc[1, b]
-    fy = -c_n[b] * vn * ny - c_t[b] * visc[2, b]
-    fz = -c_n[b] * vn * nz - c_t[b] * visc[3, b]
+    vn = visc[b, 0]
+    nx = visc[b, 4]
+    ny = visc[b, 5]
+    nz = visc[b, 6]
+    fx = -c_n[b] * vn * nx - c_t[b] * visc[b, 1]
+    fy = -c_n[b] * vn * ny - c_t[b] * visc[b, 2]
+    fz = -c_n[b] * vn * nz - c_t[b] * visc[b, 3]
     return fx, fy, fz, ny * fz - nz * fy, nz * fx - nx * fz, nx * fy - ny * fx
 
 
@@ -147,15 +147,15 @@ def _viscous_sums(P, B, W, current):
         if not intact[b]:
             continue
         fx, fy, fz, cx, cy, cz = _viscous_force(visc, c_n, c_t, b)
-        ai = visc[7, b]
-        aj = visc[8, b]
+        ai = visc[b, 7]
+        aj = visc[b, 8]
         i = np.uintp(bi[b])
         jb = bj[b]
         j = np.uintp(jb if jb >= 0 else 0)
         if current:
-            nx = visc[4, b]
-            ny = visc[5, b]
-            nz = visc[6, b]
+            nx = visc[b, 4]
+            ny = visc[b, 5]
+            nz = visc[b, 6]
             if jb >= 0:
                 sx = ai * om[0, i] + aj * om[0, j]
                 sy = ai * om[1, i] + aj * om[1, j]
@@ -172,10 +172,10 @@ def _viscous_sums(P, B, W, current):
                 vy = vel[1, i] - w_vel[1, w] + (sz * nx - sx * nz)
                 vz = vel[2, i] - w_vel[2, w] + (sx * ny - sy * nx)
         else:
-            vn = visc[0, b]
-            vx = vn * visc[4, b] + visc[1, b]
-            vy = vn * visc[5, b] + visc[2, b]
-            vz = vn * visc[6, b] + visc[3, b]
+            vn = visc[b, 0]
+            vx = vn * visc[b, 4] + visc[b, 1]
+            vy = vn * visc[b, 5] + visc[b, 2]
+            vz = vn * visc[b, 6] + visc[b, 3]
         rate -= fx * vx + fy * vy + fz * vz
         p = 0.0
         if not fixed[i]:
@@ -311,7 +311,7 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
                     out_f[c, b] = 0.0
                     out_ti[c, b] = 0.0
                 for c in range(9):
-                    visc[c, b] = 0.0
+                    visc[b, c] = 0.0
                 continue
             nx = -w_normal[0, w]
             ny = -w_normal[1, w]
@@ -481,6 +481,8 @@ N_S = 20
 # rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-12 s_t,
 # 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 σ, 19 τ
 N_O = 20
+# rows of V (damped runs): as BondArrays.viscous
+N_VISC = 9
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -595,28 +597,42 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
     return e_v
 
 
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _block_viscous(S, k, K, b, visc):
-    """:func:`_store_viscous` for lane k of a block, from its gathered data in S (the same
-    geometry and relative velocity as :func:`_bond_block_math`, recomputed here, outside the
-    vectorised block); damped runs only."""
-    dx = S[k]
-    dy = S[BLK + k]
-    dz = S[2 * BLK + k]
-    d = math.sqrt(dx * dx + dy * dy + dz * dz)
-    nx = dx / d
-    ny = dy / d
-    nz = dz / d
-    ai = d * K[K_RATIO, b]
-    aj = d - ai
-    sx = ai * S[6 * BLK + k] + aj * S[9 * BLK + k]
-    sy = ai * S[7 * BLK + k] + aj * S[10 * BLK + k]
-    sz = ai * S[8 * BLK + k] + aj * S[11 * BLK + k]
-    vx = S[3 * BLK + k] + (sy * nz - sz * ny)
-    vy = S[4 * BLK + k] + (sz * nx - sx * nz)
-    vz = S[5 * BLK + k] + (sx * ny - sy * nx)
-    vn = vx * nx + vy * ny + vz * nz
-    _store_viscous(visc, b, nx, ny, nz, ai, aj, vn, vx - vn * nx, vy - vn * ny, vz - vn * nz)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _block_viscous(S, V, K, b0):
+    """What :func:`_store_viscous` keeps, for every lane of a block at once, from its gathered
+    data in S into V (row c = column c of ``BondArrays.viscous``): the same geometry and
+    relative velocity as :func:`_bond_block_math`, recomputed in a branch-free pass of its own
+    that LLVM vectorises (so the block's force arithmetic is compiled as without it); damped
+    runs only.
+    Idle lanes hold a unit separation in S, so their (discarded) values stay finite."""
+    for k in range(BLK):
+        b = np.uintp(b0 + k)
+        dx = S[k]
+        dy = S[BLK + k]
+        dz = S[2 * BLK + k]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / d
+        nx = dx * inv
+        ny = dy * inv
+        nz = dz * inv
+        ai = d * K[K_RATIO, b]
+        aj = d - ai
+        sx = ai * S[6 * BLK + k] + aj * S[9 * BLK + k]
+        sy = ai * S[7 * BLK + k] + aj * S[10 * BLK + k]
+        sz = ai * S[8 * BLK + k] + aj * S[11 * BLK + k]
+        vx = S[3 * BLK + k] + (sy * nz - sz * ny)
+        vy = S[4 * BLK + k] + (sz * nx - sx * nz)
+        vz = S[5 * BLK + k] + (sx * ny - sy * nx)
+        vn = vx * nx + vy * ny + vz * nz
+        V[k] = vn
+        V[BLK + k] = vx - vn * nx
+        V[2 * BLK + k] = vy - vn * ny
+        V[3 * BLK + k] = vz - vn * nz
+        V[4 * BLK + k] = nx
+        V[5 * BLK + k] = ny
+        V[6 * BLK + k] = nz
+        V[7 * BLK + k] = ai
+        V[8 * BLK + k] = aj
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -652,6 +668,7 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     own = np.uintp(own_hi)
     S = np.zeros(N_S * BLK)
     Q = np.empty(N_O * BLK)
+    V = np.empty(N_VISC * BLK)
     e_v = 0.0
     e_r = 0.0
     n_t = 0.0
@@ -691,6 +708,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                     S[r * BLK + k] = 0.0
                 S[k] = 1.0
         e_v += _bond_block_math(S, Q, K, b0, dt_inc, mom)
+        if damped:
+            _block_viscous(S, V, K, b0)
         for k_ in range(m):
             k = np.uintp(k_)
             b = np.uintp(b0 + k_)
@@ -729,7 +748,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                     n_s += 1.0
                 continue
             if damped:
-                _block_viscous(S, k, K, b, visc)
+                for c in range(N_VISC):
+                    visc[b, c] = V[c * BLK + k]
             s_t[0, b] = Q[10 * BLK + k]
             s_t[1, b] = Q[11 * BLK + k]
             s_t[2, b] = Q[12 * BLK + k]

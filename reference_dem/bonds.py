@@ -142,7 +142,7 @@ def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0, np
         row[A.K_KTA], row[A.K_KTJ], row[A.K_KNI], row[A.K_AREA], row[A.K_INV_AREA],
         row[A.K_R_OVER_I], row[A.K_I_OVER_R],
         np.ones(nb, np.uint8), z(nb, np.int8), np.full(nb, np.nan), np.full((3, nb), np.nan),
-        z((3, nb)), z(nb), z((3, nb)), z((3, nb)), z((3, nb)), z((3, nb)), z((9, nb)),
+        z((3, nb)), z(nb), z((3, nb)), z((3, nb)), z((3, nb)), z((3, nb)), z((nb, 9)),
         z(nb, np.uint8), res_force, res_range, z(nb), K, e, e, e, z(0, np.int64),
     )
     bond_constants(B, radius)
