@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from reference_dem.errors import LostParticleError, UnstableError
+from reference_dem.errors import LostParticleError, NaNError, UnstableError
 
 from .config import TensileConfig, get_config
 from .frames import frame_from_simulation
@@ -46,9 +46,12 @@ TENSILE_VERSION = "4"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
 
 PULL_RETRIES = 2
-"""Times a pull that goes numerically unstable (:class:`reference_dem.errors.UnstableError`: a
-particle moved more than half the Verlet skin in one step) is started again from the prepared
-sample with the time step halved. The step factor C = ``Preparation.dt_safety`` (0.5) was
+"""Times a pull that goes numerically unstable is started again from the prepared sample with the
+time step halved: :class:`reference_dem.errors.UnstableError` (a particle moved more than half
+the Verlet skin in one step), :class:`~reference_dem.errors.NaNError`, or a
+:class:`~reference_dem.errors.LostParticleError` while the bar still carries load (after the
+rupture an ejected particle ends the test instead, see :func:`_pull`) -- each says "reduce
+dt". The step factor C = ``Preparation.dt_safety`` (0.5) was
 checked at the corners of the quick preset and the middle of the standard one; a standard run
 with soft contacts and soft, strong bonds (YM 21 MPa, NS 1.7e8 N/m^3, NSL 926 kPa, Weibull cov
 0.62) went unstable after its peak at C = 0.5 and 0.4 and ran to rupture at 0.25. Only runs that
@@ -236,12 +239,13 @@ def pull_sample(sample: PreparedSample, effects: Sequence = (), *, effect_seed: 
         try:
             r = _pull(this, sample.micro, sample.config, sample.seed, frames)
             break
-        except UnstableError as exc:
+        except (UnstableError, NaNError, LostParticleError) as exc:
             if attempt == PULL_RETRIES:
                 raise
             unstable = exc
     if attempt:
         r = r._replace(meta={**r.meta, "unstable_retries": attempt,
+                             "unstable_error": f"{type(unstable).__name__}: {unstable}",
                              "dt_safety_pull": c0 * 0.5**attempt,
                              "pull_seconds_all_tries": round(time.perf_counter() - t_all, 3)})
     curve = r.curve

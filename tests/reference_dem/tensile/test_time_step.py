@@ -105,18 +105,20 @@ def test_viscous_run_at_the_bound_stays_bounded():
     assert r.meta["stopped"] == "rupture"
 
 
-def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
+@pytest.mark.parametrize("error", ["UnstableError", "NaNError", "LostParticleError"])
+def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch, error):
+    import reference_dem.errors
     import reference_dem.tensile.test as tensile_test
-    from reference_dem.errors import UnstableError
 
     real, seen = tensile_test._pull, []
+    exc = getattr(reference_dem.errors, error)
 
     def flaky(prepared, *args, fail=1):
         seen.append((prepared.sim.dt_safety, prepared.sim.dt, prepared.sim.step_count,
                      prepared.sim.time))
         if len(seen) <= fail:
             prepared.sim.step(5)  # a failed pull leaves its sample part-way: the retry must not
-            raise UnstableError("a particle moved more than half the Verlet skin in one step")
+            raise exc("reduce dt")
         return real(prepared, *args)
 
     plain = pull_sample(middle, frames=False)
@@ -128,6 +130,7 @@ def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
     # the retry started from the prepared sample, not from where the failed pull stopped
     assert seen[1][2:] == seen[0][2:]
     assert r.meta["unstable_retries"] == 1 and r.meta["dt_safety_pull"] == c / 2
+    assert r.meta["unstable_error"] == f"{error}: reduce dt"
     assert r.meta["dt_s"] == pytest.approx(plain.meta["dt_s"] / 2, rel=1e-12)
     assert "unstable_retries" not in plain.meta  # a stable pull is untouched
     assert r.meta["pull_steps"] > 1.5 * plain.meta["pull_steps"]  # at half the step
@@ -136,7 +139,7 @@ def test_an_unstable_pull_is_retried_at_half_the_step(middle, monkeypatch):
     seen.clear()
     monkeypatch.setattr(tensile_test, "_pull",
                         lambda p, *a: flaky(p, *a, fail=tensile_test.PULL_RETRIES + 1))
-    with pytest.raises(UnstableError):
+    with pytest.raises(exc):
         pull_sample(middle, frames=False)
     assert len(seen) == tensile_test.PULL_RETRIES + 1
 
