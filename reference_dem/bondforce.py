@@ -485,6 +485,19 @@ N_O = 20
 N_VISC = 9
 
 
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _lane_geometry(S, K, k, b):
+    """Centre distance d, unit normal n and lever arms a_i, a_j of lane k (bond b) of a block
+    from its gathered separation in S."""
+    dx = S[k]
+    dy = S[BLK + k]
+    dz = S[2 * BLK + k]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv = 1.0 / d
+    ai = d * K[K_RATIO, b]
+    return d, dx * inv, dy * inv, dz * inv, ai, d - ai
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _bond_block_math(S, Q, K, b0, dt_inc, mom):
     """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
@@ -494,16 +507,7 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
     e_v = 0.0
     for k in range(BLK):
         b = np.uintp(b0 + k)
-        dx = S[k]
-        dy = S[BLK + k]
-        dz = S[2 * BLK + k]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        inv = 1.0 / d
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        ai = d * K[K_RATIO, b]
-        aj = d - ai
+        d, nx, ny, nz, ai, aj = _lane_geometry(S, K, k, b)
         wix = S[6 * BLK + k]
         wiy = S[7 * BLK + k]
         wiz = S[8 * BLK + k]
@@ -607,16 +611,7 @@ def _block_viscous(S, V, K, b0):
     Idle lanes hold a unit separation in S, so their (discarded) values stay finite."""
     for k in range(BLK):
         b = np.uintp(b0 + k)
-        dx = S[k]
-        dy = S[BLK + k]
-        dz = S[2 * BLK + k]
-        d = math.sqrt(dx * dx + dy * dy + dz * dz)
-        inv = 1.0 / d
-        nx = dx * inv
-        ny = dy * inv
-        nz = dz * inv
-        ai = d * K[K_RATIO, b]
-        aj = d - ai
+        d, nx, ny, nz, ai, aj = _lane_geometry(S, K, k, b)
         sx = ai * S[6 * BLK + k] + aj * S[9 * BLK + k]
         sy = ai * S[7 * BLK + k] + aj * S[10 * BLK + k]
         sz = ai * S[8 * BLK + k] + aj * S[11 * BLK + k]
