@@ -481,7 +481,7 @@ N_S = 20
 # rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-12 s_t,
 # 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 σ, 19 τ
 N_O = 20
-# rows of V (damped runs): as BondArrays.viscous
+# rows of V (damped runs): the columns of BondArrays.viscous
 N_VISC = 9
 
 
@@ -607,8 +607,8 @@ def _block_viscous(S, V, K, b0):
     data in S into V (row c = column c of ``BondArrays.viscous``): the same geometry and
     relative velocity as :func:`_bond_block_math`, recomputed in a branch-free pass of its own
     that LLVM vectorises (so the block's force arithmetic is compiled as without it); damped
-    runs only.
-    Idle lanes hold a unit separation in S, so their (discarded) values stay finite."""
+    runs only. Idle lanes hold a unit separation in S, so their (discarded) values stay
+    finite."""
     for k in range(BLK):
         b = np.uintp(b0 + k)
         d, nx, ny, nz, ai, aj = _lane_geometry(S, K, k, b)
