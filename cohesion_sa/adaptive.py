@@ -86,7 +86,7 @@ def _batch(surrogates, candidates_unit: np.ndarray, size: int,
     ``scale="fitted"`` takes the variance on the scale the GP was fitted on (``log y`` for
     ``log_y`` surrogates); ``scale="response"`` the log-normal variance on the response's own
     scale, ``exp(2μ + s²) (exp(s²) − 1)`` with μ the current latent mean of ``log y`` and s² the
-    conditional latent variance — the scale a held-out R² is judged on, which sends runs where
+    conditional latent variance (a Box–Cox scale: the same variance by Gauss–Hermite) — the scale a held-out R² is judged on, which sends runs where
     the response is both large and uncertain. The conditional variance does not depend on the
     unknown responses; μ is held at the current fit's.
     """
@@ -105,7 +105,7 @@ def _batch(surrogates, candidates_unit: np.ndarray, size: int,
         if scale == "response" and sur.log_y:
             mu, _ = sur._latent_unit(candidates_unit)
             means.append(mu)
-            weights.append(1.0 / max(float(np.var(np.exp(y_t))), 1e-300))
+            weights.append(1.0 / max(float(np.var(sur.inverse_y(y_t))), 1e-300))
         else:
             means.append(None)
             weights.append(1.0 / max(float(np.var(y_t)), 1e-300))
@@ -117,8 +117,10 @@ def _batch(surrogates, candidates_unit: np.ndarray, size: int,
             b.fit(Xt, np.zeros(len(Xt)))  # the variance does not depend on the responses
             _, sd = b.predict(candidates_unit, return_std=True)
             var = np.maximum((sd * sur.y_scale_) ** 2 - sur.noise_variance_, 0.0)  # latent
-            if mu is not None:
+            if mu is not None and sur._lambda == 0.0:
                 var = np.exp(2 * mu + var) * np.expm1(var)
+            elif mu is not None:  # a Box–Cox scale: its Gauss–Hermite response variance
+                var = sur.response_moments(mu, np.sqrt(var))[1] ** 2
             crit += w * var
         crit[chosen] = -np.inf
         j = int(np.argmax(crit))

@@ -59,6 +59,10 @@ class StudyPlan:
         Base samples of the Saltelli set evaluated on the GP posterior.
     gp_draws : int
         GP posterior draws carried into the index intervals.
+    y_transform : {"log", "boxcox"}
+        The GPs' fitted scale: the log of every response, or a Box–Cox exponent per response
+        picked by cross-validation on the training runs (response-scale RMSE,
+        :func:`cohesion_sa.surrogates.select_boxcox_lambda`; about a minute per response).
     """
 
     model: object
@@ -71,6 +75,7 @@ class StudyPlan:
     seeds: object = 0
     gp_sobol_N: int = 1024
     gp_draws: int = 64
+    y_transform: str = "log"
     title: str = "Sensitivity of the bonded-particle tensile test"
     extra_notes: tuple[str, ...] = field(default_factory=tuple)
 
@@ -93,7 +98,8 @@ def quick_plan(config: str = "quick", *, seed: int = 0, n_training: int = 48,
 
 
 ANALYSES_KEYS = ("responses", "training", "validation", "saltelli", "gp_sobol_N", "gp_draws",
-                 "anova", "sobol")
+                 "anova", "sobol", "y_transform")
+Y_TRANSFORMS = ("log", "boxcox")
 
 
 def _lhs_option(study, a: Mapping, key: str, size: int, seed: int) -> Design | None:
@@ -111,8 +117,9 @@ def plan_from_study(study, *, default_training: int = 48,
 
     ``[analyses]`` keys: ``responses`` (list; default the model's), ``training`` and
     ``validation`` ({size, seed}: Latin hypercubes; size 0 for none), ``saltelli`` ({N, seed}: a
-    direct Sobol design beside the main one), ``gp_sobol_N``, ``gp_draws``. A main design of
-    scheme ``saltelli`` gets direct Sobol indices too.
+    direct Sobol design beside the main one), ``gp_sobol_N``, ``gp_draws``, ``y_transform``
+    ("log" or "boxcox", see :class:`StudyPlan`). A main design of scheme ``saltelli`` gets direct
+    Sobol indices too.
     """
     a = dict(study.analyses)
     if "sobol" in a and "responses" not in a:  # [analyses] sobol = {responses = [...]}
@@ -124,6 +131,10 @@ def plan_from_study(study, *, default_training: int = 48,
                          f"allowed: {', '.join(ANALYSES_KEYS)}")
     training = _lhs_option(study, a, "training", default_training, 2)
     validation = _lhs_option(study, a, "validation", default_validation, 1)
+    y_transform = a.get("y_transform", "log")
+    if y_transform not in Y_TRANSFORMS:
+        raise ValueError(f"{study.path}: [analyses].y_transform = {y_transform!r}; allowed: "
+                         f"{', '.join(Y_TRANSFORMS)}")
     sal = a.get("saltelli")
     saltelli = (designs.saltelli(study.space, int(sal["N"]), seed=int(sal.get("seed", 0)))
                 if sal else None)
@@ -133,8 +144,25 @@ def plan_from_study(study, *, default_training: int = 48,
         saltelli=saltelli, responses=tuple(a.get("responses", RESPONSES)),
         seeds=study.run.seeds if len(study.run.seeds) > 1 else study.run.seeds[0],
         gp_sobol_N=int(a.get("gp_sobol_N", 1024)), gp_draws=int(a.get("gp_draws", 64)),
-        title=study.description or study.name,
+        y_transform=y_transform, title=study.description or study.name,
     )
+
+
+def _transform_note(surrogates) -> str:
+    """One line on the GPs' fitted scales (and how a Box–Cox exponent was chosen)."""
+    parts = []
+    for r, m in surrogates.models.items():
+        lam = m._lambda
+        name = "identity" if lam is None else "log" if lam == 0.0 else f"Box–Cox λ = {lam:g}"
+        parts.append(f"{r}: {name}")
+    line = "GP fitted scale: " + ", ".join(parts) + "."
+    sel = surrogates.meta.get("boxcox")
+    if sel:
+        any_sel = next(iter(sel.values()))
+        line += (f" Exponents chosen from {', '.join(any_sel['cv_rmse'])} by "
+                 f"{any_sel['repeats']}×{any_sel['folds']}-fold cross-validation of "
+                 "response-scale RMSE on the training runs.")
+    return line
 
 
 def _ok_rows(frame: pd.DataFrame, design: Design, responses) -> tuple[np.ndarray, pd.DataFrame]:
@@ -212,6 +240,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         Y_fit = {r: np.concatenate([Y_fit[r], goodt[r].to_numpy(dtype=float)]) for r in Y}
         lap("training_runs")
     surrogates = SurrogateSet.fit(plan.space, X_fit, Y_fit, log_y=True, random_state=seed,
+                                  boxcox="select" if plan.y_transform == "boxcox" else None,
                                   meta={"model": plan.model.name, "version": plan.model.version,
                                         "config": plan.model.config()})
     surrogates.save(out / "surrogates.pkl")
@@ -277,6 +306,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
              f"{'these and ' if on_main else ''}{n_training} Latin-hypercube training runs.",
              f"Held-out design: {len(plan.validation) if plan.validation is not None else 0} "
              "Latin-hypercube points, never used in fitting.",
+             _transform_note(surrogates),
              *plan.extra_notes)
     validation_sets = {"held-out Latin-hypercube runs": validation}
     if validation_direct:
@@ -299,6 +329,9 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
                                 for name, row in frame.iterrows() for idx in ("S1", "ST")}
                         for label, frame in comparisons.items()},
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
+        "gp_scale": {r: ("log" if m._lambda == 0.0 else f"boxcox {m._lambda:g}")
+                     for r, m in surrogates.models.items()},
+        "boxcox_selection": surrogates.meta.get("boxcox", {}),
         "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
                    "S1": dict(zip(res.names, map(float, res.S1), strict=True)),
                    "ST": dict(zip(res.names, map(float, res.ST), strict=True))}

@@ -7,6 +7,12 @@ restarts. Inputs are **design coordinates** (log10 for log-scale parameters, see
 :mod:`cohesion_sa.space`), scaled to the unit cube by ``bounds`` (the space's design bounds) so
 that the anisotropic length scales are comparable between parameters.
 
+Responses that span decades are fitted on a transformed scale: ``log_y`` fits ``log y``, or with
+``boxcox_lambda`` = λ ≠ 0 the Box–Cox transform ``(y^λ − 1)/λ`` (λ → 0 is the log). The sensitivity
+indices and held-out errors are judged on the response's own scale, where a log fit can weigh the
+many small values over the few large ones; :func:`select_boxcox_lambda` picks λ from a grid by
+repeated K-fold cross-validation of response-scale predictions on the training runs alone.
+
 The kernel is ``C · k(r) + W``: an anisotropic Matérn (ν = 3/2, 5/2) or RBF signal ``k`` times an
 amplitude ``C``, plus a white-noise term ``W`` that absorbs run-to-run scatter of the simulator.
 The *latent* (noise-free) posterior is what sensitivity indices need; the *predictive* one, which
@@ -34,6 +40,11 @@ from .space import ParameterSpace
 
 KERNELS = ("matern52", "matern32", "rbf")
 FILE_FORMAT = "cohesion-sa-surrogates/1"
+BOXCOX_GRID = (0.0, 0.1, 0.2, 0.3, 0.5)  # exponents tried by select_boxcox_lambda
+# Gauss–Hermite rule for response-scale moments of a Box–Cox latent (exact for polynomials of
+# degree < 2·40; the inverse transform is smooth over the few latent sd that matter)
+_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(40)
+_GH_W = _GH_W / _GH_W.sum()
 
 
 class GPSurrogate(RegressorMixin, BaseEstimator):
@@ -49,6 +60,11 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         Fit ``log(y)`` (positive responses spanning decades); predictions are returned on the
         response scale (log-normal mean and standard deviation; quantiles by
         :meth:`predict_interval`).
+    boxcox_lambda : float or None
+        With ``log_y``, fit the Box–Cox transform ``(y^λ − 1)/λ`` instead of the log (``None``
+        or 0: the log), −1 ≤ λ ≤ 1. Response-scale moments then come from a Gauss–Hermite rule,
+        quantiles and posterior draws from the exact inverse; a latent value below −1/λ (λ > 0),
+        outside the transform's range, maps to y = 0, the end of that range.
     noise : bool
         Add a fitted white-noise term (recommended for DEM responses).
     noise_bounds : tuple of float
@@ -61,12 +77,15 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         Seed of those restarts.
     """
 
+    boxcox_lambda = None  # class default: surrogates saved before the parameter existed
+
     def __init__(self, kernel="matern52", bounds=None, log_y=False, noise=True,
                  noise_bounds=(1e-10, 1.0), length_scale_bounds=(5e-2, 1e2),
-                 n_restarts_optimizer=2, random_state=None):
+                 n_restarts_optimizer=2, random_state=None, boxcox_lambda=None):
         self.kernel = kernel
         self.bounds = bounds
         self.log_y = log_y
+        self.boxcox_lambda = boxcox_lambda
         self.noise = noise
         self.noise_bounds = noise_bounds
         self.length_scale_bounds = length_scale_bounds
@@ -92,11 +111,19 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                 or self.n_restarts_optimizer < 0):
             raise ValueError(f"n_restarts_optimizer={self.n_restarts_optimizer!r}; "
                              "need an integer >= 0")
+        lam = self.boxcox_lambda
+        if lam is not None:
+            if not self.log_y:
+                raise ValueError(f"boxcox_lambda={lam!r} needs log_y=True (the transform "
+                                 "generalises the log)")
+            if (isinstance(lam, bool) or not isinstance(lam, (int, float, np.floating))
+                    or not -1.0 <= float(lam) <= 1.0):
+                raise ValueError(f"boxcox_lambda={lam!r}; need a number in [-1, 1] or None")
         X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
         if self.log_y:
             if np.any(y <= 0):
                 raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
-            y = np.log(y)
+        y = self.transform_y(y)
         d = X.shape[1]
         if self.bounds is None:
             lo, hi = X.min(axis=0), X.max(axis=0)
@@ -127,6 +154,55 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
     def _unit(self, X) -> np.ndarray:
         return (X - self.x_low_) / self.x_span_
 
+    # -- the fitted scale ---------------------------------------------------------------------
+    @property
+    def _lambda(self) -> float | None:
+        """The Box–Cox exponent in use: None (identity), 0.0 (log) or λ."""
+        if not self.log_y:
+            return None
+        lam = self.boxcox_lambda
+        return 0.0 if lam is None else float(lam)
+
+    def transform_y(self, y) -> np.ndarray:
+        """Responses onto the fitted scale (identity, log, or Box–Cox)."""
+        y = np.asarray(y, dtype=float)
+        lam = self._lambda
+        if lam is None:
+            return y
+        if lam == 0.0:
+            return np.log(y)
+        return np.expm1(lam * np.log(y)) / lam
+
+    def inverse_y(self, z) -> np.ndarray:
+        """Fitted-scale values back onto the response scale (see ``boxcox_lambda``)."""
+        z = np.asarray(z, dtype=float)
+        lam = self._lambda
+        if lam is None:
+            return z
+        if lam == 0.0:
+            return np.exp(z)
+        base = 1.0 + lam * z
+        with np.errstate(divide="ignore"):
+            return np.where(base > 0.0, np.exp(np.log(np.where(base > 0.0, base, 1.0)) / lam),
+                            0.0 if lam > 0 else np.inf)
+
+    def response_moments(self, mu, sd):
+        """Mean and standard deviation on the response scale of a latent N(mu, sd²) on the
+        fitted scale: itself (identity), log-normal (log), a 40-node Gauss–Hermite rule
+        (Box–Cox)."""
+        mu = np.asarray(mu, dtype=float)
+        sd = np.asarray(sd, dtype=float)
+        lam = self._lambda
+        if lam is None:
+            return mu, sd
+        if lam == 0.0:
+            mean = np.exp(mu + 0.5 * sd**2)
+            return mean, mean * np.sqrt(np.expm1(sd**2))
+        vals = self.inverse_y(mu[..., None] + sd[..., None] * _GH_X)
+        mean = vals @ _GH_W
+        var = np.maximum((vals - mean[..., None]) ** 2 @ _GH_W, 0.0)
+        return mean, np.sqrt(var)
+
     def _check_X(self, X) -> np.ndarray:
         check_is_fitted(self, "gp_")
         return validate_data(self, X, reset=False, dtype=np.float64)
@@ -135,7 +211,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
     def latent(self, X, return_cov=False):
         """Mean and std (or covariance) of the noise-free latent function on the fitted scale.
 
-        The fitted scale is ``log(y)`` with ``log_y=True``, else ``y``.
+        The fitted scale is ``log(y)`` with ``log_y=True`` (the Box–Cox transform with
+        ``boxcox_lambda``), else ``y``.
         """
         return self._latent_unit(self._unit(self._check_X(X)), return_cov)
 
@@ -153,7 +230,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         """Mean, std, and the central ``level`` interval at ``X`` from one posterior evaluation.
 
         Returns ``(mean, std, low, high)`` on the response scale: log-normal moments and exact
-        quantiles with ``log_y``, Gaussian ones otherwise. ``include_noise`` adds the fitted
+        quantiles with ``log_y`` (Gauss–Hermite moments and exact quantiles with
+        ``boxcox_lambda``), Gaussian ones otherwise. ``include_noise`` adds the fitted
         run-to-run noise (compare with held-out runs) or leaves it out (the latent function).
         """
         if not 0 < level < 1:
@@ -168,10 +246,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
             sd = np.sqrt(sd**2 + self.noise_variance_)
         z = norm.ppf(0.5 + level / 2)
         lo, hi = mu - z * sd, mu + z * sd
-        if self.log_y:
-            mean = np.exp(mu + 0.5 * sd**2)
-            return mean, mean * np.sqrt(np.expm1(sd**2)), np.exp(lo), np.exp(hi)
-        return mu, sd, lo, hi
+        mean, std = self.response_moments(mu, sd)
+        return mean, std, self.inverse_y(lo), self.inverse_y(hi)
 
     def predict(self, X, return_std=False, include_noise=True):
         """Predict responses at ``X`` (design coordinates).
@@ -184,7 +260,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         return (mean, std) if return_std else mean
 
     def predict_interval(self, X, level=0.95, include_noise=True):
-        """Central ``level`` predictive interval (exact quantiles, also for ``log_y``)."""
+        """Central ``level`` predictive interval (exact quantiles, also on a transformed
+        scale)."""
         return self.moments(X, level, include_noise)[2:]
 
     def sample_posterior(self, X, n_draws, random_state=None, method="auto", n_features=2000):
@@ -215,7 +292,7 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
             draws = self._sample_exact(X, n_draws, rng)
         else:
             draws = self._sample_pathwise(X, n_draws, rng, int(n_features))
-        return np.exp(draws) if self.log_y else draws
+        return self.inverse_y(draws)
 
     def _sample_exact(self, X, n_draws, rng):
         mu, cov = self.latent(X, return_cov=True)
@@ -276,6 +353,70 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         return tags
 
 
+@dataclass(frozen=True)
+class BoxCoxSelection:
+    """What :func:`select_boxcox_lambda` chose and why: the exponent with the smallest
+    response-scale cross-validated RMSE (``rmse`` per exponent of the grid)."""
+
+    lam: float
+    rmse: dict[float, float]
+    folds: int
+    repeats: int
+
+    def to_dict(self) -> dict:
+        return {"lambda": self.lam, "cv_rmse": {str(k): v for k, v in self.rmse.items()},
+                "folds": self.folds, "repeats": self.repeats}
+
+
+def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_state=0,
+                         **gp_options) -> BoxCoxSelection:
+    """Pick the Box–Cox exponent of a ``log_y`` surrogate by cross-validation on its training
+    runs, on the response's own scale (where held-out errors and variance-based indices are
+    judged).
+
+    For each λ of ``grid`` a :class:`GPSurrogate` (``gp_options``) is fitted to all runs; then
+    ``repeats`` shuffles of ``folds``-fold cross-validation predict every run from the others
+    (predictive response-scale mean, noise included), each fold's hyperparameters refitted by
+    marginal likelihood from the full fit's (one optimiser start: the full fit is a good one,
+    and a fold must not keep hyperparameters that saw its held-out runs — held fixed, they
+    favour the larger exponents). The λ with the smallest mean RMSE wins (ties: the smaller
+    |λ|); λ = 0 is the log.
+    """
+    from sklearn.model_selection import KFold
+
+    grid = tuple(float(v) for v in grid)
+    if not grid or any(not -1.0 <= v <= 1.0 for v in grid):
+        raise ValueError(f"grid={grid!r}; need one or more exponents in [-1, 1]")
+    for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(y) < 2 * folds:
+        raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    gp_options = dict(gp_options, log_y=True)
+    gp_options.setdefault("random_state", random_state)
+    rmse = {}
+    for lam in grid:
+        full = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
+        Xu = full._unit(X)
+        z = (full.transform_y(y) - full.y_mean_) / full.y_scale_
+        err2 = 0.0
+        for r in range(int(repeats)):
+            pred = np.empty_like(y)
+            split = KFold(int(folds), shuffle=True, random_state=random_state + r)
+            for train, test in split.split(Xu):
+                gp = GaussianProcessRegressor(full.kernel_, alpha=1e-10, normalize_y=False,
+                                              n_restarts_optimizer=0).fit(Xu[train], z[train])
+                m, sd = gp.predict(Xu[test], return_std=True)
+                pred[test] = full.response_moments(full.y_mean_ + full.y_scale_ * m,
+                                                   full.y_scale_ * sd)[0]
+            err2 += float(np.mean((pred - y) ** 2))
+        rmse[lam] = float(np.sqrt(err2 / repeats))
+    best = min(grid, key=lambda v: (rmse[v], abs(v)))
+    return BoxCoxSelection(best, rmse, int(folds), int(repeats))
+
+
 def _validate_responses(frame, names: Sequence[str]) -> dict[str, np.ndarray]:
     out = {}
     for name in names:
@@ -308,15 +449,22 @@ class SurrogateSet:
     @classmethod
     def fit(cls, space: ParameterSpace, X_physical, responses: Mapping[str, Sequence[float]], *,
             log_y: Mapping[str, bool] | bool = False, kernel="matern52", noise=True,
-            n_restarts_optimizer=2, random_state=0, meta=None) -> SurrogateSet:
+            n_restarts_optimizer=2, random_state=0, meta=None,
+            boxcox: Mapping[str, float | None] | str | None = None) -> SurrogateSet:
         """Fit one surrogate per entry of ``responses`` (a dict or a DataFrame of columns).
 
         Rows with a non-finite response are refused (drop failed runs first, explicitly).
+        ``boxcox``: ``None`` fits the ``log_y`` responses on the log; ``"select"`` picks each
+        one's Box–Cox exponent by :func:`select_boxcox_lambda` (the choice and its CV errors go
+        into ``meta["boxcox"]``); a mapping gives the exponents by response.
         """
+        if not (boxcox is None or boxcox == "select" or isinstance(boxcox, Mapping)):
+            raise ValueError(f"boxcox={boxcox!r}; allowed: None, 'select', or a mapping "
+                             "response -> exponent")
         X = space.to_design(space.check_matrix(X_physical))
         names = list(responses.keys()) if isinstance(responses, Mapping) else list(responses)
         ys = _validate_responses(responses, names)
-        models = {}
+        models, selections = {}, {}
         for name, y in ys.items():
             if y.shape != (len(X),):
                 raise ValueError(f"response {name!r} has {y.size} values for {len(X)} points")
@@ -325,10 +473,19 @@ class SurrogateSet:
                 raise ValueError(f"response {name!r} has {int(bad.sum())} non-finite values "
                                  f"(first at row {int(np.flatnonzero(bad)[0])}); drop failed runs")
             lg = log_y.get(name, False) if isinstance(log_y, Mapping) else bool(log_y)
-            models[name] = GPSurrogate(kernel=kernel, bounds=space.design_bounds, log_y=lg,
-                                       noise=noise, n_restarts_optimizer=n_restarts_optimizer,
-                                       random_state=random_state).fit(X, y)
-        return cls(space, models, None, dict(meta or {}, n_train=len(X)))
+            options = dict(kernel=kernel, bounds=space.design_bounds, log_y=lg, noise=noise,
+                           n_restarts_optimizer=n_restarts_optimizer, random_state=random_state)
+            lam = None
+            if lg and boxcox == "select":
+                chosen = select_boxcox_lambda(X, y, random_state=random_state, **{
+                    k: v for k, v in options.items() if k not in ("log_y", "random_state")})
+                selections[name] = chosen.to_dict()
+                lam = chosen.lam
+            elif isinstance(boxcox, Mapping) and boxcox.get(name) is not None:
+                lam = float(boxcox[name])
+            models[name] = GPSurrogate(boxcox_lambda=lam, **options).fit(X, y)
+        extra = {"boxcox": selections} if selections else {}
+        return cls(space, models, None, dict(meta or {}, n_train=len(X), **extra))
 
     def fit_curves(self, X_physical, curves, **options) -> SurrogateSet:
         """Fit and attach a :class:`~cohesion_sa.curve_surrogate.CurveSurrogate`; returns self.

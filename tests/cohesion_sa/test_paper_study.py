@@ -93,3 +93,41 @@ def test_study_command_on_a_study_file_gives_direct_and_gp_indices(tmp_path, cap
         # G is hard for a smooth GP, so a looser 0.1
         st = np.array([by_method[method]["ST"][n] for n in ("x1", "x2", "x3")])
         np.testing.assert_allclose(st, exact["ST"], atol=tol, err_msg=method)
+
+
+def test_a_study_can_fit_its_gps_on_cross_validated_box_cox_scales(tmp_path):
+    """y_transform = "boxcox": each response's exponent is chosen on the training runs and the
+    choice (with its CV table) is in the summary and the report."""
+    space = ParameterSpace(tuple(Parameter(p.name, p.low, p.high, p.unit, p.scale,
+                                           levels=(p.low, p.high))
+                                 for p in paper_space().parameters))
+    plan = StudyPlan(model=PaperLike(), space=space, design=designs.factorial(space),
+                     training=designs.lhs(space, 24, seed=2),
+                     validation=designs.lhs(space, 8, seed=1), gp_sobol_N=128, gp_draws=8,
+                     responses=("F_max", "stiffness"), y_transform="boxcox")
+    summary = run_study(plan, tmp_path / "store", tmp_path / "out", backend="serial",
+                        progress=False)
+    sel = summary["boxcox_selection"]
+    assert set(sel) == {"F_max", "stiffness"}
+    for r, row in sel.items():
+        table = {float(k): v for k, v in row["cv_rmse"].items()}
+        assert row["lambda"] == min(table, key=table.get)
+        expect = "log" if row["lambda"] == 0 else f"boxcox {row['lambda']:g}"
+        assert summary["gp_scale"][r] == expect
+    assert "GP fitted scale:" in (tmp_path / "out" / "report.html").read_text()
+
+
+def test_a_study_file_with_an_unknown_gp_scale_is_refused(tmp_path):
+    import pytest
+
+    from cohesion_sa.paper_study import plan_from_study
+    from cohesion_sa.study import load_study
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(
+        'name = "g"\n[model]\nname = "sobol_g"\nconfig = { a = [0.0, 1.0] }\n'
+        '[space]\npreset = "model"\n[design]\nscheme = "lhs"\nsize = 8\nseed = 1\n'
+        '[store]\npath = "store"\n'
+        '[analyses]\ny_transform = "sqrt"\n')
+    with pytest.raises(ValueError, match=r"y_transform = 'sqrt'; allowed: log, boxcox"):
+        plan_from_study(load_study(toml))
