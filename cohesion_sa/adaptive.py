@@ -86,8 +86,9 @@ def _batch(surrogates, candidates_unit: np.ndarray, size: int,
     ``scale="fitted"`` takes the variance on the scale the GP was fitted on (``log y`` for
     ``log_y`` surrogates); ``scale="response"`` the log-normal variance on the response's own
     scale, ``exp(2μ + s²) (exp(s²) − 1)`` with μ the current latent mean of ``log y`` and s² the
-    conditional latent variance (a Box–Cox scale: the same variance by Gauss–Hermite) — the scale a held-out R² is judged on, which sends runs where
-    the response is both large and uncertain. The conditional variance does not depend on the
+    conditional latent variance (on a Box–Cox scale, the same variance by Gauss–Hermite) — the
+    scale a held-out R² is judged on, which sends runs where the response is both large and
+    uncertain. The conditional variance does not depend on the
     unknown responses; μ is held at the current fit's.
     """
     if scale not in ("fitted", "response"):

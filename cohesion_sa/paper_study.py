@@ -148,6 +148,10 @@ def plan_from_study(study, *, default_training: int = 48,
     )
 
 
+def _scale_name(lam) -> str:
+    return "identity" if lam is None else "log" if lam == 0.0 else f"boxcox {lam:g}"
+
+
 def _transform_note(surrogates) -> str:
     """One line on the GPs' fitted scales (and how a Box–Cox exponent was chosen)."""
     parts = []
@@ -329,8 +333,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
                                 for name, row in frame.iterrows() for idx in ("S1", "ST")}
                         for label, frame in comparisons.items()},
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
-        "gp_scale": {r: ("log" if m._lambda == 0.0 else f"boxcox {m._lambda:g}")
-                     for r, m in surrogates.models.items()},
+        "gp_scale": {r: _scale_name(m._lambda) for r, m in surrogates.models.items()},
         "boxcox_selection": surrogates.meta.get("boxcox", {}),
         "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
                    "S1": dict(zip(res.names, map(float, res.S1), strict=True)),

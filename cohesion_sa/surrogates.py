@@ -39,7 +39,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .space import ParameterSpace
 
 KERNELS = ("matern52", "matern32", "rbf")
-FILE_FORMAT = "cohesion-sa-surrogates/1"
+FILE_FORMAT = "cohesion-sa-surrogates/2"  # /2: GPs may have a Box–Cox scale
+READABLE_FORMATS = ("cohesion-sa-surrogates/1", FILE_FORMAT)
 BOXCOX_GRID = (0.0, 0.1, 0.2, 0.3, 0.5)  # exponents tried by select_boxcox_lambda
 # Gauss–Hermite rule for response-scale moments of a Box–Cox latent (exact for polynomials of
 # degree < 2·40; the inverse transform is smooth over the few latent sd that matter)
@@ -62,9 +63,11 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         :meth:`predict_interval`).
     boxcox_lambda : float or None
         With ``log_y``, fit the Box–Cox transform ``(y^λ − 1)/λ`` instead of the log (``None``
-        or 0: the log), −1 ≤ λ ≤ 1. Response-scale moments then come from a Gauss–Hermite rule,
-        quantiles and posterior draws from the exact inverse; a latent value below −1/λ (λ > 0),
-        outside the transform's range, maps to y = 0, the end of that range.
+        or 0: the log), 0 ≤ λ ≤ 1 (a negative λ bounds the fitted scale from above, so a
+        Gaussian latent has an infinite response-scale mean: refused). Response-scale moments
+        then come from a Gauss–Hermite rule, quantiles and posterior draws from the exact
+        inverse; a latent value below −1/λ, outside the transform's range, maps to y = 0, the
+        end of that range.
     noise : bool
         Add a fitted white-noise term (recommended for DEM responses).
     noise_bounds : tuple of float
@@ -116,9 +119,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
             if not self.log_y:
                 raise ValueError(f"boxcox_lambda={lam!r} needs log_y=True (the transform "
                                  "generalises the log)")
-            if (isinstance(lam, bool) or not isinstance(lam, (int, float, np.floating))
-                    or not -1.0 <= float(lam) <= 1.0):
-                raise ValueError(f"boxcox_lambda={lam!r}; need a number in [-1, 1] or None")
+            if not _is_real(lam) or not 0.0 <= float(lam) <= 1.0:
+                raise ValueError(f"boxcox_lambda={lam!r}; need a number in [0, 1] or None")
         X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
         if self.log_y:
             if np.any(y <= 0):
@@ -182,9 +184,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         if lam == 0.0:
             return np.exp(z)
         base = 1.0 + lam * z
-        with np.errstate(divide="ignore"):
-            return np.where(base > 0.0, np.exp(np.log(np.where(base > 0.0, base, 1.0)) / lam),
-                            0.0 if lam > 0 else np.inf)
+        y = np.exp(np.log(np.where(base > 0.0, base, 1.0)) / lam)
+        return np.where(base > 0.0, y, np.where(np.isnan(z), np.nan, 0.0))
 
     def response_moments(self, mu, sd):
         """Mean and standard deviation on the response scale of a latent N(mu, sd²) on the
@@ -376,17 +377,22 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_s
 
     For each λ of ``grid`` a :class:`GPSurrogate` (``gp_options``) is fitted to all runs; then
     ``repeats`` shuffles of ``folds``-fold cross-validation predict every run from the others
-    (predictive response-scale mean, noise included), each fold's hyperparameters refitted by
-    marginal likelihood from the full fit's (one optimiser start: the full fit is a good one,
-    and a fold must not keep hyperparameters that saw its held-out runs — held fixed, they
-    favour the larger exponents). The λ with the smallest mean RMSE wins (ties: the smaller
-    |λ|); λ = 0 is the log.
+    (predictive response-scale mean, noise included): each fold standardises its own
+    training runs and refits the hyperparameters by marginal likelihood, with one optimiser
+    start at the full fit's optimum (a cheap good start; the optimum found is the fold's
+    own — hyperparameters held fixed at the full fit's, which saw the held-out runs, favoured
+    the larger exponents). The λ with the smallest mean RMSE wins (ties: the smaller λ);
+    λ = 0 is the log. The same ``random_state`` gives the same table.
     """
     from sklearn.model_selection import KFold
 
+    given = grid
+    if (isinstance(grid, (str, bytes)) or not isinstance(grid, Sequence) or not grid
+            or not all(_is_real(v) and 0.0 <= float(v) <= 1.0 for v in grid)):
+        raise ValueError(f"grid={given!r}; need a sequence of one or more exponents in [0, 1]")
     grid = tuple(float(v) for v in grid)
-    if not grid or any(not -1.0 <= v <= 1.0 for v in grid):
-        raise ValueError(f"grid={grid!r}; need one or more exponents in [-1, 1]")
+    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
+        raise ValueError(f"random_state={random_state!r}; need an integer seed")
     for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
@@ -399,22 +405,27 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_s
     rmse = {}
     for lam in grid:
         full = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
-        Xu = full._unit(X)
-        z = (full.transform_y(y) - full.y_mean_) / full.y_scale_
+        Xu = full._unit(X)  # the unit cube of the bounds given (or of all runs' range)
+        t = full.transform_y(y)
         err2 = 0.0
         for r in range(int(repeats)):
             pred = np.empty_like(y)
-            split = KFold(int(folds), shuffle=True, random_state=random_state + r)
+            split = KFold(int(folds), shuffle=True, random_state=int(random_state) + 1000 * r)
             for train, test in split.split(Xu):
+                mean, scale = float(t[train].mean()), float(t[train].std()) or 1.0
                 gp = GaussianProcessRegressor(full.kernel_, alpha=1e-10, normalize_y=False,
-                                              n_restarts_optimizer=0).fit(Xu[train], z[train])
+                                              n_restarts_optimizer=0)
+                gp.fit(Xu[train], (t[train] - mean) / scale)
                 m, sd = gp.predict(Xu[test], return_std=True)
-                pred[test] = full.response_moments(full.y_mean_ + full.y_scale_ * m,
-                                                   full.y_scale_ * sd)[0]
+                pred[test] = full.response_moments(mean + scale * m, scale * sd)[0]
             err2 += float(np.mean((pred - y) ** 2))
         rmse[lam] = float(np.sqrt(err2 / repeats))
     best = min(grid, key=lambda v: (rmse[v], abs(v)))
     return BoxCoxSelection(best, rmse, int(folds), int(repeats))
+
+
+def _is_real(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float, np.integer, np.floating))
 
 
 def _validate_responses(frame, names: Sequence[str]) -> dict[str, np.ndarray]:
@@ -464,6 +475,11 @@ class SurrogateSet:
         X = space.to_design(space.check_matrix(X_physical))
         names = list(responses.keys()) if isinstance(responses, Mapping) else list(responses)
         ys = _validate_responses(responses, names)
+        if isinstance(boxcox, Mapping):
+            unknown = sorted(set(boxcox) - set(names))
+            if unknown:
+                raise ValueError(f"boxcox names {', '.join(map(repr, unknown))}, not responses "
+                                 f"of this set ({', '.join(names)})")
         models, selections = {}, {}
         for name, y in ys.items():
             if y.shape != (len(X),):
@@ -482,7 +498,7 @@ class SurrogateSet:
                 selections[name] = chosen.to_dict()
                 lam = chosen.lam
             elif isinstance(boxcox, Mapping) and boxcox.get(name) is not None:
-                lam = float(boxcox[name])
+                lam = boxcox[name]  # validated by GPSurrogate.fit, which names it
             models[name] = GPSurrogate(boxcox_lambda=lam, **options).fit(X, y)
         extra = {"boxcox": selections} if selections else {}
         return cls(space, models, None, dict(meta or {}, n_train=len(X), **extra))
@@ -539,7 +555,7 @@ class SurrogateSet:
             payload = joblib.load(path)
         except Exception as err:
             raise ValueError(f"{path} is not a cohesion-sa surrogate file ({err})") from None
-        if not isinstance(payload, dict) or payload.get("format") != FILE_FORMAT:
+        if not isinstance(payload, dict) or payload.get("format") not in READABLE_FORMATS:
             raise ValueError(f"{path} is not a cohesion-sa surrogate file "
                              f"(expected format {FILE_FORMAT!r})")
         return cls(ParameterSpace.from_dict(payload["space"]), payload["models"],
