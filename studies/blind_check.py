@@ -35,6 +35,11 @@ one diagnosis < 30 min on this machine.
 Prints one JSON object (the scores); writes ``scores.json``, ``cases.csv`` (one row per
 diagnosis), ``confusion.png`` and each case's CSV/JSON/overlay under ``--out``. Finished cases
 and diagnoses on disk are reused, so an interrupted check resumes.
+
+    python studies/blind_check.py --rescore OUT [OUT ...]
+
+scores finished checks again under the current decision rules, from their diagnosis JSON alone
+(no DEM run, no library): each set and the pooled cases, one JSON object.
 """
 
 from __future__ import annotations
@@ -266,21 +271,27 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     """A diagnosis' verdict had the DEM veto (:func:`cohesion_sa.gap.pipeline.dem_veto`) used
     ``veto_level``, a DEM closing rule (:func:`leaves_gap`) ``close_level`` (None: no veto / no
     DEM closing rule) and, if given, the emulated closing level ``fit_level``
-    (:func:`emulated_answer`; None: the diagnosis' own): a function of the candidates, the
-    baseline's emulated fit and the DEM p-values, all in the diagnosis JSON."""
+    (:func:`emulated_answer`; None: the diagnosis' own), the refutation rule applied last as
+    in the diagnosis (:func:`cohesion_sa.gap.pipeline.dem_refutes`; also to diagnoses made
+    before it existed): a function of the candidates, the baseline's emulated fit and the DEM
+    gaps and p-values, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import vetoes
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, dem_refutes, vetoes
 
     res = dict(res)
     veto = res.get("dem_veto")
+    refuted = res.get("dem_refuted")
     if fit_level is not None:
         ev, eb = emulated_answer(res, fit_level)
     elif veto:
         ev, eb = veto["emulated_verdict"], veto["emulated_best"]
+    elif refuted:
+        ev, eb = "explained", refuted["emulated_best"]
     else:
         ev, eb = res["verdict"], res["best"]
     conf = res.get("dem_confirmation") or {}
-    confirmed = veto["emulated_best"] if veto else res["best"]
+    confirmed = (veto["emulated_best"] if veto else refuted["emulated_best"] if refuted
+                 else res["best"])
     if conf and eb != confirmed:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
@@ -290,6 +301,10 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "no_gap", None
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
+    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after")):
+        p_before = conf.get("p_before")
+        gap = not fits or (p_before is not None and p_before < CONFIRM_LEVEL)
+        ev, eb = ("unexplained" if gap else "no_gap"), None
     res["verdict"], res["best"] = ev, eb
     return res
 
@@ -383,6 +398,46 @@ def confusion_png(path, rows, effects):
     return path
 
 
+def rescore(out_dirs) -> dict:
+    """Scores of finished blind checks under the current rules (:func:`at_levels` at
+    :data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL` and the current closing level), per set and
+    pooled; the predicted power of each case is read from the set's cases.csv."""
+    import pandas as pd
+
+    from cohesion_sa.gap.diagnose import CLOSE_LEVEL
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
+
+    keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
+            "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable")
+    out, pooled = {}, []
+    for d in map(Path, out_dirs):
+        specs_file = d / "specs.json"
+        if not specs_file.is_file():
+            raise SystemExit(f"{d} holds no blind check (no specs.json)")
+        specs = json.loads(specs_file.read_text())
+        power = {}
+        if (d / "cases.csv").is_file():
+            cases = pd.read_csv(d / "cases.csv")
+            power = dict(zip(cases["case"], cases["predicted_power"], strict=True))
+        rows = []
+        for spec in specs:
+            for variant in ("full", "removed") if spec["effect"] != "none" else ("full",):
+                f = d / "diagnoses" / f"{spec['name']}_{variant}" / "diagnosis.json"
+                if not f.is_file():
+                    raise SystemExit(f"{f} is missing: finish that check first")
+                res = at_levels(json.loads(f.read_text()), CONFIRM_LEVEL, None, CLOSE_LEVEL)
+                p = power.get(spec["name"])
+                rows.append({**_row(spec, variant, res),
+                             "predicted_power": None if p is None or p != p else float(p)})
+        sc = score(rows)
+        out[d.name] = {k: sc.get(k) for k in keys} | {"in_library": sc["in_library"]}
+        pooled += rows
+    sc = score(pooled)
+    out["pooled"] = {k: sc.get(k) for k in keys} | {"in_library": sc["in_library"],
+                                                   "effect_free": sc["effect_free"]}
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=18)
@@ -397,7 +452,13 @@ def main(argv=None) -> dict:
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
+    ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
+                    help="score finished checks again under the current rules, then exit")
     args = ap.parse_args(argv)
+    if args.rescore:
+        res = rescore(args.rescore)
+        print(json.dumps(res, indent=1, default=float))
+        return res
 
     from cohesion_sa.gap.pipeline import DEFAULT_CANDIDATES, EmulatorLibrary, build_library
 

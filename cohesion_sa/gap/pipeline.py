@@ -14,7 +14,8 @@ calibrated parameters and the best candidate at its own, each on the six packing
 :data:`CONFIRM_SEEDS`. The gap before and after that the report gives are those of the DEM
 runs, not of the emulators. The DEM runs also hold a veto (:func:`dem_veto`): a gap that rests
 on the baseline's emulated misfit stands only if the DEM runs of the calibrated baseline miss
-the lab too (:data:`CONFIRM_LEVEL`).
+the lab too (:data:`CONFIRM_LEVEL`); and a refutation (:func:`dem_refute`): a named effect
+stands only if its own DEM runs are no further from the lab than the baseline's.
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -284,6 +285,32 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnos
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
 
+def dem_refutes(verdict: str, gap_before, gap_after) -> bool:
+    """The refutation rule: an "explained" verdict falls when the full DEM runs of the
+    recalibrated best candidate are further from the lab than those of the calibrated baseline
+    (``gap_after > gap_before``): the named effect does not shrink the gap it is named for.
+
+    Scored on every stored blind check (five quick sets, the standard one; 96 in-library
+    cases): it changed three answers, each one where the emulators named a wrong effect whose
+    DEM gap grew 2.2-2.3x, and no right one (docs/STATUS.md, #6 session 7)."""
+    return (verdict == "explained" and gap_before is not None and gap_after is not None
+            and bool(gap_after > gap_before))
+
+
+def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
+    """The diagnosis after the refutation rule (:func:`dem_refutes`): a refuted "explained"
+    becomes "unexplained" where a gap stands (the baseline misses the lab, emulated or by the
+    DEM check), else "no_gap"."""
+    import dataclasses
+
+    if confirmation is None or not dem_refutes(diagnosis.verdict, confirmation.gap_before,
+                                               confirmation.gap_after):
+        return diagnosis
+    gap = not diagnosis.baseline.fits or confirmation.confirms_gap
+    return dataclasses.replace(diagnosis, verdict="unexplained" if gap else "no_gap",
+                               best=None)
+
+
 def _emulated_curve(emulator, params, grid):
     """The emulated curve at ``params`` on ``grid``, or None for an emulator without curves."""
     try:
@@ -294,8 +321,9 @@ def _emulated_curve(emulator, params, grid):
 
 
 def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
-                 library: EmulatorLibrary | None = None):
-    """Lab replicates, baseline and extended model curves; the feature z-scores beside them."""
+                 library: EmulatorLibrary | None = None, refuted: str | None = None):
+    """Lab replicates, baseline and extended model curves; the feature z-scores beside them
+    (``refuted``: the candidate whose DEM runs the refutation rule set aside, drawn as such)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -311,10 +339,12 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
         for i, c in enumerate(confirmation.baseline_curves):
             ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8,
                     label=f"baseline DEM (gap {confirmation.gap_before:.2f})" if i == 0 else None)
+        name = diagnosis.best or refuted
         for i, c in enumerate(confirmation.extended_curves or ()):
             ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8,
-                    label=f"+ {diagnosis.best} DEM (gap {confirmation.gap_after:.2f})"
-                    if i == 0 else None)
+                    ls="-" if diagnosis.best else "--",
+                    label=f"+ {name} DEM (gap {confirmation.gap_after:.2f}"
+                    + (")" if diagnosis.best else ", refuted)") if i == 0 else None)
     elif library is not None:
         u_end = max(float(c[-1, 0]) for c in lab_curves.values())
         grid = np.linspace(0.0, 1.3 * u_end, 300)
@@ -401,6 +431,11 @@ def summary_text(result: dict) -> str:
                      f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g})"
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
+    refuted = result.get("dem_refuted")
+    if refuted:  # right under the verdict, as the veto
+        lines.insert(1, f"the emulators named {refuted['emulated_best']}, but its DEM runs miss "
+                     f"the lab by more than the baseline's (gap {refuted['gap_before']:.2f} -> "
+                     f"{refuted['gap_after']:.2f}): refuted, not an explanation")
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -467,11 +502,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                         seed=seed)
     conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed,
                     store=store) if confirm_runs else None)
-    d = dem_veto(emulated, conf)
+    vetoed = dem_veto(emulated, conf)
+    d = dem_refute(vetoed, conf)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
-    if d is not emulated:
+    if vetoed is not emulated:
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL}
+    if d is not vetoed:
+        result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
+                                 "gap_after": conf.gap_after}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:
@@ -480,7 +519,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library))
+        refuted = result.get("dem_refuted", {}).get("emulated_best")
+        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library,
+                                                 refuted=refuted))
         result["report_md"] = str(out / "report.md")
         (out / "report.md").write_text(report_markdown(result, d))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))

@@ -137,3 +137,23 @@ def test_rescoring_at_other_levels_starts_from_the_emulated_answer():
     assert moved["best"] == "weak_plane"  # the next supported candidate that closes
     assert moved["dem_confirmation"]["shrink"] is None  # the DEM ran residual, not weak_plane
     assert blind.at_levels(e, 0.1, None, 0.5)["verdict"] == "unexplained"
+
+
+def test_rescoring_applies_the_refutation_rule_also_to_older_diagnoses():
+    # a diagnosis JSON from before the rule: "explained" whose DEM gap grew 1.24 -> 2.9
+    old = _result("explained", "compliance", 0.001, 0.005, 0.0002)
+    old["dem_confirmation"].update(gap_before=1.24, gap_after=2.9)
+    assert blind.at_levels(old, 0.1)["verdict"] == "unexplained"
+    # as the diagnosis writes it now: the refuted candidate is the emulated answer
+    new = _result("unexplained", None, 0.001, 0.005, 0.0002)
+    new["dem_confirmation"].update(gap_before=1.24, gap_after=2.9)
+    new["dem_refuted"] = {"emulated_best": "compliance", "gap_before": 1.24, "gap_after": 2.9}
+    assert blind.at_levels(new, 0.1)["verdict"] == "unexplained"
+    # another candidate than the refuted one (an emulated closing level): its DEM is not known
+    new["candidates"] = [{"name": "compliance", "supported": True, "p_value": 0.03},
+                         {"name": "weibull", "supported": True, "p_value": 0.3}]
+    moved = blind.at_levels(new, 0.1, None, 0.05)
+    assert (moved["verdict"], moved["best"]) == ("explained", "weibull")
+    shrunk = _result("explained", "compliance", 0.001, 0.005, 0.3)
+    shrunk["dem_confirmation"].update(gap_before=1.24, gap_after=0.3)
+    assert blind.at_levels(shrunk, 0.1)["best"] == "compliance"

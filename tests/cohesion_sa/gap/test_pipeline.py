@@ -165,3 +165,45 @@ def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tm
         f.stat().st_mtime for f in first]  # reused, not run again
     for a, b in zip(direct, again, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "verdict, baseline_p, dem_p, before, after, want",
+    [
+        ("explained", 0.001, 0.005, 1.24, 2.90, "unexplained"),  # the named effect's DEM is worse
+        ("explained", 0.001, 0.005, 1.24, 0.30, "explained"),    # it shrinks: it stands
+        ("explained", 0.001, 0.005, 1.24, 1.24, "explained"),    # no worse: it stands
+        ("explained", 0.50, 0.40, 0.20, 0.90, "no_gap"),  # strong-evidence claim, no gap anywhere
+        ("explained", 0.50, 0.02, 0.80, 1.50, "unexplained"),    # the DEM shows a gap
+        ("unexplained", 0.001, 0.005, 1.24, None, "unexplained"),
+    ],
+)
+def test_dem_refutation(verdict, baseline_p, dem_p, before, after, want):
+    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import Confirmation, dem_refute
+
+    base = ModelFit("baseline", None, baseline_p, {}, 0.5)
+    d = Diagnosis(verdict, "compliance" if verdict == "explained" else None, base)
+    conf = Confirmation((0, 1), [], before, [] if after is not None else None, after, dem_p)
+    out = dem_refute(d, conf)
+    assert out.verdict == want
+    assert (out.best is None) == (want != "explained")
+    assert (out is d) == (want == verdict)
+    assert dem_refute(d, None) is d
+
+
+def test_summary_puts_a_refutation_under_the_verdict():
+    from cohesion_sa.gap.pipeline import summary_text
+
+    result = {"verdict": "unexplained", "best": None, "alternatives": [], "gap_before": 1.8,
+              "baseline": {"p_value": 0.0002, "regions": {"pre_peak": ["drops"]}},
+              "candidates": [], "dem_confirmation": {"seeds": [0, 1, 2, 3, 4, 5],
+                                                     "gap_before": 1.24, "p_before": 0.006,
+                                                     "gap_after": 2.9, "p_after": 0.0002,
+                                                     "shrink": -1.34},
+              "dem_refuted": {"emulated_best": "compliance", "gap_before": 1.24,
+                              "gap_after": 2.9}}
+    lines = summary_text(result).splitlines()
+    assert lines[0] == "verdict: unexplained"
+    assert lines[1] == ("the emulators named compliance, but its DEM runs miss the lab by more "
+                        "than the baseline's (gap 1.24 -> 2.90): refuted, not an explanation")
