@@ -359,6 +359,15 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
                         label=f"+ {best.name} (emulated, gap {diagnosis.gap_after:.2f})")
     ax.set_xlabel("grip displacement (mm)")
     ax.set_ylabel("force (N)")
+    # a specimen's snap-back at rupture can drive the grip force negative for a sample or two,
+    # to a few times the peak: below -10 % of the highest peak the axis cuts it off
+    drawn = [ln.get_ydata() for ln in ax.get_lines()]
+    top = max((float(np.nanmax(y)) for y in drawn if len(y)), default=0.0)
+    low = min((float(np.nanmin(y)) for y in drawn if len(y)), default=0.0)
+    if top > 0 and low < -0.1 * top:
+        ax.set_ylim(-0.1 * top, 1.08 * top)
+        ax.text(0.99, 0.02, "rupture recoil below the axis: cut off", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=7, color="0.4")
     ax.set_title(f"diagnosis: {diagnosis.verdict}" + (f" — {diagnosis.best}"
                                                        if diagnosis.best else ""))
     ax.legend(fontsize=8)
