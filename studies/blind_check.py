@@ -301,9 +301,10 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "no_gap", None
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
-    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after")):
+    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after")):
         p_before = conf.get("p_before")
-        gap = not fits or (p_before is not None and p_before < CONFIRM_LEVEL)
+        level = CONFIRM_LEVEL if veto_level is None else veto_level
+        gap = not fits or (p_before is not None and p_before < level)
         ev, eb = ("unexplained" if gap else "no_gap"), None
     res["verdict"], res["best"] = ev, eb
     return res
@@ -401,7 +402,8 @@ def confusion_png(path, rows, effects):
 def rescore(out_dirs) -> dict:
     """Scores of finished blind checks under the current rules (:func:`at_levels` at
     :data:`cohesion_sa.gap.pipeline.CONFIRM_LEVEL` and the current closing level), per set and
-    pooled; the predicted power of each case is read from the set's cases.csv."""
+    pooled; the predicted power of each case is read from the set's cases.csv. The candidates'
+    likelihood ratios and support flags are as the diagnosis stored them."""
     import pandas as pd
 
     from cohesion_sa.gap.diagnose import CLOSE_LEVEL
@@ -416,9 +418,12 @@ def rescore(out_dirs) -> dict:
             raise SystemExit(f"{d} holds no blind check (no specs.json)")
         specs = json.loads(specs_file.read_text())
         power = {}
-        if (d / "cases.csv").is_file():
-            cases = pd.read_csv(d / "cases.csv")
-            power = dict(zip(cases["case"], cases["predicted_power"], strict=True))
+        cases = pd.read_csv(d / "cases.csv") if (d / "cases.csv").is_file() else None
+        if cases is not None and "predicted_power" in cases:
+            power = dict(zip(cases["case"], cases["predicted_power"], strict=False))
+        else:
+            print(f"{d}: no predicted powers (cases.csv), so no identifiable-case scores",
+                  file=sys.stderr)
         rows = []
         for spec in specs:
             for variant in ("full", "removed") if spec["effect"] != "none" else ("full",):

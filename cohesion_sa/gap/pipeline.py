@@ -285,16 +285,23 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnos
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
 
-def dem_refutes(verdict: str, gap_before, gap_after) -> bool:
+def dem_refutes(verdict: str, gap_before, gap_after, p_after) -> bool:
     """The refutation rule: an "explained" verdict falls when the full DEM runs of the
-    recalibrated best candidate are further from the lab than those of the calibrated baseline
-    (``gap_after > gap_before``): the named effect does not shrink the gap it is named for.
+    recalibrated best candidate miss the lab (``p_after`` below
+    :data:`cohesion_sa.gap.diagnose.GAP_LEVEL`, the level a gap is declared at) and are
+    further from it than those of the calibrated baseline (``gap_after > gap_before``): the
+    named effect does not shrink the gap it is named for. Both, because six DEM specimens
+    estimate a gap with scatter: a right effect calibrated a little off can come out with a
+    slightly larger gap than the baseline's (seen in an early blind check: weak plane, gap 0.83
+    -> 1.37) while its runs still fit the lab.
 
     Scored on every stored blind check (five quick sets, the standard one; 96 in-library
     cases): it changed three answers, each one where the emulators named a wrong effect whose
-    DEM gap grew 2.2-2.3x, and no right one (docs/STATUS.md, #6 session 7)."""
+    DEM gap grew 2.2-2.3x at p_after <= 0.0007, and no right one (docs/STATUS.md, #6
+    session 7)."""
     return (verdict == "explained" and gap_before is not None and gap_after is not None
-            and bool(gap_after > gap_before))
+            and p_after is not None and bool(gap_after > gap_before)
+            and bool(p_after < GAP_LEVEL))
 
 
 def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
@@ -304,7 +311,7 @@ def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagn
     import dataclasses
 
     if confirmation is None or not dem_refutes(diagnosis.verdict, confirmation.gap_before,
-                                               confirmation.gap_after):
+                                               confirmation.gap_after, confirmation.p_after):
         return diagnosis
     gap = not diagnosis.baseline.fits or confirmation.confirms_gap
     return dataclasses.replace(diagnosis, verdict="unexplained" if gap else "no_gap",
@@ -320,10 +327,36 @@ def _emulated_curve(emulator, params, grid):
         return None
 
 
+def _finite_lines(ax):
+    ys = (np.asarray(ln.get_ydata(), dtype=float) for ln in ax.get_lines())
+    return [y for y in ys if np.isfinite(y).any()]
+
+
+def _recoil_only_below(ax, frac: float) -> bool:
+    """Whether the curves drawn on ``ax`` go below ``-frac`` times the highest peak, and only
+    after their own peaks (a rupture's recoil, not a force offset or a failed run)."""
+    lines = _finite_lines(ax)
+    if not lines:
+        return False
+    top = max(float(np.max(y[np.isfinite(y)])) for y in lines)
+    if not top > 0:
+        return False
+    deep = False
+    for y in lines:
+        y = np.where(np.isfinite(y), y, 0.0)
+        k = int(np.argmax(y))
+        if np.any(y[: k + 1] < -frac * top):
+            return False  # below the axis before the peak: show everything
+        deep |= bool(np.any(y[k:] < -frac * top))
+    return deep
+
+
 def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
-                 library: EmulatorLibrary | None = None, refuted: str | None = None):
+                 library: EmulatorLibrary | None = None,
+                 set_aside: tuple[str, str] | None = None):
     """Lab replicates, baseline and extended model curves; the feature z-scores beside them
-    (``refuted``: the candidate whose DEM runs the refutation rule set aside, drawn as such)."""
+    (``set_aside``: (candidate, why) when the DEM check set the emulators' answer aside -- its
+    DEM runs are drawn dashed and labelled so)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -339,12 +372,12 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
         for i, c in enumerate(confirmation.baseline_curves):
             ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8,
                     label=f"baseline DEM (gap {confirmation.gap_before:.2f})" if i == 0 else None)
-        name = diagnosis.best or refuted
+        name, why = ((diagnosis.best, None) if diagnosis.best or set_aside is None
+                     else set_aside)
         for i, c in enumerate(confirmation.extended_curves or ()):
-            ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8,
-                    ls="-" if diagnosis.best else "--",
+            ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8, ls="--" if why else "-",
                     label=f"+ {name} DEM (gap {confirmation.gap_after:.2f}"
-                    + (")" if diagnosis.best else ", refuted)") if i == 0 else None)
+                    + (f", {why})" if why else ")") if i == 0 else None)
     elif library is not None:
         u_end = max(float(c[-1, 0]) for c in lab_curves.values())
         grid = np.linspace(0.0, 1.3 * u_end, 300)
@@ -361,10 +394,8 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     ax.set_ylabel("force (N)")
     # a specimen's snap-back at rupture can drive the grip force negative for a sample or two,
     # to a few times the peak: below -10 % of the highest peak the axis cuts it off
-    drawn = [ln.get_ydata() for ln in ax.get_lines()]
-    top = max((float(np.nanmax(y)) for y in drawn if len(y)), default=0.0)
-    low = min((float(np.nanmin(y)) for y in drawn if len(y)), default=0.0)
-    if top > 0 and low < -0.1 * top:
+    if _recoil_only_below(ax, 0.1):
+        top = max(float(np.max(y[np.isfinite(y)])) for y in _finite_lines(ax))
         ax.set_ylim(-0.1 * top, 1.08 * top)
         ax.text(0.99, 0.02, "rupture recoil below the axis: cut off", transform=ax.transAxes,
                 ha="right", va="bottom", fontsize=7, color="0.4")
@@ -528,9 +559,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        refuted = result.get("dem_refuted", {}).get("emulated_best")
+        set_aside = ((result["dem_refuted"]["emulated_best"], "refuted")
+                     if "dem_refuted" in result else
+                     (emulated.best, "no gap by the DEM") if "dem_veto" in result
+                     and emulated.best else None)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library,
-                                                 refuted=refuted))
+                                                 set_aside=set_aside))
         result["report_md"] = str(out / "report.md")
         (out / "report.md").write_text(report_markdown(result, d))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))

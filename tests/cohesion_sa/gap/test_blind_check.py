@@ -154,6 +154,17 @@ def test_rescoring_applies_the_refutation_rule_also_to_older_diagnoses():
                          {"name": "weibull", "supported": True, "p_value": 0.3}]
     moved = blind.at_levels(new, 0.1, None, 0.05)
     assert (moved["verdict"], moved["best"]) == ("explained", "weibull")
+    # the baseline fits (emulated): whether a gap stands is the DEM check's, at the rescoring's
+    # own veto level (p_before 0.05: a gap at 0.1, none at 0.01)
+    fit = _result("unexplained", None, 0.5, 0.05, 0.0002)
+    fit["dem_confirmation"].update(gap_before=0.4, gap_after=1.9)
+    fit["dem_refuted"] = {"emulated_best": "compliance", "gap_before": 0.4, "gap_after": 1.9}
+    assert blind.at_levels(fit, 0.1)["verdict"] == "unexplained"
+    assert blind.at_levels(fit, 0.01)["verdict"] == "no_gap"
+    # worse than the baseline but its runs fit the lab (p_after 0.3): it stands
+    fits = _result("explained", "compliance", 0.001, 0.005, 0.3)
+    fits["dem_confirmation"].update(gap_before=1.24, gap_after=1.5)
+    assert blind.at_levels(fits, 0.1)["best"] == "compliance"
     shrunk = _result("explained", "compliance", 0.001, 0.005, 0.3)
     shrunk["dem_confirmation"].update(gap_before=1.24, gap_after=0.3)
     assert blind.at_levels(shrunk, 0.1)["best"] == "compliance"

@@ -168,28 +168,76 @@ def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tm
 
 
 @pytest.mark.parametrize(
-    "verdict, baseline_p, dem_p, before, after, want",
+    "verdict, baseline_p, dem_p, before, after, p_after, want",
     [
-        ("explained", 0.001, 0.005, 1.24, 2.90, "unexplained"),  # the named effect's DEM is worse
-        ("explained", 0.001, 0.005, 1.24, 0.30, "explained"),    # it shrinks: it stands
-        ("explained", 0.001, 0.005, 1.24, 1.24, "explained"),    # no worse: it stands
-        ("explained", 0.50, 0.40, 0.20, 0.90, "no_gap"),  # strong-evidence claim, no gap anywhere
-        ("explained", 0.50, 0.02, 0.80, 1.50, "unexplained"),    # the DEM shows a gap
-        ("unexplained", 0.001, 0.005, 1.24, None, "unexplained"),
+        ("explained", 0.001, 0.005, 1.24, 2.90, 0.0002, "unexplained"),  # worse, misses the lab
+        ("explained", 0.001, 0.005, 1.24, 1.60, 0.30, "explained"),  # worse but still fits
+        ("explained", 0.001, 0.005, 1.24, 0.30, 0.60, "explained"),    # it shrinks: it stands
+        ("explained", 0.001, 0.005, 1.24, 1.24, 0.001, "explained"),   # no worse: it stands
+        ("explained", 0.50, 0.40, 0.20, 0.90, 0.002, "no_gap"),  # no gap anywhere but its own
+        ("explained", 0.50, 0.02, 0.80, 1.50, 0.001, "unexplained"),   # the DEM shows a gap
+        ("explained", 0.001, 0.50, 0.30, 0.90, 0.001, "unexplained"),  # the emulators do
+        ("unexplained", 0.001, 0.005, 1.24, None, None, "unexplained"),
     ],
 )
-def test_dem_refutation(verdict, baseline_p, dem_p, before, after, want):
+def test_dem_refutation(verdict, baseline_p, dem_p, before, after, p_after, want):
     from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
     from cohesion_sa.gap.pipeline import Confirmation, dem_refute
 
     base = ModelFit("baseline", None, baseline_p, {}, 0.5)
     d = Diagnosis(verdict, "compliance" if verdict == "explained" else None, base)
-    conf = Confirmation((0, 1), [], before, [] if after is not None else None, after, dem_p)
+    conf = Confirmation((0, 1), [], before, [] if after is not None else None, after, dem_p,
+                        float("nan") if p_after is None else p_after)
     out = dem_refute(d, conf)
     assert out.verdict == want
     assert (out.best is None) == (want != "explained")
     assert (out is d) == (want == verdict)
     assert dem_refute(d, None) is d
+
+
+def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, library,
+                                                                     monkeypatch):
+    """The wiring: veto, then refutation, the record, the summary line and the overlay (the
+    DEM check stubbed: its runs say the named effect misses the lab by more than the
+    baseline)."""
+    import cohesion_sa.gap.pipeline as pl
+
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    stub = pl.Confirmation((0, 1), curves, 1.24, curves, 2.9, 0.005, 0.0002)
+    monkeypatch.setattr(pl, "confirm", lambda *a, **k: stub)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          out_dir=tmp_path / "out")
+    assert result["verdict"] == "unexplained" and result["best"] is None
+    assert result["dem_refuted"] == {"emulated_best": "residual", "gap_before": 1.24,
+                                     "gap_after": 2.9}
+    assert "the emulators named residual" in result["summary"].splitlines()[1]
+    assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
+    # the same DEM runs, shrinking the gap: the named effect stands
+    stub2 = pl.Confirmation((0, 1), curves, 1.24, curves, 0.2, 0.005, 0.5)
+    monkeypatch.setattr(pl, "confirm", lambda *a, **k: stub2)
+    again = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    assert again["verdict"] == "explained" and "dem_refuted" not in again
+
+
+def test_overlay_cuts_off_only_a_recoil_after_the_peak():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from cohesion_sa.gap.pipeline import _recoil_only_below
+
+    x = np.linspace(0, 1, 11)
+    snap = np.array([0, 2, 4, 6, 8, 10, 9, -20, 0.5, np.nan, np.inf])  # recoil after the peak
+    offset = np.array([-5, 2, 4, 6, 8, 10, 9, 5, 0.5, 0, 0])  # below the axis before the peak
+    for ys, want in (([snap], True), ([snap, offset], False), ([np.full(11, np.nan)], False),
+                     ([np.abs(snap[:7])], False)):
+        fig, ax = plt.subplots()
+        for y in ys:
+            ax.plot(x[: len(y)], y)
+        assert _recoil_only_below(ax, 0.1) == want
+        plt.close(fig)
 
 
 def test_summary_puts_a_refutation_under_the_verdict():
