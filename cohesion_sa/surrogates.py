@@ -357,12 +357,14 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
 @dataclass(frozen=True)
 class BoxCoxSelection:
     """What :func:`select_boxcox_lambda` chose and why: the exponent with the smallest
-    response-scale cross-validated RMSE (``rmse`` per exponent of the grid)."""
+    response-scale cross-validated RMSE (``rmse`` per exponent of the grid), and ``model``,
+    the surrogate fitted at that exponent to all runs."""
 
     lam: float
     rmse: dict[float, float]
     folds: int
     repeats: int
+    model: GPSurrogate | None = field(default=None, compare=False, repr=False)
 
     def to_dict(self) -> dict:
         return {"lambda": self.lam, "cv_rmse": {str(k): v for k, v in self.rmse.items()},
@@ -402,9 +404,9 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_s
         raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
     gp_options = dict(gp_options, log_y=True)
     gp_options.setdefault("random_state", random_state)
-    rmse = {}
+    rmse, fits = {}, {}
     for lam in grid:
-        full = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
+        full = fits[lam] = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
         Xu = full._unit(X)  # the unit cube of the bounds given (or of all runs' range)
         t = full.transform_y(y)
         err2 = 0.0
@@ -421,7 +423,7 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_s
             err2 += float(np.mean((pred - y) ** 2))
         rmse[lam] = float(np.sqrt(err2 / repeats))
     best = min(grid, key=lambda v: (rmse[v], abs(v)))
-    return BoxCoxSelection(best, rmse, int(folds), int(repeats))
+    return BoxCoxSelection(best, rmse, int(folds), int(repeats), fits[best])
 
 
 def _is_real(v) -> bool:
@@ -491,13 +493,14 @@ class SurrogateSet:
             lg = log_y.get(name, False) if isinstance(log_y, Mapping) else bool(log_y)
             options = dict(kernel=kernel, bounds=space.design_bounds, log_y=lg, noise=noise,
                            n_restarts_optimizer=n_restarts_optimizer, random_state=random_state)
-            lam = None
             if lg and boxcox == "select":
                 chosen = select_boxcox_lambda(X, y, random_state=random_state, **{
                     k: v for k, v in options.items() if k not in ("log_y", "random_state")})
                 selections[name] = chosen.to_dict()
-                lam = chosen.lam
-            elif isinstance(boxcox, Mapping) and boxcox.get(name) is not None:
+                models[name] = chosen.model  # the same options and seed: no second fit
+                continue
+            lam = None
+            if isinstance(boxcox, Mapping) and boxcox.get(name) is not None:
                 lam = boxcox[name]  # validated by GPSurrogate.fit, which names it
             models[name] = GPSurrogate(boxcox_lambda=lam, **options).fit(X, y)
         extra = {"boxcox": selections} if selections else {}

@@ -137,7 +137,13 @@ def test_a_surrogate_set_takes_given_exponents_and_the_selection_is_reproducible
                     n_restarts_optimizer=0, random_state=4)
         a = select_boxcox_lambda(d.X_design, y["stiffness"], **opts)
         b = select_boxcox_lambda(d.X_design, y["stiffness"], **opts)
+        # the selection's own fit is the surrogate a fresh fit at its exponent gives
+        fresh = GPSurrogate(log_y=True, boxcox_lambda=a.lam, bounds=space.design_bounds,
+                            n_restarts_optimizer=0, random_state=4).fit(d.X_design,
+                                                                         y["stiffness"])
     assert a == b
+    np.testing.assert_array_equal(a.model.predict(d.X_design[:5]),
+                                  fresh.predict(d.X_design[:5]))
 
 
 @pytest.mark.parametrize("kind, allowed", [("log-linear", {0.0, 0.1}), ("additive", {0.3, 0.5})])
