@@ -154,12 +154,8 @@ def _scale_name(lam) -> str:
 
 def _transform_note(surrogates) -> str:
     """One line on the GPs' fitted scales (and how a Box–Cox exponent was chosen)."""
-    parts = []
-    for r, m in surrogates.models.items():
-        lam = m._lambda
-        name = "identity" if lam is None else "log" if lam == 0.0 else f"Box–Cox λ = {lam:g}"
-        parts.append(f"{r}: {name}")
-    line = "GP fitted scale: " + ", ".join(parts) + "."
+    line = "GP fitted scale: " + ", ".join(f"{r}: {_scale_name(m._lambda)}"
+                                           for r, m in surrogates.models.items()) + "."
     sel = surrogates.meta.get("boxcox")
     if sel:
         any_sel = next(iter(sel.values()))

@@ -276,7 +276,7 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     before it existed): a function of the candidates, the baseline's emulated fit and the DEM
     gaps and p-values, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, dem_refutes, vetoes
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, dem_refutes, refuted_verdict, vetoes
 
     res = dict(res)
     veto = res.get("dem_veto")
@@ -302,10 +302,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
     if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after")):
-        p_before = conf.get("p_before")
         level = CONFIRM_LEVEL if veto_level is None else veto_level
-        gap = not fits or (p_before is not None and p_before < level)
-        ev, eb = ("unexplained" if gap else "no_gap"), None
+        ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     res["verdict"], res["best"] = ev, eb
     return res
 

@@ -313,9 +313,15 @@ def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagn
     if confirmation is None or not dem_refutes(diagnosis.verdict, confirmation.gap_before,
                                                confirmation.gap_after, confirmation.p_after):
         return diagnosis
-    gap = not diagnosis.baseline.fits or confirmation.confirms_gap
-    return dataclasses.replace(diagnosis, verdict="unexplained" if gap else "no_gap",
-                               best=None)
+    return dataclasses.replace(diagnosis, best=None, verdict=refuted_verdict(
+        diagnosis.baseline.fits, confirmation.p_before))
+
+
+def refuted_verdict(baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL) -> str:
+    """What a refuted "explained" becomes: "unexplained" where a gap stands (the baseline's
+    emulated misfit, or its DEM runs missing the lab at p < ``level``), else "no_gap"."""
+    dem_gap = p_before is not None and bool(p_before < level)
+    return "unexplained" if (not baseline_fits or dem_gap) else "no_gap"
 
 
 def _emulated_curve(emulator, params, grid):
