@@ -18,6 +18,14 @@ amplitude ``C``, plus a white-noise term ``W`` that absorbs run-to-run scatter o
 The *latent* (noise-free) posterior is what sensitivity indices need; the *predictive* one, which
 adds the noise variance, is what held-out runs are compared with.
 
+Predictive intervals are Gaussian on the fitted scale unless ``intervals="cv"``: DEM responses
+have heavier tails than a Gaussian (on the 352-run quick training set the cross-validated
+standardised residuals have their median and 68 % quantile where a Gaussian has them, but their
+95 % quantile at 2.4 instead of 1.96), so the interval half-width is then the conformal quantile
+of those residuals (:class:`IntervalCalibration`, normalised-residual conformal prediction with
+the GP's own standard deviation as the scale), which covers held-out runs at the stated level
+whatever the tails. Means, standard deviations and posterior draws are unchanged.
+
 :class:`SurrogateSet` bundles one surrogate per response (and optionally a curve surrogate) with
 the parameter space, so a saved file answers physical queries on its own.
 """
@@ -39,8 +47,10 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from .space import ParameterSpace
 
 KERNELS = ("matern52", "matern32", "rbf")
-FILE_FORMAT = "cohesion-sa-surrogates/2"  # /2: GPs may have a Box–Cox scale
-READABLE_FORMATS = ("cohesion-sa-surrogates/1", FILE_FORMAT)
+FILE_FORMAT = "cohesion-sa-surrogates/3"  # /2: GPs may have a Box–Cox scale; /3: CV intervals
+READABLE_FORMATS = ("cohesion-sa-surrogates/1", "cohesion-sa-surrogates/2", FILE_FORMAT)
+INTERVALS = ("gaussian", "cv")
+CV_FOLDS, CV_REPEATS = 5, 3  # the cross-validation behind intervals="cv"
 BOXCOX_GRID = (0.0, 0.1, 0.2, 0.3, 0.5)  # exponents tried by select_boxcox_lambda
 # Gauss–Hermite rule for response-scale moments of a Box–Cox latent (exact for polynomials of
 # degree < 2·40; the inverse transform is smooth over the few latent sd that matter)
@@ -68,6 +78,14 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         then come from a Gauss–Hermite rule, quantiles and posterior draws from the exact
         inverse; a latent value below −1/λ, outside the transform's range, maps to y = 0, the
         end of that range.
+    intervals : {"gaussian", "cv"}
+        How predictive intervals are drawn (:meth:`predict_interval`, :meth:`moments` with
+        ``include_noise``): Gaussian on the fitted scale, or ``"cv"``: the fit also runs
+        5-fold cross-validation three times (shuffles seeded by ``random_state``, 0 if None)
+        and keeps each run's standardised residual (:class:`IntervalCalibration`, attribute
+        ``interval_calibration_``); an interval's half-width is then their conformal quantile
+        times the predictive standard deviation. Latent intervals, means, standard deviations
+        and draws are Gaussian either way.
     noise : bool
         Add a fitted white-noise term (recommended for DEM responses).
     noise_bounds : tuple of float
@@ -80,12 +98,17 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         Seed of those restarts.
     """
 
-    boxcox_lambda = None  # class default: surrogates saved before the parameter existed
+    # class defaults: surrogates saved before these existed
+    boxcox_lambda = None
+    intervals = "gaussian"
+    interval_calibration_ = None
 
     def __init__(self, kernel="matern52", bounds=None, log_y=False, noise=True,
                  noise_bounds=(1e-10, 1.0), length_scale_bounds=(5e-2, 1e2),
-                 n_restarts_optimizer=2, random_state=None, boxcox_lambda=None):
+                 n_restarts_optimizer=2, random_state=None, boxcox_lambda=None,
+                 intervals="gaussian"):
         self.kernel = kernel
+        self.intervals = intervals
         self.bounds = bounds
         self.log_y = log_y
         self.boxcox_lambda = boxcox_lambda
@@ -114,6 +137,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                 or self.n_restarts_optimizer < 0):
             raise ValueError(f"n_restarts_optimizer={self.n_restarts_optimizer!r}; "
                              "need an integer >= 0")
+        if self.intervals not in INTERVALS:
+            raise ValueError(f"intervals={self.intervals!r}; allowed: {', '.join(INTERVALS)}")
         lam = self.boxcox_lambda
         if lam is not None:
             if not self.log_y:
@@ -125,6 +150,7 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         if self.log_y:
             if np.any(y <= 0):
                 raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
+        y_response = y
         y = self.transform_y(y)
         d = X.shape[1]
         if self.bounds is None:
@@ -151,6 +177,12 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         self.noise_variance_ = (float(gp.kernel_.k2.noise_level) * self.y_scale_**2
                                 if self.noise else 0.0)
         self.X_train_unit_ = gp.X_train_
+        self.interval_calibration_ = None
+        if self.intervals == "cv":
+            seed = 0 if self.random_state is None else self.random_state
+            self.interval_calibration_ = cross_validate(
+                self, X, y_response, folds=CV_FOLDS, repeats=CV_REPEATS,
+                random_state=seed).calibration
         return self
 
     def _unit(self, X) -> np.ndarray:
@@ -233,7 +265,10 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         Returns ``(mean, std, low, high)`` on the response scale: log-normal moments and exact
         quantiles with ``log_y`` (Gauss–Hermite moments and exact quantiles with
         ``boxcox_lambda``), Gaussian ones otherwise. ``include_noise`` adds the fitted
-        run-to-run noise (compare with held-out runs) or leaves it out (the latent function).
+        run-to-run noise (compare with held-out runs) or leaves it out (the latent function);
+        with noise and ``intervals="cv"`` the interval's half-width on the fitted scale is the
+        cross-validated conformal quantile (:meth:`IntervalCalibration.multiplier`) times the
+        predictive standard deviation.
         """
         if not 0 < level < 1:
             raise ValueError(f"level={level!r}; need 0 < level < 1")
@@ -245,7 +280,9 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         mu, sd = self._latent_unit(self._unit(X))
         if include_noise:
             sd = np.sqrt(sd**2 + self.noise_variance_)
-        z = norm.ppf(0.5 + level / 2)
+        cal = self.interval_calibration_
+        z = (cal.multiplier(level) if include_noise and cal is not None
+             else norm.ppf(0.5 + level / 2))
         lo, hi = mu - z * sd, mu + z * sd
         mean, std = self.response_moments(mu, sd)
         return mean, std, self.inverse_y(lo), self.inverse_y(hi)
@@ -354,6 +391,106 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         return tags
 
 
+@dataclass(frozen=True, eq=False)
+class IntervalCalibration:
+    """Cross-validated standardised residuals of a GP, the basis of its ``intervals="cv"``.
+
+    ``scores[r, i]`` is run i's residual on the fitted scale, in the predictive standard
+    deviations of the fold model that did not see it, in repeat r (normalised-residual
+    conformal prediction, e.g. Papadopoulos et al. 2011, "Reliable prediction intervals with
+    regression neural networks"; cross-validated, as in Barber et al. 2021's CV+). For an
+    exchangeable new run the interval ``mean ± q sd`` with q the ⌈level (n + 1)⌉-th smallest of
+    the n |scores| covers it with probability ≥ level up to the usual CV+ slack (the full model is
+    fitted on all n runs, the fold models on (1 − 1/folds) of them); the repeats average the
+    fold split out (their pooled quantile at the same rank).
+    """
+
+    scores: np.ndarray
+    folds: int
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.scores.shape[1])
+
+    @property
+    def repeats(self) -> int:
+        return int(self.scores.shape[0])
+
+    def multiplier(self, level: float = 0.95) -> float:
+        """Half-width of the central ``level`` interval in predictive standard deviations."""
+        if not (_is_real(level) and 0 < level < 1):
+            raise ValueError(f"level={level!r}; need 0 < level < 1")
+        n = self.n_runs
+        rank = int(np.ceil(level * (n + 1) - 1e-9))
+        if rank > n:
+            need = int(np.ceil(level / (1 - level) - 1e-9))
+            raise ValueError(f"level={level!r} needs a calibration on at least {need} runs; "
+                             f"this one has {n}")
+        return float(np.quantile(np.abs(self.scores).ravel(), rank / n, method="inverted_cdf"))
+
+    def coverage(self, multiplier: float) -> float:
+        """Fraction of the cross-validated runs within ``multiplier`` standard deviations."""
+        return float(np.mean(np.abs(self.scores) <= multiplier))
+
+    def to_dict(self) -> dict:
+        q95 = self.multiplier(0.95) if self.n_runs >= 19 else None
+        return {"folds": self.folds, "repeats": self.repeats, "runs": self.n_runs,
+                "multiplier_95": q95, "gaussian_95": float(norm.ppf(0.975)),
+                "cv_coverage_gaussian_95": self.coverage(float(norm.ppf(0.975)))}
+
+
+@dataclass(frozen=True, eq=False)
+class CrossValidation:
+    """What :func:`cross_validate` found: response-scale predictive means (repeats, n) of each
+    run by the fold model that did not see it, their RMSE, and the standardised residuals."""
+
+    predictions: np.ndarray
+    rmse: float
+    calibration: IntervalCalibration
+
+
+def cross_validate(model: GPSurrogate, X, y, *, folds=CV_FOLDS, repeats=CV_REPEATS,
+                   random_state=0) -> CrossValidation:
+    """Repeated K-fold cross-validation of a fitted :class:`GPSurrogate` on its own runs.
+
+    ``X`` (design coordinates) and ``y`` (response scale) are the runs ``model`` was fitted to.
+    Each of ``repeats`` shuffles (seeded ``random_state + 1000 r``) splits them into ``folds``;
+    each fold standardises its own training runs and refits the hyperparameters by marginal
+    likelihood, with one optimiser start at the full fit's optimum (a cheap good start; the
+    optimum found is the fold's own — hyperparameters held at the full fit's, which saw the
+    held-out runs, would flatter it), and predicts its held-out runs with noise.
+    """
+    from sklearn.model_selection import KFold
+
+    check_is_fitted(model, "gp_")
+    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
+        raise ValueError(f"random_state={random_state!r}; need an integer seed")
+    for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(y) < 2 * folds:
+        raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    Xu = model._unit(X)
+    t = model.transform_y(y)
+    pred = np.empty((int(repeats), len(y)))
+    scores = np.empty_like(pred)
+    for r in range(int(repeats)):
+        split = KFold(int(folds), shuffle=True, random_state=int(random_state) + 1000 * r)
+        for train, test in split.split(Xu):
+            mean, scale = float(t[train].mean()), float(t[train].std()) or 1.0
+            gp = GaussianProcessRegressor(model.kernel_, alpha=1e-10, normalize_y=False,
+                                          n_restarts_optimizer=0)
+            gp.fit(Xu[train], (t[train] - mean) / scale)
+            m, sd = gp.predict(Xu[test], return_std=True)
+            mu, sd = mean + scale * m, scale * sd
+            pred[r, test] = model.response_moments(mu, sd)[0]
+            scores[r, test] = (t[test] - mu) / sd
+    rmse = float(np.sqrt(np.mean((pred - y) ** 2)))
+    return CrossValidation(pred, rmse, IntervalCalibration(scores, int(folds)))
+
+
 @dataclass(frozen=True)
 class BoxCoxSelection:
     """What :func:`select_boxcox_lambda` chose and why: the exponent with the smallest
@@ -371,23 +508,19 @@ class BoxCoxSelection:
                 "folds": self.folds, "repeats": self.repeats}
 
 
-def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_state=0,
-                         **gp_options) -> BoxCoxSelection:
+def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_REPEATS,
+                         random_state=0, **gp_options) -> BoxCoxSelection:
     """Pick the Box–Cox exponent of a ``log_y`` surrogate by cross-validation on its training
     runs, on the response's own scale (where held-out errors and variance-based indices are
     judged).
 
-    For each λ of ``grid`` a :class:`GPSurrogate` (``gp_options``) is fitted to all runs; then
-    ``repeats`` shuffles of ``folds``-fold cross-validation predict every run from the others
-    (predictive response-scale mean, noise included): each fold standardises its own
-    training runs and refits the hyperparameters by marginal likelihood, with one optimiser
-    start at the full fit's optimum (a cheap good start; the optimum found is the fold's
-    own — hyperparameters held fixed at the full fit's, which saw the held-out runs, favoured
-    the larger exponents). The λ with the smallest mean RMSE wins (ties: the smaller λ);
-    λ = 0 is the log. The same ``random_state`` gives the same table.
+    For each λ of ``grid`` a :class:`GPSurrogate` (``gp_options``) is fitted to all runs and
+    cross-validated by :func:`cross_validate` (``folds``, ``repeats``, ``random_state``:
+    predictive response-scale means of every run from the others). The λ with the smallest RMSE
+    wins (ties: the smaller λ); λ = 0 is the log. With ``intervals="cv"`` among ``gp_options``
+    the chosen model's interval calibration is the selection's own cross-validation at that λ
+    (no second one). The same ``random_state`` gives the same table.
     """
-    from sklearn.model_selection import KFold
-
     given = grid
     if (isinstance(grid, (str, bytes)) or not isinstance(grid, Sequence) or not grid
             or not all(_is_real(v) and 0.0 <= float(v) <= 1.0 for v in grid)):
@@ -402,28 +535,23 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=5, repeats=3, random_s
     y = np.asarray(y, dtype=float)
     if len(y) < 2 * folds:
         raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    intervals = gp_options.pop("intervals", "gaussian")
+    if intervals not in INTERVALS:
+        raise ValueError(f"intervals={intervals!r}; allowed: {', '.join(INTERVALS)}")
     gp_options = dict(gp_options, log_y=True)
     gp_options.setdefault("random_state", random_state)
-    rmse, fits = {}, {}
+    rmse, fits, cvs = {}, {}, {}
     for lam in grid:
-        full = fits[lam] = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
-        Xu = full._unit(X)  # the unit cube of the bounds given (or of all runs' range)
-        t = full.transform_y(y)
-        err2 = 0.0
-        for r in range(int(repeats)):
-            pred = np.empty_like(y)
-            split = KFold(int(folds), shuffle=True, random_state=int(random_state) + 1000 * r)
-            for train, test in split.split(Xu):
-                mean, scale = float(t[train].mean()), float(t[train].std()) or 1.0
-                gp = GaussianProcessRegressor(full.kernel_, alpha=1e-10, normalize_y=False,
-                                              n_restarts_optimizer=0)
-                gp.fit(Xu[train], (t[train] - mean) / scale)
-                m, sd = gp.predict(Xu[test], return_std=True)
-                pred[test] = full.response_moments(mean + scale * m, scale * sd)[0]
-            err2 += float(np.mean((pred - y) ** 2))
-        rmse[lam] = float(np.sqrt(err2 / repeats))
+        fits[lam] = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
+        cvs[lam] = cross_validate(fits[lam], X, y, folds=folds, repeats=repeats,
+                                  random_state=random_state)
+        rmse[lam] = cvs[lam].rmse
     best = min(grid, key=lambda v: (rmse[v], abs(v)))
-    return BoxCoxSelection(best, rmse, int(folds), int(repeats), fits[best])
+    model = fits[best]
+    if intervals == "cv":
+        model.set_params(intervals="cv")
+        model.interval_calibration_ = cvs[best].calibration
+    return BoxCoxSelection(best, rmse, int(folds), int(repeats), model)
 
 
 def _is_real(v) -> bool:
@@ -463,14 +591,19 @@ class SurrogateSet:
     def fit(cls, space: ParameterSpace, X_physical, responses: Mapping[str, Sequence[float]], *,
             log_y: Mapping[str, bool] | bool = False, kernel="matern52", noise=True,
             n_restarts_optimizer=2, random_state=0, meta=None,
-            boxcox: Mapping[str, float | None] | str | None = None) -> SurrogateSet:
+            boxcox: Mapping[str, float | None] | str | None = None,
+            intervals: str = "gaussian") -> SurrogateSet:
         """Fit one surrogate per entry of ``responses`` (a dict or a DataFrame of columns).
 
         Rows with a non-finite response are refused (drop failed runs first, explicitly).
         ``boxcox``: ``None`` fits the ``log_y`` responses on the log; ``"select"`` picks each
         one's Box–Cox exponent by :func:`select_boxcox_lambda` (the choice and its CV errors go
-        into ``meta["boxcox"]``); a mapping gives the exponents by response.
+        into ``meta["boxcox"]``); a mapping gives the exponents by response. ``intervals``:
+        ``"gaussian"`` or ``"cv"`` (cross-validated conformal intervals, see
+        :class:`GPSurrogate`; each model's calibration summary goes into ``meta["intervals"]``).
         """
+        if intervals not in INTERVALS:
+            raise ValueError(f"intervals={intervals!r}; allowed: {', '.join(INTERVALS)}")
         if not (boxcox is None or boxcox == "select" or isinstance(boxcox, Mapping)):
             raise ValueError(f"boxcox={boxcox!r}; allowed: None, 'select', or a mapping "
                              "response -> exponent")
@@ -492,7 +625,8 @@ class SurrogateSet:
                                  f"(first at row {int(np.flatnonzero(bad)[0])}); drop failed runs")
             lg = log_y.get(name, False) if isinstance(log_y, Mapping) else bool(log_y)
             options = dict(kernel=kernel, bounds=space.design_bounds, log_y=lg, noise=noise,
-                           n_restarts_optimizer=n_restarts_optimizer, random_state=random_state)
+                           n_restarts_optimizer=n_restarts_optimizer, random_state=random_state,
+                           intervals=intervals)
             if lg and boxcox == "select":
                 chosen = select_boxcox_lambda(X, y, random_state=random_state, **{
                     k: v for k, v in options.items() if k not in ("log_y", "random_state")})
@@ -504,6 +638,9 @@ class SurrogateSet:
                 lam = boxcox[name]  # validated by GPSurrogate.fit, which names it
             models[name] = GPSurrogate(boxcox_lambda=lam, **options).fit(X, y)
         extra = {"boxcox": selections} if selections else {}
+        if intervals == "cv":
+            extra["intervals"] = {name: m.interval_calibration_.to_dict()
+                                  for name, m in models.items()}
         return cls(space, models, None, dict(meta or {}, n_train=len(X), **extra))
 
     def fit_curves(self, X_physical, curves, **options) -> SurrogateSet:
