@@ -63,6 +63,11 @@ class StudyPlan:
         The GPs' fitted scale: the log of every response, or a Box–Cox exponent per response
         picked by cross-validation on the training runs (response-scale RMSE,
         :func:`cohesion_sa.surrogates.select_boxcox_lambda`; about a minute per response).
+    intervals : {"cv", "gaussian"}
+        The GPs' predictive intervals: calibrated by 3 × 5-fold cross-validation on the
+        training runs (conformal quantiles of the standardised residuals; DEM responses have
+        heavier tails than a Gaussian, whose 95 % intervals covered 90–92 % of held-out runs),
+        or Gaussian on the fitted scale.
     """
 
     model: object
@@ -76,6 +81,7 @@ class StudyPlan:
     gp_sobol_N: int = 1024
     gp_draws: int = 64
     y_transform: str = "log"
+    intervals: str = "cv"
     title: str = "Sensitivity of the bonded-particle tensile test"
     extra_notes: tuple[str, ...] = field(default_factory=tuple)
 
@@ -98,8 +104,9 @@ def quick_plan(config: str = "quick", *, seed: int = 0, n_training: int = 48,
 
 
 ANALYSES_KEYS = ("responses", "training", "validation", "saltelli", "gp_sobol_N", "gp_draws",
-                 "anova", "sobol", "y_transform")
+                 "anova", "sobol", "y_transform", "intervals")
 Y_TRANSFORMS = ("log", "boxcox")
+INTERVAL_KINDS = ("cv", "gaussian")
 
 
 def _lhs_option(study, a: Mapping, key: str, size: int, seed: int) -> Design | None:
@@ -118,8 +125,8 @@ def plan_from_study(study, *, default_training: int = 48,
     ``[analyses]`` keys: ``responses`` (list; default the model's), ``training`` and
     ``validation`` ({size, seed}: Latin hypercubes; size 0 for none), ``saltelli`` ({N, seed}: a
     direct Sobol design beside the main one), ``gp_sobol_N``, ``gp_draws``, ``y_transform``
-    ("log" or "boxcox", see :class:`StudyPlan`). A main design of scheme ``saltelli`` gets direct
-    Sobol indices too.
+    ("log" or "boxcox"), ``intervals`` ("cv" or "gaussian", see :class:`StudyPlan`). A main
+    design of scheme ``saltelli`` gets direct Sobol indices too.
     """
     a = dict(study.analyses)
     if "sobol" in a and "responses" not in a:  # [analyses] sobol = {responses = [...]}
@@ -135,6 +142,10 @@ def plan_from_study(study, *, default_training: int = 48,
     if y_transform not in Y_TRANSFORMS:
         raise ValueError(f"{study.path}: [analyses].y_transform = {y_transform!r}; allowed: "
                          f"{', '.join(Y_TRANSFORMS)}")
+    intervals = a.get("intervals", "cv")
+    if intervals not in INTERVAL_KINDS:
+        raise ValueError(f"{study.path}: [analyses].intervals = {intervals!r}; allowed: "
+                         f"{', '.join(INTERVAL_KINDS)}")
     sal = a.get("saltelli")
     saltelli = (designs.saltelli(study.space, int(sal["N"]), seed=int(sal.get("seed", 0)))
                 if sal else None)
@@ -144,7 +155,7 @@ def plan_from_study(study, *, default_training: int = 48,
         saltelli=saltelli, responses=tuple(a.get("responses", RESPONSES)),
         seeds=study.run.seeds if len(study.run.seeds) > 1 else study.run.seeds[0],
         gp_sobol_N=int(a.get("gp_sobol_N", 1024)), gp_draws=int(a.get("gp_draws", 64)),
-        y_transform=y_transform, title=study.description or study.name,
+        y_transform=y_transform, intervals=intervals, title=study.description or study.name,
     )
 
 
@@ -162,6 +173,14 @@ def _transform_note(surrogates) -> str:
         line += (f" Exponents chosen from {', '.join(any_sel['cv_rmse'])} by "
                  f"{any_sel['repeats']}×{any_sel['folds']}-fold cross-validation of "
                  "response-scale RMSE on the training runs.")
+    cal = surrogates.meta.get("intervals")
+    if cal:
+        one = next(iter(cal.values()))
+        line += (f" Predictive 95 % intervals calibrated by {one['repeats']}×{one['folds']}-fold "
+                 "cross-validation (conformal quantile of the standardised residuals): "
+                 + ", ".join(f"{r} ±{c['multiplier_95']:.2f} sd" for r, c in cal.items())
+                 + " in place of the Gaussian ±1.96 sd (whose cross-validated coverage was "
+                 + ", ".join(f"{c['cv_coverage_gaussian_95']:.1%}" for c in cal.values()) + ").")
     return line
 
 
@@ -241,6 +260,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         lap("training_runs")
     surrogates = SurrogateSet.fit(plan.space, X_fit, Y_fit, log_y=True, random_state=seed,
                                   boxcox="select" if plan.y_transform == "boxcox" else None,
+                                  intervals=plan.intervals,
                                   meta={"model": plan.model.name, "version": plan.model.version,
                                         "config": plan.model.config()})
     surrogates.save(out / "surrogates.pkl")
@@ -331,6 +351,7 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         "r2_paper_forms": {r: f.r2 for r, f in paper_fits.items()},
         "gp_scale": {r: _scale_name(m._lambda) for r, m in surrogates.models.items()},
         "boxcox_selection": surrogates.meta.get("boxcox", {}),
+        "interval_calibration": surrogates.meta.get("intervals", {}),
         "sobol": [{"response": res.response, "method": res.method, "runs": res.n_evals,
                    "S1": dict(zip(res.names, map(float, res.S1), strict=True)),
                    "ST": dict(zip(res.names, map(float, res.ST), strict=True))}

@@ -114,7 +114,15 @@ def test_a_study_can_fit_its_gps_on_cross_validated_box_cox_scales(tmp_path):
         assert row["lambda"] == min(table, key=table.get)
         expect = "log" if row["lambda"] == 0 else f"boxcox {row['lambda']:g}"
         assert summary["gp_scale"][r] == expect
-    assert "GP fitted scale:" in (tmp_path / "out" / "report.html").read_text()
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "GP fitted scale:" in html
+    # the default intervals: calibrated on the selection's own cross-validation, summarised
+    cal = summary["interval_calibration"]
+    assert set(cal) == {"F_max", "stiffness"}
+    for row in cal.values():
+        assert row["runs"] == 56 and row["folds"] == 5 and row["repeats"] == 3
+        assert row["multiplier_95"] > 0
+    assert "intervals calibrated by 3×5-fold cross-validation" in html
 
 
 def test_a_study_file_with_an_unknown_gp_scale_is_refused(tmp_path):
@@ -131,3 +139,8 @@ def test_a_study_file_with_an_unknown_gp_scale_is_refused(tmp_path):
         '[analyses]\ny_transform = "sqrt"\n')
     with pytest.raises(ValueError, match=r"y_transform = 'sqrt'; allowed: log, boxcox"):
         plan_from_study(load_study(toml))
+    toml.write_text(toml.read_text().replace('y_transform = "sqrt"', 'intervals = "wide"'))
+    with pytest.raises(ValueError, match=r"intervals = 'wide'; allowed: cv, gaussian"):
+        plan_from_study(load_study(toml))
+    toml.write_text(toml.read_text().replace('intervals = "wide"', 'intervals = "gaussian"'))
+    assert plan_from_study(load_study(toml)).intervals == "gaussian"
