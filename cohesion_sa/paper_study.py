@@ -177,9 +177,10 @@ def _transform_note(surrogates) -> str:
     if cal:
         one = next(iter(cal.values()))
         line += (f" Predictive 95 % intervals calibrated by {one['repeats']}×{one['folds']}-fold "
-                 "cross-validation (conformal quantile of the standardised residuals): "
-                 + ", ".join(f"{r} ±{c['multiplier_95']:.2f} sd" for r, c in cal.items())
-                 + " in place of the Gaussian ±1.96 sd (whose cross-validated coverage was "
+                 "cross-validation on the training runs (conformal quantile of the standardised "
+                 "residuals): mean ± q·sd on the fitted scale with q = "
+                 + ", ".join(f"{c['multiplier_95']:.2f} ({r})" for r, c in cal.items())
+                 + " in place of the Gaussian 1.96 (whose cross-validated coverage was "
                  + ", ".join(f"{c['cv_coverage_gaussian_95']:.1%}" for c in cal.values()) + ").")
     return line
 
