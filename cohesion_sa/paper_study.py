@@ -174,7 +174,7 @@ def _transform_note(surrogates) -> str:
                  f"{any_sel['repeats']}×{any_sel['folds']}-fold cross-validation of "
                  "response-scale RMSE on the training runs.")
     cal = surrogates.meta.get("intervals")
-    if cal:
+    if cal and all(c.get("multiplier_95") is not None for c in cal.values()):
         one = next(iter(cal.values()))
         line += (f" Predictive 95 % intervals calibrated by {one['repeats']}×{one['folds']}-fold "
                  "cross-validation on the training runs (conformal quantile of the standardised "

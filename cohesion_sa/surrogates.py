@@ -22,9 +22,10 @@ Predictive intervals are Gaussian on the fitted scale unless ``intervals="cv"``:
 have heavier tails than a Gaussian (on the 352-run quick training set the cross-validated
 standardised residuals have their median and 68 % quantile where a Gaussian has them, but their
 95 % quantile at 2.4 instead of 1.96), so the interval half-width is then the conformal quantile
-of those residuals (:class:`IntervalCalibration`, normalised-residual conformal prediction with
-the GP's own standard deviation as the scale), which covers held-out runs at the stated level
-whatever the tails. Means, standard deviations and posterior draws are unchanged.
+of those residuals (:class:`IntervalCalibration`: cross-validated residuals normalised by the GP's
+own standard deviation), which covers held-out runs at about the stated level whatever the
+shape of the tails (approximately: no finite-sample guarantee, see the class). Means, standard
+deviations and posterior draws are unchanged.
 
 :class:`SurrogateSet` bundles one surrogate per response (and optionally a curve surrogate) with
 the parameter space, so a saved file answers physical queries on its own.
@@ -51,6 +52,7 @@ FILE_FORMAT = "cohesion-sa-surrogates/3"  # /2: GPs may have a Box–Cox scale; 
 READABLE_FORMATS = ("cohesion-sa-surrogates/1", "cohesion-sa-surrogates/2", FILE_FORMAT)
 INTERVALS = ("gaussian", "cv")
 CV_FOLDS, CV_REPEATS = 5, 3  # the cross-validation behind intervals="cv"
+MIN_CV_RUNS = 20  # runs intervals="cv" needs: 5 folds of >= 4, and 19 for a 95 % interval
 BOXCOX_GRID = (0.0, 0.1, 0.2, 0.3, 0.5)  # exponents tried by select_boxcox_lambda
 # Gauss–Hermite rule for response-scale moments of a Box–Cox latent (exact for polynomials of
 # degree < 2·40; the inverse transform is smooth over the few latent sd that matter)
@@ -81,11 +83,13 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
     intervals : {"gaussian", "cv"}
         How predictive intervals are drawn (:meth:`predict_interval`, :meth:`moments` with
         ``include_noise``): Gaussian on the fitted scale, or ``"cv"``: the fit also runs
-        5-fold cross-validation three times (shuffles seeded by ``random_state``, 0 if None)
-        and keeps each run's standardised residual (:class:`IntervalCalibration`, attribute
-        ``interval_calibration_``); an interval's half-width is then their conformal quantile
-        times the predictive standard deviation. Latent intervals, means, standard deviations
-        and draws are Gaussian either way.
+        5-fold cross-validation three times (shuffles seeded by ``random_state``, an integer
+        or None for 0) and keeps each run's standardised residual (:class:`IntervalCalibration`,
+        attribute ``interval_calibration_``; needs at least 20 runs); an interval's half-width
+        is then their conformal quantile times the predictive standard deviation. Latent
+        intervals, means, standard deviations and draws are Gaussian either way. Without
+        ``noise`` the residuals are scaled by the latent standard deviation of an
+        interpolating GP, so the multiplier can be large.
     noise : bool
         Add a fitted white-noise term (recommended for DEM responses).
     noise_bounds : tuple of float
@@ -146,7 +150,15 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                                  "generalises the log)")
             if not _is_real(lam) or not 0.0 <= float(lam) <= 1.0:
                 raise ValueError(f"boxcox_lambda={lam!r}; need a number in [0, 1] or None")
+        if self.intervals == "cv" and self.random_state is not None and (
+                isinstance(self.random_state, bool)
+                or not isinstance(self.random_state, (int, np.integer))):
+            raise ValueError(f"random_state={self.random_state!r}; intervals='cv' needs an "
+                             "integer seed or None (its cross-validation shuffles)")
         X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
+        if self.intervals == "cv" and len(y) < MIN_CV_RUNS:
+            raise ValueError(f"intervals='cv' with {len(y)} runs; need at least {MIN_CV_RUNS} "
+                             "(a 95 % conformal interval needs 19 cross-validated runs)")
         if self.log_y:
             if np.any(y <= 0):
                 raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
@@ -179,11 +191,13 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         self.X_train_unit_ = gp.X_train_
         self.interval_calibration_ = None
         if self.intervals == "cv":
-            seed = 0 if self.random_state is None else self.random_state
             self.interval_calibration_ = cross_validate(
                 self, X, y_response, folds=CV_FOLDS, repeats=CV_REPEATS,
-                random_state=seed).calibration
+                random_state=self._cv_seed()).calibration
         return self
+
+    def _cv_seed(self) -> int:
+        return 0 if self.random_state is None else int(self.random_state)
 
     def _unit(self, X) -> np.ndarray:
         return (X - self.x_low_) / self.x_span_
@@ -280,9 +294,12 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         mu, sd = self._latent_unit(self._unit(X))
         if include_noise:
             sd = np.sqrt(sd**2 + self.noise_variance_)
-        cal = self.interval_calibration_
-        z = (cal.multiplier(level) if include_noise and cal is not None
-             else norm.ppf(0.5 + level / 2))
+        z = norm.ppf(0.5 + level / 2)
+        if include_noise and self.intervals == "cv":
+            if self.interval_calibration_ is None:
+                raise ValueError("intervals='cv' but this model has no calibration: fit it "
+                                 "again (intervals was set after the fit)")
+            z = self.interval_calibration_.multiplier(level)
         lo, hi = mu - z * sd, mu + z * sd
         mean, std = self.response_moments(mu, sd)
         return mean, std, self.inverse_y(lo), self.inverse_y(hi)
@@ -398,11 +415,14 @@ class IntervalCalibration:
     ``scores[r, i]`` is run i's residual on the fitted scale, in the predictive standard
     deviations of the fold model that did not see it, in repeat r (normalised-residual
     conformal prediction, e.g. Papadopoulos et al. 2011, "Reliable prediction intervals with
-    regression neural networks"; cross-validated, as in Barber et al. 2021's CV+). For an
-    exchangeable new run the interval ``mean ± q sd`` with q the ⌈level (n + 1)⌉-th smallest of
-    the n |scores| covers it with probability ≥ level up to the usual CV+ slack (the full model is
-    fitted on all n runs, the fold models on (1 − 1/folds) of them); the repeats average the
-    fold split out (their pooled quantile at the same rank).
+    regression neural networks"). The interval of a new run is the *full* model's ``mean ± q sd``
+    with q the ⌈level (n + 1)⌉-th smallest of the n |scores| (the rank split conformal
+    prediction uses; the repeats pool at the same rank, averaging the fold split out). This is
+    the plain K-fold scheme, not CV+ (Barber et al. 2021, which combines the fold models'
+    predictions and guarantees 1 − 2 (1 − level)): its coverage is approximate, with no
+    finite-sample guarantee, and slightly conservative where the fold models, fitted on
+    (1 − 1/folds) of the runs, predict worse than the full one. Checked on analytic responses
+    (tests/cohesion_sa/test_intervals.py) and on 3,584 held-out DEM runs.
     """
 
     scores: np.ndarray
@@ -426,7 +446,9 @@ class IntervalCalibration:
             need = int(np.ceil(level / (1 - level) - 1e-9))
             raise ValueError(f"level={level!r} needs a calibration on at least {need} runs; "
                              f"this one has {n}")
-        return float(np.quantile(np.abs(self.scores).ravel(), rank / n, method="inverted_cdf"))
+        # the (repeats · rank)-th smallest pooled |score| (by index: a quantile at rank / n
+        # can round up to the next order statistic)
+        return float(np.sort(np.abs(self.scores).ravel())[self.repeats * rank - 1])
 
     def coverage(self, multiplier: float) -> float:
         """Fraction of the cross-validated runs within ``multiplier`` standard deviations."""
@@ -518,8 +540,9 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
     cross-validated by :func:`cross_validate` (``folds``, ``repeats``, ``random_state``:
     predictive response-scale means of every run from the others). The λ with the smallest RMSE
     wins (ties: the smaller λ); λ = 0 is the log. With ``intervals="cv"`` among ``gp_options``
-    the chosen model's interval calibration is the selection's own cross-validation at that λ
-    (no second one). The same ``random_state`` gives the same table.
+    the chosen model gets the calibration its own fit would compute: the selection's
+    cross-validation at that λ when folds, repeats and seed are the fit's (5, 3, its
+    ``random_state``), else a second one. The same ``random_state`` gives the same table.
     """
     given = grid
     if (isinstance(grid, (str, bytes)) or not isinstance(grid, Sequence) or not grid
@@ -538,6 +561,9 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
     intervals = gp_options.pop("intervals", "gaussian")
     if intervals not in INTERVALS:
         raise ValueError(f"intervals={intervals!r}; allowed: {', '.join(INTERVALS)}")
+    if intervals == "cv" and len(y) < MIN_CV_RUNS:
+        raise ValueError(f"intervals='cv' with {len(y)} runs; need at least {MIN_CV_RUNS} "
+                         "(a 95 % conformal interval needs 19 cross-validated runs)")
     gp_options = dict(gp_options, log_y=True)
     gp_options.setdefault("random_state", random_state)
     rmse, fits, cvs = {}, {}, {}
@@ -550,7 +576,11 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
     model = fits[best]
     if intervals == "cv":
         model.set_params(intervals="cv")
-        model.interval_calibration_ = cvs[best].calibration
+        if (folds, repeats, random_state) == (CV_FOLDS, CV_REPEATS, model._cv_seed()):
+            model.interval_calibration_ = cvs[best].calibration  # what its own fit would do
+        else:
+            model.interval_calibration_ = cross_validate(
+                model, X, y, random_state=model._cv_seed()).calibration
     return BoxCoxSelection(best, rmse, int(folds), int(repeats), model)
 
 

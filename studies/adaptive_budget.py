@@ -74,7 +74,8 @@ def main(argv=None) -> dict:
     truth = {k: evaluate(d) for k, d in held_out.items()}
 
     def make_surrogate():  # the Saltelli study's GP (the additions use augment_design's default)
-        return GPSurrogate(bounds=space.design_bounds, log_y=True, random_state=0)
+        return GPSurrogate(bounds=space.design_bounds, log_y=True, random_state=0,
+                           intervals="cv")
 
     start = designs.lhs(space, args.initial, seed=2)
     y_start = evaluate(start)

@@ -32,8 +32,9 @@ def with_step(X):
 
 
 def coverages(f, noise_sd, n=150, n_test=1000, sets=8):
-    """Mean held-out coverage of the 95 % intervals, Gaussian and calibrated, over ``sets``."""
-    gauss, calibrated = [], []
+    """Mean held-out coverage of the 95 % intervals, Gaussian and calibrated, over ``sets``,
+    and the mean multiplier."""
+    gauss, calibrated, q = [], [], []
     for s in range(sets):
         rng = np.random.default_rng(100 + s)
         X, Xt = rng.uniform(size=(n, 2)), rng.uniform(size=(n_test, 2))
@@ -45,13 +46,14 @@ def coverages(f, noise_sd, n=150, n_test=1000, sets=8):
         calibrated.append(np.mean((yt >= lo) & (yt <= hi)))
         mean, sd = gp.predict(Xt, return_std=True)
         gauss.append(np.mean(np.abs(yt - mean) <= 1.959964 * sd))
-    return float(np.mean(gauss)), float(np.mean(calibrated))
+        q.append(gp.interval_calibration_.multiplier(0.95))
+    return float(np.mean(gauss)), float(np.mean(calibrated)), float(np.mean(q))
 
 
 def test_calibration_mends_undercoverage_at_a_regime_switch():
     # measured: Gaussian 0.920, calibrated 0.954 (8 sets x 1,000 points; the mean of eight
     # coverages scatters by ~0.005, so 0.935-0.975 is four of its sd around 0.955)
-    gauss, calibrated = coverages(with_step, 0.02)
+    gauss, calibrated, _ = coverages(with_step, 0.02)
     assert gauss < 0.935
     assert 0.935 <= calibrated <= 0.975
     assert abs(calibrated - 0.95) < abs(gauss - 0.95)
@@ -59,9 +61,12 @@ def test_calibration_mends_undercoverage_at_a_regime_switch():
 
 def test_calibration_keeps_right_intervals_right():
     # smooth response, Gaussian noise: measured Gaussian 0.940, calibrated 0.956 (the
-    # plug-in hyperparameters make the Gaussian intervals a little narrow at 100 runs)
-    gauss, calibrated = coverages(smooth, 0.1, n=100)
+    # plug-in hyperparameters make the Gaussian intervals a little narrow at 100 runs) and a
+    # multiplier near the Gaussian 1.96 (measured 2.10: the fold models see 80 % of the runs
+    # and predict a little worse than the full one; > 2.3 would be a calibration gone wide)
+    gauss, calibrated, q = coverages(smooth, 0.1, n=100)
     assert 0.935 <= calibrated <= 0.975
+    assert 1.9 <= q <= 2.3
 
 
 def test_multiplier_is_the_conformal_rank():
@@ -76,6 +81,12 @@ def test_multiplier_is_the_conformal_rank():
     two = IntervalCalibration(np.vstack([-np.arange(1.0, 40.0), np.arange(1.0, 40.0) + 0.5]), 5)
     assert two.multiplier(0.95) == 38.5  # rank 38 of 39 -> the 76th of the 78 pooled values
     assert two.coverage(19.5) == pytest.approx(38 / 78)
+    # the rank by index, where a quantile at rank / n would round up (n = 708, three repeats)
+    scores = np.random.default_rng(0).standard_normal((3, 708))
+    pooled = np.sort(np.abs(scores).ravel())
+    for level in (0.5, 0.68, 0.9, 0.95):
+        rank = int(np.ceil(level * 709 - 1e-9))
+        assert IntervalCalibration(scores, 5).multiplier(level) == pooled[3 * rank - 1]
 
 
 def test_intervals_follow_the_fitted_scale_and_leave_the_rest_alone():
@@ -124,6 +135,19 @@ def test_boxcox_selection_reuses_its_cross_validation():
     plain = select_boxcox_lambda(X, y, grid=(0.0, 0.5), random_state=2, **opts)
     assert plain.lam == chosen.lam and plain.rmse == chosen.rmse
     assert plain.model.interval_calibration_ is None
+    # the table as the selection computed it before cross_validate was factored out (ec27ce1)
+    assert plain.lam == 0.0
+    assert plain.rmse == pytest.approx({0.0: 0.09734872562519535, 0.5: 0.12243373520498939},
+                                       rel=1e-12)
+    # other folds for the selection: the calibration is still the fit's own (5 x 3)
+    other = select_boxcox_lambda(X, y, grid=(0.0, 0.5), folds=4, repeats=2, random_state=2,
+                                 intervals="cv", **opts)
+    fresh = GPSurrogate(log_y=True, boxcox_lambda=other.lam, random_state=2, intervals="cv",
+                        **opts).fit(X, y)
+    np.testing.assert_array_equal(other.model.interval_calibration_.scores,
+                                  fresh.interval_calibration_.scores)
+    with pytest.raises(ValueError, match=r"intervals='cv' with 15 runs; need at least 20"):
+        select_boxcox_lambda(X[:15], y[:15], grid=(0.0,), intervals="cv", **opts)
 
 
 def test_surrogate_set_carries_the_calibration(tmp_path):
@@ -137,7 +161,34 @@ def test_surrogate_set_carries_the_calibration(tmp_path):
     back = SurrogateSet.load(s.save(tmp_path / "s.pkl"))
     q = back.predict(X[:5])["y"]
     np.testing.assert_array_equal(q["high"], s.predict(X[:5])["y"]["high"])
-    assert "intervals" not in SurrogateSet.fit(space, X, {"y": with_step(X)}).meta
+    plain = SurrogateSet.fit(space, X, {"y": with_step(X)})
+    assert "intervals" not in plain.meta
+    # a file of format /2 (before calibrated intervals) loads with Gaussian intervals
+    import joblib
+
+    old = s.models["y"]
+    del old.interval_calibration_, old.intervals  # back to the class defaults, as unpickled
+    joblib.dump({"format": "cohesion-sa-surrogates/2", "space": space.to_dict(),
+                 "models": {"y": old}, "curve": None, "meta": {}}, tmp_path / "v2.pkl")
+    v2 = SurrogateSet.load(tmp_path / "v2.pkl")
+    assert v2.models["y"].intervals == "gaussian" and v2.models["y"].interval_calibration_ is None
+    np.testing.assert_array_equal(v2.predict(X[:5])["y"]["high"],
+                                  plain.predict(X[:5])["y"]["high"])
+
+
+def test_the_setting_decides_and_a_missing_calibration_is_an_error():
+    rng = np.random.default_rng(6)
+    X = rng.uniform(size=(30, 2))
+    y = with_step(X) + 0.02 * rng.standard_normal(30)
+    cv = GPSurrogate(bounds=UNIT2, random_state=0, intervals="cv").fit(X, y)
+    gauss = GPSurrogate(bounds=UNIT2, random_state=0).fit(X, y)
+    cv.set_params(intervals="gaussian")  # calibrated model asked for Gaussian intervals
+    np.testing.assert_array_equal(cv.predict_interval(X[:4]), gauss.predict_interval(X[:4]))
+    gauss.set_params(intervals="cv")  # asked for calibrated intervals it never computed
+    with pytest.raises(ValueError, match="no calibration: fit it again"):
+        gauss.predict_interval(X[:4])
+    np.testing.assert_array_equal(gauss.predict_interval(X[:4], include_noise=False),
+                                  cv.predict_interval(X[:4], include_noise=False))
 
 
 def test_bad_interval_options():
@@ -152,3 +203,7 @@ def test_bad_interval_options():
         cross_validate(gp, X, X[:, 0], folds=10)
     with pytest.raises(ValueError, match=r"random_state=None; need an integer seed"):
         cross_validate(gp, X, X[:, 0], random_state=None)
+    with pytest.raises(ValueError, match=r"intervals='cv' with 12 runs; need at least 20"):
+        GPSurrogate(intervals="cv").fit(X, X[:, 0])
+    with pytest.raises(ValueError, match=r"random_state=RandomState.*needs an integer seed"):
+        GPSurrogate(intervals="cv", random_state=np.random.RandomState(0)).fit(X, X[:, 0])

@@ -119,9 +119,12 @@ def test_a_study_can_fit_its_gps_on_cross_validated_box_cox_scales(tmp_path):
     # the default intervals: calibrated on the selection's own cross-validation, summarised
     cal = summary["interval_calibration"]
     assert set(cal) == {"F_max", "stiffness"}
-    for row in cal.values():
+    from cohesion_sa.surrogates import SurrogateSet
+
+    fitted = SurrogateSet.load(tmp_path / "out" / "surrogates.pkl")
+    for r, row in cal.items():
         assert row["runs"] == 56 and row["folds"] == 5 and row["repeats"] == 3
-        assert row["multiplier_95"] > 0
+        assert row["multiplier_95"] == fitted.models[r].interval_calibration_.multiplier(0.95)
     assert "intervals calibrated by 3×5-fold cross-validation" in html
 
 
