@@ -471,6 +471,20 @@ class CrossValidation:
     calibration: IntervalCalibration
 
 
+def _cv_inputs(X, y, folds, repeats, random_state) -> tuple[np.ndarray, np.ndarray]:
+    """Validate a cross-validation's options against its runs; the runs as float arrays."""
+    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
+        raise ValueError(f"random_state={random_state!r}; need an integer seed")
+    for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if len(y) < 2 * folds:
+        raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    return X, y
+
+
 def cross_validate(model: GPSurrogate, X, y, *, folds=CV_FOLDS, repeats=CV_REPEATS,
                    random_state=0) -> CrossValidation:
     """Repeated K-fold cross-validation of a fitted :class:`GPSurrogate` on its own runs.
@@ -485,15 +499,7 @@ def cross_validate(model: GPSurrogate, X, y, *, folds=CV_FOLDS, repeats=CV_REPEA
     from sklearn.model_selection import KFold
 
     check_is_fitted(model, "gp_")
-    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
-        raise ValueError(f"random_state={random_state!r}; need an integer seed")
-    for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
-    X = np.asarray(X, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if len(y) < 2 * folds:
-        raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    X, y = _cv_inputs(X, y, folds, repeats, random_state)
     Xu = model._unit(X)
     t = model.transform_y(y)
     pred = np.empty((int(repeats), len(y)))
@@ -549,15 +555,7 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
             or not all(_is_real(v) and 0.0 <= float(v) <= 1.0 for v in grid)):
         raise ValueError(f"grid={given!r}; need a sequence of one or more exponents in [0, 1]")
     grid = tuple(float(v) for v in grid)
-    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
-        raise ValueError(f"random_state={random_state!r}; need an integer seed")
-    for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
-    X = np.asarray(X, dtype=float)
-    y = np.asarray(y, dtype=float)
-    if len(y) < 2 * folds:
-        raise ValueError(f"{len(y)} runs for folds={folds}; need at least {2 * folds}")
+    X, y = _cv_inputs(X, y, folds, repeats, random_state)
     intervals = gp_options.pop("intervals", "gaussian")
     if intervals not in INTERVALS:
         raise ValueError(f"intervals={intervals!r}; allowed: {', '.join(INTERVALS)}")
