@@ -66,8 +66,10 @@ class StudyPlan:
     intervals : {"cv", "gaussian"}
         The GPs' predictive intervals: calibrated by 3 × 5-fold cross-validation on the
         training runs (conformal quantiles of the standardised residuals; DEM responses have
-        heavier tails than a Gaussian, whose 95 % intervals covered 90–92 % of held-out runs),
-        or Gaussian on the fitted scale.
+        heavier tails than a Gaussian: on 3,584 held-out quick runs the Gaussian 95 % intervals
+        covered 91.2 / 90.0 / 93.8 % of F_max / energy / stiffness, the calibrated ones 95.0 /
+        94.3 / 96.3 %), or Gaussian on the fitted scale. "cv" needs at least 20 runs to fit on
+        (the study refuses fewer before running any).
     """
 
     model: object
@@ -181,7 +183,8 @@ def _transform_note(surrogates) -> str:
                  "residuals): mean ± q·sd on the fitted scale with q = "
                  + ", ".join(f"{c['multiplier_95']:.2f} ({r})" for r, c in cal.items())
                  + " in place of the Gaussian 1.96 (whose cross-validated coverage was "
-                 + ", ".join(f"{c['cv_coverage_gaussian_95']:.1%}" for c in cal.values()) + ").")
+                 + ", ".join(f"{c['cv_coverage_gaussian_95']:.1%} ({r})" for r, c in cal.items())
+                 + ").")
     return line
 
 
@@ -222,6 +225,16 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         stages[name] = round(now - since[0], 2)
         since[0] = now
 
+    if plan.intervals == "cv":  # refuse before any run, not after them all
+        from .surrogates import MIN_CV_RUNS
+
+        per_point = int(np.size(plan.seeds))
+        planned = ((len(plan.design) if plan.design.scheme != "saltelli" else 0)
+                   + (len(plan.training) if plan.training is not None else 0)) * per_point
+        if planned < MIN_CV_RUNS:
+            raise ValueError(f"the GPs would learn from {planned} runs; intervals = 'cv' needs "
+                             f"at least {MIN_CV_RUNS} (more training runs, or [analyses] "
+                             "intervals = \"gaussian\")")
     frame = run_design(plan.model, plan.design, store, seeds=plan.seeds, **run_opts)
     frame.to_parquet(out / "runs.parquet", index=False)
     lap("main_design_runs")

@@ -192,7 +192,7 @@ def inverse(surrogates: SurrogateSet, targets: Mapping[str, float],
         Xd = space.from_unit(U)
         chi2, logn = np.zeros(len(U)), np.zeros(len(U))
         for r, m in models.items():
-            mu, sd, _, _ = m.moments(Xd, _checked=True)
+            mu, sd, _, _ = m.moments(Xd, _checked=True, _bounds=False)
             v = sig[r] ** 2 + sd**2
             chi2 += (mu - t[r]) ** 2 / v
             logn += 0.5 * np.log(v)

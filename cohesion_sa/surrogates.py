@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -150,11 +151,9 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                                  "generalises the log)")
             if not _is_real(lam) or not 0.0 <= float(lam) <= 1.0:
                 raise ValueError(f"boxcox_lambda={lam!r}; need a number in [0, 1] or None")
-        if self.intervals == "cv" and self.random_state is not None and (
-                isinstance(self.random_state, bool)
-                or not isinstance(self.random_state, (int, np.integer))):
-            raise ValueError(f"random_state={self.random_state!r}; intervals='cv' needs an "
-                             "integer seed or None (its cross-validation shuffles)")
+        if self.intervals == "cv" and self.random_state is not None:
+            _check_cv_seed(self.random_state, CV_REPEATS,
+                           "intervals='cv' needs an integer seed or None")
         X, y = validate_data(self, X, y, y_numeric=True, dtype=np.float64)
         if self.intervals == "cv" and len(y) < MIN_CV_RUNS:
             raise ValueError(f"intervals='cv' with {len(y)} runs; need at least {MIN_CV_RUNS} "
@@ -273,7 +272,7 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         var = np.maximum(self.signal_kernel_.diag(Xu) - np.einsum("ij,ij->j", v, v), 0.0)
         return self.y_mean_ + self.y_scale_ * mean, np.sqrt(var) * self.y_scale_
 
-    def moments(self, X, level=0.95, include_noise=True, _checked=False):
+    def moments(self, X, level=0.95, include_noise=True, _checked=False, _bounds=True):
         """Mean, std, and the central ``level`` interval at ``X`` from one posterior evaluation.
 
         Returns ``(mean, std, low, high)`` on the response scale: log-normal moments and exact
@@ -282,7 +281,8 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         run-to-run noise (compare with held-out runs) or leaves it out (the latent function);
         with noise and ``intervals="cv"`` the interval's half-width on the fitted scale is the
         cross-validated conformal quantile (:meth:`IntervalCalibration.multiplier`) times the
-        predictive standard deviation.
+        predictive standard deviation. (``_bounds=False``: low and high are None, for callers
+        that use the moments only.)
         """
         if not 0 < level < 1:
             raise ValueError(f"level={level!r}; need 0 < level < 1")
@@ -294,6 +294,9 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         mu, sd = self._latent_unit(self._unit(X))
         if include_noise:
             sd = np.sqrt(sd**2 + self.noise_variance_)
+        mean, std = self.response_moments(mu, sd)
+        if not _bounds:
+            return mean, std, None, None
         z = norm.ppf(0.5 + level / 2)
         if include_noise and self.intervals == "cv":
             if self.interval_calibration_ is None:
@@ -301,7 +304,6 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                                  "again (intervals was set after the fit)")
             z = self.interval_calibration_.multiplier(level)
         lo, hi = mu - z * sd, mu + z * sd
-        mean, std = self.response_moments(mu, sd)
         return mean, std, self.inverse_y(lo), self.inverse_y(hi)
 
     def predict(self, X, return_std=False, include_noise=True):
@@ -311,7 +313,7 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         ``include_noise`` adds the fitted run-to-run noise (compare with held-out runs) or leaves
         it out (the latent function).
         """
-        mean, std, _, _ = self.moments(X, include_noise=include_noise)
+        mean, std, _, _ = self.moments(X, include_noise=include_noise, _bounds=False)
         return (mean, std) if return_std else mean
 
     def predict_interval(self, X, level=0.95, include_noise=True):
@@ -432,6 +434,10 @@ class IntervalCalibration:
     def n_runs(self) -> int:
         return int(self.scores.shape[1])
 
+    @cached_property
+    def _sorted(self) -> np.ndarray:
+        return np.sort(np.abs(self.scores).ravel())
+
     @property
     def repeats(self) -> int:
         return int(self.scores.shape[0])
@@ -448,7 +454,7 @@ class IntervalCalibration:
                              f"this one has {n}")
         # the (repeats · rank)-th smallest pooled |score| (by index: a quantile at rank / n
         # can round up to the next order statistic)
-        return float(np.sort(np.abs(self.scores).ravel())[self.repeats * rank - 1])
+        return float(self._sorted[self.repeats * rank - 1])
 
     def coverage(self, multiplier: float) -> float:
         """Fraction of the cross-validated runs within ``multiplier`` standard deviations."""
@@ -471,13 +477,21 @@ class CrossValidation:
     calibration: IntervalCalibration
 
 
+def _check_cv_seed(seed, repeats: int, need: str = "need an integer seed") -> None:
+    """The CV's shuffles are seeded ``seed + 1000 r`` (r < repeats), each in [0, 2³² − 1]."""
+    top = 2**32 - 1 - 1000 * (int(repeats) - 1)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"random_state={seed!r}; {need} (its cross-validation shuffles)")
+    if not 0 <= int(seed) <= top:
+        raise ValueError(f"random_state={seed!r}; the cross-validation needs 0 <= seed <= {top}")
+
+
 def _cv_inputs(X, y, folds, repeats, random_state) -> tuple[np.ndarray, np.ndarray]:
     """Validate a cross-validation's options against its runs; the runs as float arrays."""
-    if isinstance(random_state, bool) or not isinstance(random_state, (int, np.integer)):
-        raise ValueError(f"random_state={random_state!r}; need an integer seed")
     for name, v, lo in (("folds", folds, 2), ("repeats", repeats, 1)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
             raise ValueError(f"{name}={v!r}; need an integer >= {lo}")
+    _check_cv_seed(random_state, repeats)
     X = np.asarray(X, dtype=float)
     y = np.asarray(y, dtype=float)
     if len(y) < 2 * folds:
@@ -547,23 +561,22 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
     predictive response-scale means of every run from the others). The λ with the smallest RMSE
     wins (ties: the smaller λ); λ = 0 is the log. With ``intervals="cv"`` among ``gp_options``
     the chosen model gets the calibration its own fit would compute: the selection's
-    cross-validation at that λ when folds, repeats and seed are the fit's (5, 3, its
-    ``random_state``), else a second one. The same ``random_state`` gives the same table.
+    cross-validation at that λ when folds and repeats are the fit's (5, 3; the seed is
+    ``random_state`` for both), else a second one. The same ``random_state`` gives the same table.
     """
     given = grid
     if (isinstance(grid, (str, bytes)) or not isinstance(grid, Sequence) or not grid
             or not all(_is_real(v) and 0.0 <= float(v) <= 1.0 for v in grid)):
         raise ValueError(f"grid={given!r}; need a sequence of one or more exponents in [0, 1]")
     grid = tuple(float(v) for v in grid)
-    X, y = _cv_inputs(X, y, folds, repeats, random_state)
     intervals = gp_options.pop("intervals", "gaussian")
     if intervals not in INTERVALS:
         raise ValueError(f"intervals={intervals!r}; allowed: {', '.join(INTERVALS)}")
     if intervals == "cv" and len(y) < MIN_CV_RUNS:
         raise ValueError(f"intervals='cv' with {len(y)} runs; need at least {MIN_CV_RUNS} "
                          "(a 95 % conformal interval needs 19 cross-validated runs)")
-    gp_options = dict(gp_options, log_y=True)
-    gp_options.setdefault("random_state", random_state)
+    X, y = _cv_inputs(X, y, folds, repeats, random_state)
+    gp_options = dict(gp_options, log_y=True, random_state=random_state)
     rmse, fits, cvs = {}, {}, {}
     for lam in grid:
         fits[lam] = GPSurrogate(boxcox_lambda=lam, **gp_options).fit(X, y)
@@ -574,7 +587,7 @@ def select_boxcox_lambda(X, y, *, grid=BOXCOX_GRID, folds=CV_FOLDS, repeats=CV_R
     model = fits[best]
     if intervals == "cv":
         model.set_params(intervals="cv")
-        if (folds, repeats, random_state) == (CV_FOLDS, CV_REPEATS, model._cv_seed()):
+        if (folds, repeats) == (CV_FOLDS, CV_REPEATS):
             model.interval_calibration_ = cvs[best].calibration  # what its own fit would do
         else:
             model.interval_calibration_ = cross_validate(

@@ -187,6 +187,8 @@ def test_the_setting_decides_and_a_missing_calibration_is_an_error():
     gauss.set_params(intervals="cv")  # asked for calibrated intervals it never computed
     with pytest.raises(ValueError, match="no calibration: fit it again"):
         gauss.predict_interval(X[:4])
+    mean, sd = gauss.predict(X[:4], return_std=True)  # the moments need no calibration
+    np.testing.assert_array_equal(mean, cv.predict(X[:4]))
     np.testing.assert_array_equal(gauss.predict_interval(X[:4], include_noise=False),
                                   cv.predict_interval(X[:4], include_noise=False))
 
@@ -207,3 +209,11 @@ def test_bad_interval_options():
         GPSurrogate(intervals="cv").fit(X, X[:, 0])
     with pytest.raises(ValueError, match=r"random_state=RandomState.*needs an integer seed"):
         GPSurrogate(intervals="cv", random_state=np.random.RandomState(0)).fit(X, X[:, 0])
+    X30 = np.random.default_rng(1).uniform(size=(30, 2))
+    with pytest.raises(ValueError, match=r"random_state=4294967295; the cross-validation "
+                                         r"needs 0 <= seed <= 4294965295"):
+        GPSurrogate(intervals="cv", random_state=2**32 - 1).fit(X30, X30[:, 0])
+    with pytest.raises(ValueError, match=r"random_state=-1; the cross-validation needs 0"):
+        cross_validate(gp, X, X[:, 0], folds=3, random_state=-1)
+    with pytest.raises(ValueError, match=r"intervals='cv' with 9 runs; need at least 20"):
+        select_boxcox_lambda(X[:9], np.exp(X[:9, 0]), grid=(0.0,), intervals="cv")

@@ -128,6 +128,19 @@ def test_a_study_can_fit_its_gps_on_cross_validated_box_cox_scales(tmp_path):
     assert "intervals calibrated by 3×5-fold cross-validation" in html
 
 
+def test_a_study_too_small_for_calibrated_intervals_is_refused_before_it_runs(tmp_path):
+    import pytest
+
+    space = paper_space()
+    plan = StudyPlan(model=PaperLike(), space=space, design=designs.lhs(space, 8, seed=1),
+                     training=designs.lhs(space, 8, seed=2), validation=None)
+    with pytest.raises(ValueError, match=r"learn from 16 runs; intervals = 'cv' needs at "
+                                         r"least 20 .*intervals = \"gaussian\""):
+        run_study(plan, tmp_path / "store", tmp_path / "out", backend="serial",
+                  progress=False)
+    assert not (tmp_path / "out" / "runs.parquet").exists()
+
+
 def test_a_study_file_with_an_unknown_gp_scale_is_refused(tmp_path):
     import pytest
 
