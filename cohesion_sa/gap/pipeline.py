@@ -461,9 +461,12 @@ def summary_text(result: dict) -> str:
     lines.append(f"baseline misfit p = {base['p_value']:.3g} (a gap below {GAP_LEVEL:g}); gap "
                  f"{result['gap_before']:.2f} replicate sd; significant in: "
                  f"{where or 'no region'}")
+    refuted = result.get("dem_refuted")
     for c in result["candidates"]:
         lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
-                     f"  supported: {c['supported']!s:<5}  closes gap: {c['closes_gap']}")
+                     f"  supported: {c['supported']!s:<5}  closes gap: {c['closes_gap']}"
+                     + ("  (refuted by its DEM runs)" if refuted
+                        and c["name"] == refuted["emulated_best"] else ""))
     limits = result.get("detection_limits")
     if limits:
         k = result.get("replicates")
@@ -477,7 +480,6 @@ def summary_text(result: dict) -> str:
                      f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g})"
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
-    refuted = result.get("dem_refuted")
     if refuted:  # right under the verdict, as the veto
         lines.insert(1, f"the emulators named {refuted['emulated_best']}, but its DEM runs miss "
                      f"the lab by more than the baseline's (gap {refuted['gap_before']:.2f} -> "
@@ -509,15 +511,17 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
             h = best.fit.features[f]
             row += f" {h.model:.3f} | {h.z:+.2f}{' **gap**' if h.significant else ''} |"
         rows.append(row)
-    cands = ["| candidate | LR | p | supported | closes gap | magnitude (95 % interval) |",
-             "|---|---|---|---|---|---|"]
+    refuted = (result.get("dem_refuted") or {}).get("emulated_best")
+    cands = ["| candidate | LR | p | supported | closes gap (emulated) | magnitude (95 % interval) "
+             "|", "|---|---|---|---|---|---|"]
     for c in diagnosis.candidates:
         extra = [n for n in c.calibration.params if n not in diagnosis.baseline.calibration.params]
         ci = c.fit.to_dict()["params_interval"]
         mag = ", ".join(f"{n} = {c.calibration.params[n]:.3g} ({ci[n][0]:.3g}–"
                         f"{ci[n][1]:.3g})" for n in extra)
         cands.append(f"| {c.name} | {c.likelihood_ratio:.1f} | {c.evidence_p:.2g} | "
-                     f"{c.supported} | {c.closes_gap} | {mag} |")
+                     f"{c.supported} | {c.closes_gap}"
+                     f"{' (refuted by its DEM runs)' if c.name == refuted else ''} | {mag} |")
     params = ", ".join(f"{k} = {v:.4g}" for k, v in diagnosis.baseline.calibration.params.items())
     return "\n".join([
         f"# Gap diagnosis of {result['lab']}", "", "```", result["summary"], "```", "",

@@ -212,6 +212,16 @@ def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, l
     assert result["dem_refuted"] == {"emulated_best": "residual", "gap_before": 1.24,
                                      "gap_after": 2.9}
     assert "the emulators named residual" in result["summary"].splitlines()[1]
+    # the candidate lines and the report's table say which emulated "closes gap" the DEM refuted
+    named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
+    assert len(named) == 1 and named[0].endswith("(refuted by its DEM runs)")
+    others = [ln for ln in result["summary"].splitlines() if "LR" in ln and ln not in named]
+    assert others and not any("refuted" in ln for ln in others)
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| closes gap (emulated) |" in report
+    rows = [ln for ln in report.splitlines() if ln.startswith("| ") and "|---" not in ln]
+    marked = [ln for ln in rows if "(refuted by its DEM runs)" in ln]
+    assert len(marked) == 1 and marked[0].startswith("| residual |")
     assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
     # the same DEM runs, shrinking the gap: the named effect stands
     stub2 = pl.Confirmation((0, 1), curves, 1.24, curves, 0.2, 0.005, 0.5)
