@@ -40,11 +40,24 @@ def _scatter(candidate: FeatureEmulator) -> np.ndarray:
 
 
 def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidate, *,
-               n_scan: int = 256, n_starts: int = 3, seed: int = 0) -> np.ndarray:
-    """d² (module docstring) for each row of ``X_candidate`` (physical, candidate space)."""
+               n_scan: int = 256, n_starts: int = 3, seed: int = 0,
+               scatter=None) -> np.ndarray:
+    """d² (module docstring) for each row of ``X_candidate`` (physical, candidate space).
+
+    ``scatter``: the per-feature specimen sd (p,) the distance is measured in; None: the
+    candidate's own (its emulator's noise, floored). A lab's diagnosis passes the scatter its
+    test judges by — the lab's replicates pooled with the model's — and ``inf`` for a feature the
+    lab does not have.
+    """
     X = np.atleast_2d(np.asarray(X_candidate, dtype=float))
     target, _ = candidate.predict_features(X)
-    w = 1.0 / _scatter(candidate) ** 2
+    if scatter is None:
+        scatter = _scatter(candidate)
+    scatter = np.asarray(scatter, dtype=float)
+    if scatter.shape != (target.shape[1],) or not np.all(scatter > 0):
+        raise ValueError(f"scatter has shape {scatter.shape} and min {scatter.min():g}; need "
+                         f"({target.shape[1]},) positive values (inf: a feature left out)")
+    w = 1.0 / scatter**2
     space = baseline.space
     U0 = qmc.Sobol(space.dim, scramble=True, seed=seed).random(n_scan)
 
@@ -93,9 +106,11 @@ def replicates_needed(d2, dof: int, level: float, power: float = POWER,
 
 
 def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, params: dict,
-                    k: int, *, level: float, n_magnitudes: int = 9, seed: int = 0) -> dict:
+                    k: int, *, level: float, n_magnitudes: int = 9, seed: int = 0,
+                    scatter=None) -> dict:
     """The smallest magnitude of the candidate's effect that ``k`` replicates would detect
     (power :data:`POWER`) at the baseline point ``params``; ``None`` if none in its range.
+    ``scatter`` as in :func:`separation`.
 
     Returns ``{"parameter", "limit", "magnitudes", "separation", "power"}``.
     """
@@ -107,7 +122,7 @@ def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, param
     mags = np.linspace(par.low, par.high, n_magnitudes + 1)[1:]
     X = np.array([[params[n] if n != par.name else m for n in candidate.space.names]
                   for m in mags])
-    d2 = separation(baseline, candidate, X, seed=seed)
+    d2 = separation(baseline, candidate, X, seed=seed, scatter=scatter)
     dof = degrees_of_freedom(baseline)
     pw = detection_power(d2, k, dof, level)
     hit = np.flatnonzero(pw >= POWER)

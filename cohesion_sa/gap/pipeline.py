@@ -435,17 +435,22 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
 def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> dict:
     """What a "no gap" answer rules out: per candidate, the smallest magnitude that a lab of
     this many replicates would have detected (90 % power) at the calibrated baseline point
-    (:func:`cohesion_sa.gap.identifiability.detection_limit`); ``limit`` None where no
+    (:func:`cohesion_sa.gap.identifiability.detection_limit`), measured in the scatter the
+    diagnosis's test judges by — this lab's replicates pooled with the model's (the diagonal
+    of the calibration's covariance; features the lab lacks left out) — not the candidate
+    model's own, which a noisier lab would make an overclaim; ``limit`` None where no
     magnitude in the candidate's range would have been."""
     from .identifiability import detection_limit
 
     out = {}
-    params = diagnosis.baseline.calibration.params
+    cal = diagnosis.baseline.calibration
+    scatter = np.where(cal.mask, np.sqrt(np.diag(cal.covariance)), np.inf)
     for name in names:
         cand = library.candidates[name]
         if getattr(cand, "replicate_sd", None) is None:
             continue  # an emulator without a specimen scatter of its own (analytic test doubles)
-        lim = detection_limit(library.baseline, cand, params, diagnosis.lab.k, level=GAP_LEVEL)
+        lim = detection_limit(library.baseline, cand, cal.params, diagnosis.lab.k,
+                              level=GAP_LEVEL, scatter=scatter)
         out[name] = {"parameter": lim["parameter"], "limit": lim["limit"]}
     return out
 

@@ -161,6 +161,30 @@ def test_separation_is_the_distance_to_the_baseline_in_replicate_sd():
     assert k_small > k_big >= 3
 
 
+def test_separation_in_a_given_scatter():
+    """The distance is measured in the scatter asked for: twice the sd, a quarter of d²; an
+    infinite sd leaves that feature out (the closed form of the weighted least squares)."""
+    from cohesion_sa.gap.identifiability import detection_limit, separation
+
+    base, cand = LinearEmulator(), LinearEmulator(effect=True)
+    x = np.array([[0.5, 0.5, 0.5]])
+    own = separation(base, cand, x)[0]
+    assert separation(base, cand, x, scatter=2 * SD)[0] == pytest.approx(own / 4, rel=1e-3)
+    sd = SD.copy()
+    sd[0] = np.inf
+    W = np.diag(1 / sd**2)
+    delta = np.linalg.solve(A.T @ W @ A, A.T @ W @ (0.5 * C))
+    r = 0.5 * C - A @ delta
+    assert separation(base, cand, x, scatter=sd)[0] == pytest.approx(float(r @ W @ r), rel=1e-3)
+    # a noisier lab: the same effect needs a larger magnitude to be seen
+    params = {"a": 0.5, "b": 0.5}
+    quiet = detection_limit(base, cand, params, 5, level=0.01)["limit"]
+    noisy = detection_limit(base, cand, params, 5, level=0.01, scatter=3 * SD)["limit"]
+    assert quiet is not None and (noisy is None or noisy > quiet)
+    with pytest.raises(ValueError, match=r"scatter has shape \(2,\)"):
+        separation(base, cand, x, scatter=[1.0, 1.0])
+
+
 def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
     from cohesion_sa.gap.identifiability import (
         POWER,

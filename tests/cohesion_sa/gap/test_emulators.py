@@ -98,3 +98,26 @@ def test_a_no_gap_answer_says_what_it_rules_out(tmp_path):
     # (the ductility jumps): five replicates see it from there, not far below
     assert lim["limit"] is not None and 0.1 <= lim["limit"] <= 0.4
     assert "would have been seen" in result["summary"]
+    # measured in the scatter the test judges by: the lab's replicates pooled with the model's
+    import cohesion_sa.gap.identifiability as idf
+    from cohesion_sa.gap.diagnose import diagnose as diagnose_curves
+    from cohesion_sa.gap.synth import read_lab_curves
+
+    seen = {}
+    real = idf.detection_limit
+
+    def spy(*args, **kw):
+        seen["scatter"] = kw.get("scatter")
+        return real(*args, **kw)
+
+    idf.detection_limit = spy
+    try:
+        again = diagnose_lab(case, lib, confirm_runs=False)
+    finally:
+        idf.detection_limit = real
+    assert again["detection_limits"] == result["detection_limits"]
+    cal = diagnose_curves(read_lab_curves(case), lib.baseline, lib.candidates,
+                          seed=0).baseline.calibration
+    np.testing.assert_allclose(seen["scatter"][cal.mask],
+                               np.sqrt(np.diag(cal.covariance))[cal.mask])
+    assert np.all(np.isinf(seen["scatter"][~cal.mask]))
