@@ -41,13 +41,16 @@ def _scatter(candidate: FeatureEmulator) -> np.ndarray:
 
 def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidate, *,
                n_scan: int = 256, n_starts: int = 3, seed: int = 0,
-               scatter=None) -> np.ndarray:
+               scatter=None, k: int | None = None) -> np.ndarray:
     """d² (module docstring) for each row of ``X_candidate`` (physical, candidate space).
 
     ``scatter``: the per-feature specimen sd (p,) the distance is measured in; None: the
     candidate's own (its emulator's noise, floored). A lab's diagnosis passes the scatter its
     test judges by — the lab's replicates pooled with the model's — and ``inf`` for a feature the
-    lab does not have.
+    lab does not have. ``k``: the replicates of the lab the distance is for; the baseline
+    emulator's own sd then counts as the diagnosis's test counts it (its misfit's variance is
+    s²/K + sd_em²), so feature j weighs 1 / (s_j² + K sd_em,j²) and K d² is still the test's
+    noncentrality; None: the emulators taken as exact (the known-scatter limit, larger).
     """
     X = np.atleast_2d(np.asarray(X_candidate, dtype=float))
     target, _ = candidate.predict_features(X)
@@ -62,9 +65,10 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
     U0 = qmc.Sobol(space.dim, scramble=True, seed=seed).random(n_scan)
 
     def d2(U, t):
-        mu, _ = baseline.predict_features(space.to_physical(space.from_unit(
+        mu, sd = baseline.predict_features(space.to_physical(space.from_unit(
             np.clip(np.atleast_2d(U), 0.0, 1.0))))
-        return np.sum((mu - t) ** 2 * w, axis=1)
+        wk = w if k is None else 1.0 / (scatter**2 + int(k) * np.asarray(sd) ** 2)
+        return np.sum((mu - t) ** 2 * wk, axis=1)
 
     out = np.empty(X.shape[0])
     eye = np.eye(space.dim) * FD_STEP
@@ -110,7 +114,8 @@ def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, param
                     scatter=None) -> dict:
     """The smallest magnitude of the candidate's effect that ``k`` replicates would detect
     (power :data:`POWER`) at the baseline point ``params``; ``None`` if none in its range.
-    ``scatter`` as in :func:`separation`.
+    ``scatter`` as in :func:`separation`, which counts the baseline emulator's own uncertainty
+    for these ``k`` replicates as the diagnosis's test does.
 
     Returns ``{"parameter", "limit", "magnitudes", "separation", "power"}``.
     """
@@ -122,7 +127,7 @@ def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, param
     mags = np.linspace(par.low, par.high, n_magnitudes + 1)[1:]
     X = np.array([[params[n] if n != par.name else m for n in candidate.space.names]
                   for m in mags])
-    d2 = separation(baseline, candidate, X, seed=seed, scatter=scatter)
+    d2 = separation(baseline, candidate, X, seed=seed, scatter=scatter, k=k)
     dof = degrees_of_freedom(baseline)
     pw = detection_power(d2, k, dof, level)
     hit = np.flatnonzero(pw >= POWER)

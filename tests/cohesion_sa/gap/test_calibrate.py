@@ -183,6 +183,21 @@ def test_separation_in_a_given_scatter():
     assert quiet is not None and (noisy is None or noisy > quiet)
     with pytest.raises(ValueError, match=r"scatter has shape \(2,\)"):
         separation(base, cand, x, scatter=[1.0, 1.0])
+    # with k replicates the baseline emulator's own sd counts as in the test's misfit
+    # (variance s²/k + sd_em²): feature j weighs 1 / (s_j² + k sd_em,j²); exact emulators: as before
+    assert separation(base, cand, x, k=5)[0] == pytest.approx(own, rel=1e-9)
+
+    class Uncertain(LinearEmulator):
+        def predict_features(self, X):
+            mu = self.mean(X)
+            return mu, np.broadcast_to(0.5 * SD, mu.shape)
+
+    W = np.diag(1 / (SD**2 + 5 * (0.5 * SD) ** 2))
+    delta = np.linalg.solve(A.T @ W @ A, A.T @ W @ (0.5 * C))
+    r = 0.5 * C - A @ delta
+    got = separation(Uncertain(), cand, x, k=5)[0]
+    assert got == pytest.approx(float(r @ W @ r), rel=1e-3)
+    assert got == pytest.approx(own / (1 + 5 * 0.25), rel=1e-3)  # here a common factor
 
 
 def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
