@@ -15,6 +15,9 @@ of freedom left after calibrating the d baseline parameters is the noncentral χ
 the known-scatter, linearised limit of the diagnosis's test; with five replicates, which estimate
 their scatter poorly, the real test needs somewhat more (its Monte Carlo null is wider), so the
 numbers are a lower bound on the replicates a lab needs.
+:func:`detection_limit` (what a "no gap" answer rules out) measures d² in the lab's pooled
+scatter and counts the baseline emulator's own uncertainty as the test does (``separation``'s
+``scatter`` and ``k``), which brings it closer to the real test.
 """
 
 from __future__ import annotations
