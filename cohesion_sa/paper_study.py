@@ -108,7 +108,6 @@ def quick_plan(config: str = "quick", *, seed: int = 0, n_training: int = 48,
 ANALYSES_KEYS = ("responses", "training", "validation", "saltelli", "gp_sobol_N", "gp_draws",
                  "anova", "sobol", "y_transform", "intervals")
 Y_TRANSFORMS = ("log", "boxcox")
-INTERVAL_KINDS = ("cv", "gaussian")
 
 
 def _lhs_option(study, a: Mapping, key: str, size: int, seed: int) -> Design | None:
@@ -144,10 +143,12 @@ def plan_from_study(study, *, default_training: int = 48,
     if y_transform not in Y_TRANSFORMS:
         raise ValueError(f"{study.path}: [analyses].y_transform = {y_transform!r}; allowed: "
                          f"{', '.join(Y_TRANSFORMS)}")
+    from .surrogates import INTERVALS
+
     intervals = a.get("intervals", "cv")
-    if intervals not in INTERVAL_KINDS:
+    if intervals not in INTERVALS:
         raise ValueError(f"{study.path}: [analyses].intervals = {intervals!r}; allowed: "
-                         f"{', '.join(INTERVAL_KINDS)}")
+                         f"{', '.join(sorted(INTERVALS))}")
     sal = a.get("saltelli")
     saltelli = (designs.saltelli(study.space, int(sal["N"]), seed=int(sal.get("seed", 0)))
                 if sal else None)
@@ -225,11 +226,15 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
         stages[name] = round(now - since[0], 2)
         since[0] = now
 
+    # The GPs learn from the main design's runs too, except from a Saltelli design: that one is
+    # for the direct estimator, and the GP route's point is to need a tenth of its runs (and a GP
+    # on thousands of points costs minutes to fit).
+    on_main = plan.design.scheme != "saltelli"
     if plan.intervals == "cv":  # refuse before any run, not after them all
         from .surrogates import MIN_CV_RUNS
 
         per_point = int(np.size(plan.seeds))
-        planned = ((len(plan.design) if plan.design.scheme != "saltelli" else 0)
+        planned = ((len(plan.design) if on_main else 0)
                    + (len(plan.training) if plan.training is not None else 0)) * per_point
         if planned < MIN_CV_RUNS:
             raise ValueError(f"the GPs would learn from {planned} runs; intervals = 'cv' needs "
@@ -259,10 +264,6 @@ def run_study(plan: StudyPlan, store, out_dir, *, workers: int | None = None,
             quad_fits[r] = fit_full_quadratic(fit_design, Y[r], r)
     lap("polynomials")
 
-    # The GPs learn from the main design's runs too, except from a Saltelli design: that one is
-    # for the direct estimator, and the GP route's point is to need a tenth of its runs (and a GP
-    # on thousands of points costs minutes to fit).
-    on_main = plan.design.scheme != "saltelli"
     X_fit, Y_fit, n_training = (X, Y, 0) if on_main else (X[:0], {r: Y[r][:0] for r in Y}, 0)
     if plan.training is not None:
         tr_frame = run_design(plan.model, plan.training, store, seeds=plan.seeds, **run_opts)
