@@ -153,12 +153,11 @@ def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
 
 
 @njit(**KERNEL)
-def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch):
-    """Pass B for particles lo <= p < hi: add the deferred shares of pairs and bonds and the
-    wall contacts, check for NaN, account the work of gravity and of driven particles, then
-    (``kick``) the second half kick and (``drift``) the next step's first half kick and drift.
-    The reactions on the walls (contacts and wall bonds) go into ``wall_ch[slot]`` (W, 6:
-    force, moment about the wall point).
+def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
+    """The first part of pass B for particles lo <= p < hi: add the deferred shares of pairs
+    and bonds and the wall contacts into ``P.force``/``P.torque``; hysteresis and friction of
+    the wall contacts into ``ch_acc[slot, 0:2]``, the reactions on the walls (contacts and wall
+    bonds) into ``wall_ch[slot]`` (W, 6: force, moment about the wall point).
 
     Wall contact (particle p, wall w): distance to the plane dist = (x - x_w)·n_w, overlap
     s = r - dist, unit normal n = -n_w (particle to wall), K_nl = K_p K_b/(K_p + K_b) with
@@ -169,14 +168,9 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
     om = P.omega
     force = P.force
     torque = P.torque
-    mass = P.mass
-    inv_mass = P.inv_mass
-    inv_inertia = P.inv_inertia
-    fixed = P.fixed
     radius = P.radius
     kp = P.k_particle
     kb = P.k_boundary
-    x_ref = P.x_ref
     touch = C.touch
     c_f = C.out_f
     c_tj = C.out_tj
@@ -200,12 +194,6 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
     w_ft = W.ft
     w_slide = W.slide
     nw = w_point.shape[1]
-    dt = prm.dt
-    h = 0.5 * dt
-    alpha = prm.local_damping
-    gx = prm.gx
-    gy = prm.gy
-    gz = prm.gz
     inv_eps2 = prm.inv_eps2
     lam = prm.lam
     r_t = prm.r_t
@@ -213,12 +201,6 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
     mu_d = prm.mu_d_wall
     e_h = 0.0
     e_f = 0.0
-    e_d = 0.0
-    w_g = 0.0
-    w_dr = 0.0
-    disp = 0.0
-    nan = 0.0
-    lost = 0.0
     for p_ in range(lo, hi):
         p = np.uintp(p_)
         fx = force[0, p]
@@ -348,6 +330,47 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
         torque[0, p] = tx
         torque[1, p] = ty
         torque[2, p] = tz
+    ch_acc[slot, 0] += e_h
+    ch_acc[slot, 1] += e_f
+
+
+@njit(**KERNEL)
+def kick_drift_chunk(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
+    """The second part of pass B for particles lo <= p < hi, with their total forces in
+    ``P.force``/``P.torque``: check for NaN, account the work of gravity and of driven
+    particles, then (``kick``) the second half kick and (``drift``) the next step's first
+    half kick and drift; with Cundall local damping (any ``prm.local_damping``).
+    """
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    mass = P.mass
+    inv_mass = P.inv_mass
+    inv_inertia = P.inv_inertia
+    fixed = P.fixed
+    x_ref = P.x_ref
+    dt = prm.dt
+    h = 0.5 * dt
+    alpha = prm.local_damping
+    gx = prm.gx
+    gy = prm.gy
+    gz = prm.gz
+    e_d = 0.0
+    w_g = 0.0
+    w_dr = 0.0
+    disp = 0.0
+    nan = 0.0
+    lost = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        fx = force[0, p]
+        fy = force[1, p]
+        fz = force[2, p]
+        tx = torque[0, p]
+        ty = torque[1, p]
+        tz = torque[2, p]
         # abs(.) < inf, not math.isfinite: the latter is folded away under these fastmath flags
         if not (abs(fx + fy + fz + tx + ty + tz + vel[0, p] + vel[1, p] + vel[2, p]) < math.inf):
             nan += 1.0
@@ -390,8 +413,6 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
             e2 = ex * ex + ey * ey + ez * ez
             if e2 > disp:
                 disp = e2
-    ch_acc[slot, 0] += e_h
-    ch_acc[slot, 1] += e_f
     ch_acc[slot, 6] += e_d
     ch_acc[slot, 7] += w_g
     ch_acc[slot, 8] += w_dr
@@ -399,6 +420,108 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
         ch_acc[slot, 9] = disp
     ch_acc[slot, 10] += nan
     ch_acc[slot, 11] += lost
+
+
+@njit(**KERNEL)
+def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
+    """:func:`kick_drift_chunk` at zero local damping: the same arithmetic, bit for bit, without
+    the per-component damping branches and their (zero) damping work, which made the step's
+    particle pass twice as slow (N2000: 37 -> 17 us)."""
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    mass = P.mass
+    inv_mass = P.inv_mass
+    inv_inertia = P.inv_inertia
+    fixed = P.fixed
+    x_ref = P.x_ref
+    dt = prm.dt
+    h = 0.5 * dt
+    gx = prm.gx
+    gy = prm.gy
+    gz = prm.gz
+    lo_x = prm.lo_x
+    hi_x = prm.hi_x
+    lo_y = prm.lo_y
+    hi_y = prm.hi_y
+    lo_z = prm.lo_z
+    hi_z = prm.hi_z
+    w_g = 0.0
+    w_dr = 0.0
+    disp = 0.0
+    nan = 0.0
+    lost = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        fx = force[0, p]
+        fy = force[1, p]
+        fz = force[2, p]
+        tx = torque[0, p]
+        ty = torque[1, p]
+        tz = torque[2, p]
+        vx = vel[0, p]
+        vy = vel[1, p]
+        vz = vel[2, p]
+        wx = om[0, p]
+        wy = om[1, p]
+        wz = om[2, p]
+        # abs(.) < inf, not math.isfinite: the latter is folded away under these fastmath flags
+        nan += 0.0 if abs(fx + fy + fz + tx + ty + tz + vx + vy + vz) < math.inf else 1.0
+        free = fixed[p] == 0
+        # work done on the rest of the system by a driven particle; gravity's on a free one
+        w_dr -= 0.0 if free else (fx * vx + fy * vy + fz * vz + tx * wx + ty * wy
+                                  + tz * wz) * dt_inc
+        w_g += mass[p] * (gx * vx + gy * vy + gz * vz) * dt_inc if free else 0.0
+        if kick and free:
+            im = inv_mass[p]
+            ii = inv_inertia[p]
+            # second half kick, then (drift) the next step's first one with the same force
+            for c in range(3):
+                vel[c, p] = vel[c, p] + h * force[c, p] * im
+                om[c, p] = om[c, p] + h * torque[c, p] * ii
+            if drift:
+                for c in range(3):
+                    vel[c, p] = vel[c, p] + h * force[c, p] * im
+                    om[c, p] = om[c, p] + h * torque[c, p] * ii
+            vx = vel[0, p]
+            vy = vel[1, p]
+            vz = vel[2, p]
+        if drift:
+            x = pos[0, p] + dt * vx
+            y = pos[1, p] + dt * vy
+            z = pos[2, p] + dt * vz
+            pos[0, p] = x
+            pos[1, p] = y
+            pos[2, p] = z
+            inside = ((lo_x <= x) & (x <= hi_x) & (lo_y <= y) & (y <= hi_y) & (lo_z <= z)
+                      & (z <= hi_z))
+            lost += 0.0 if inside else 1.0
+            ex = x - x_ref[0, p]
+            ey = y - x_ref[1, p]
+            ez = z - x_ref[2, p]
+            disp = max(disp, ex * ex + ey * ey + ez * ez)
+    ch_acc[slot, 7] += w_g
+    ch_acc[slot, 8] += w_dr
+    if disp > ch_acc[slot, 9]:
+        ch_acc[slot, 9] = disp
+    ch_acc[slot, 10] += nan
+    ch_acc[slot, 11] += lost
+
+
+@njit(**KERNEL)
+def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch):
+    """Pass B for particles lo <= p < hi: :func:`gather_chunk` (skipped when the chunk has
+    nothing to gather: no walls, no deferred pairs or bonds, no wall bonds), then
+    :func:`kick_drift_chunk` (:func:`_kick_drift_undamped` without local damping)."""
+    if (W.point.shape[1] > 0 or C.dstart[hi] > C.dstart[lo] or B.dstart[hi] > B.dstart[lo]
+            or B.wrow[hi] > B.wrow[lo]):
+        gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch)
+    if prm.local_damping == 0.0:
+        _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc)
+    else:
+        kick_drift_chunk(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc)
 
 
 @njit(cache=True, parallel=True)
