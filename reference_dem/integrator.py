@@ -424,9 +424,10 @@ def kick_drift_chunk(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
 
 @njit(**KERNEL)
 def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
-    """:func:`kick_drift_chunk` at zero local damping: the same arithmetic, bit for bit, without
-    the per-component damping branches and their (zero) damping work, which made the step's
-    particle pass twice as slow (N2000: 37 -> 17 us)."""
+    """:func:`kick_drift_chunk` at zero local damping without the per-component damping branches
+    and their (zero) damping work, which made the step's particle pass twice as slow (N2000:
+    37 -> 17 us): the same state bit for bit; the books' sums to rounding (fast-math may
+    associate them differently)."""
     pos = P.pos
     vel = P.vel
     om = P.omega
@@ -471,9 +472,10 @@ def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
         nan += 0.0 if abs(fx + fy + fz + tx + ty + tz + vx + vy + vz) < math.inf else 1.0
         free = fixed[p] == 0
         # work done on the rest of the system by a driven particle; gravity's on a free one
-        w_dr -= 0.0 if free else (fx * vx + fy * vy + fz * vz + tx * wx + ty * wy
-                                  + tz * wz) * dt_inc
-        w_g += mass[p] * (gx * vx + gy * vy + gz * vz) * dt_inc if free else 0.0
+        if free:
+            w_g += mass[p] * (gx * vx + gy * vy + gz * vz) * dt_inc
+        else:
+            w_dr -= (fx * vx + fy * vy + fz * vz + tx * wx + ty * wy + tz * wz) * dt_inc
         if kick and free:
             im = inv_mass[p]
             ii = inv_inertia[p]

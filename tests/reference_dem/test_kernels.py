@@ -110,3 +110,36 @@ def test_branch_free_rotation_matches():
         if np.linalg.norm(a) > 0:
             # the length is restored (objectivity)
             assert np.linalg.norm(a) == pytest.approx(np.linalg.norm(t), rel=1e-12)
+
+
+@pytest.mark.parametrize("kick, drift", [(True, True), (True, False), (False, False)])
+def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
+    """The particle pass without local damping (the fast path every undamped step takes) does
+    the general pass's arithmetic at zero damping: velocities, spins and positions bit for bit,
+    the books (gravity's work, the driven particles' work, NaN and lost counts, the largest
+    displacement from the Verlet reference) to rounding; fixed particles keep their
+    velocity."""
+    from reference_dem.integrator import _kick_drift_undamped, kick_drift_chunk
+
+    sim = _sheared_block(moments=True, damping=0.0)
+    P = sim._P
+    P.fixed[::7] = 1  # some driven particles among the free ones
+    prm = sim._params()._replace(gz=-9.81, local_damping=0.0)
+    n = P.radius.shape[0]
+    saved = [a.copy() for a in (P.pos, P.vel, P.omega)]
+    out = []
+    for fn in (kick_drift_chunk, _kick_drift_undamped):
+        for a, s in zip((P.pos, P.vel, P.omega), saved, strict=True):
+            a[:] = s
+        acc = np.zeros((1, N_CH_ACC))
+        fn(0, n, 0, P, prm, sim.dt, kick, drift, acc)
+        out.append([P.pos.copy(), P.vel.copy(), P.omega.copy(), acc])
+    for general, fast in zip(out[0][:3], out[1][:3], strict=True):
+        np.testing.assert_array_equal(fast, general)
+    # the books are sums that fast-math may associate differently in the two loops: equal to
+    # the rounding of a sum of ~100 terms (1e-10 relative leaves a wide margin over ~1e-14)
+    np.testing.assert_allclose(out[1][3], out[0][3], rtol=1e-10, atol=0.0)
+    moved = out[1][1] != saved[1]
+    assert moved[:, P.fixed == 0].any() == kick  # the pass did kick the free particles
+    assert not moved[:, P.fixed == 1].any()
+    assert out[1][3][0, 7] != 0.0 and out[1][3][0, 8] != 0.0  # gravity's and driven work
