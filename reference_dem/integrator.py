@@ -201,7 +201,29 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
     mu_d = prm.mu_d_wall
     e_h = 0.0
     e_f = 0.0
+    # particles that may touch an active wall or keep a contact history with one: a
+    # branch-free pass per wall that LLVM vectorises, with a margin (1e-6 r) far above the
+    # rounding by which its distance could differ from the exact one below
+    near = np.zeros(hi - lo, dtype=np.uint8)
+    for w_ in range(nw):
+        w = np.uintp(w_)
+        if not w_active[w]:
+            continue
+        px = w_point[0, w]
+        py = w_point[1, w]
+        pz = w_point[2, w]
+        nwx = w_normal[0, w]
+        nwy = w_normal[1, w]
+        nwz = w_normal[2, w]
+        for p_ in range(lo, hi):
+            p = np.uintp(p_)
+            dist = (pos[0, p] - px) * nwx + (pos[1, p] - py) * nwy + (pos[2, p] - pz) * nwz
+            hit = (dist < radius[p] * (1.0 + 1e-6)) | (w_sn[w, p] != 0.0)
+            near[p_ - lo] |= 1 if hit else 0
     for p_ in range(lo, hi):
+        if not (near[p_ - lo] or c_dstart[p_] < c_dstart[p_ + 1]
+                or b_dstart[p_] < b_dstart[p_ + 1] or wrow[p_] < wrow[p_ + 1]):
+            continue  # nothing to add: the walls' loop below would skip every wall
         p = np.uintp(p_)
         fx = force[0, p]
         fy = force[1, p]
@@ -226,7 +248,7 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
             tx += b_tj[0, b]
             ty += b_tj[1, b]
             tz += b_tj[2, b]
-        for w_ in range(nw):
+        for w_ in range(nw if near[p_ - lo] else 0):
             w = np.uintp(w_)
             if not w_active[w]:
                 continue
