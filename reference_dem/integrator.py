@@ -10,9 +10,10 @@ One step (dt):
 3. second half kick.
 
 The particles are split into ``nch`` chunks (one per thread, see :mod:`reference_dem.arrays`).
-Each step is two passes over the chunks: (A) :func:`force_chunk`, (B) :func:`finish_chunk`,
-which gathers, does the second half kick and, when another step follows, the next step's first
-half kick and drift in the same sweep. After every drift the driver checks the largest
+Each step is two passes over the chunks: (A) :func:`force_chunk`, (B) :func:`finish_chunk`:
+per chunk a gather (:func:`gather_chunk`) and a kick-drift loop (:func:`kick_drift_chunk`) that
+does the second half kick and, when another step follows, the next step's first half kick and
+drift. After every drift the driver checks the largest
 displacement from the Verlet reference; beyond half the skin it returns ``REBUILD`` with the
 step's forces pending (``A_PHASE`` = 1), the caller rebuilds the list at these positions and
 calls again, which completes the step. So no force is ever evaluated with a stale list.
@@ -203,7 +204,9 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
     e_f = 0.0
     # particles that may touch an active wall or keep a contact history with one: a
     # branch-free pass per wall that LLVM vectorises, with a margin (1e-6 r) far above the
-    # rounding by which its distance could differ from the exact one below
+    # rounding by which its distance could differ from the exact one below (for any wall whose
+    # point lies within ~1e9 r of the particles); a non-finite distance counts as near, so that a
+    # NaN position reaches the contact below and is flagged at this step, as it always was
     near = np.zeros(hi - lo, dtype=np.uint8)
     for w_ in range(nw):
         w = np.uintp(w_)
@@ -218,12 +221,12 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
         for p_ in range(lo, hi):
             p = np.uintp(p_)
             dist = (pos[0, p] - px) * nwx + (pos[1, p] - py) * nwy + (pos[2, p] - pz) * nwz
-            hit = (dist < radius[p] * (1.0 + 1e-6)) | (w_sn[w, p] != 0.0)
+            hit = (not (dist >= radius[p] * (1.0 + 1e-6))) | (w_sn[w, p] != 0.0)
             near[p_ - lo] |= 1 if hit else 0
     for p_ in range(lo, hi):
         if not (near[p_ - lo] or c_dstart[p_] < c_dstart[p_ + 1]
                 or b_dstart[p_] < b_dstart[p_ + 1] or wrow[p_] < wrow[p_ + 1]):
-            continue  # nothing to add: the walls' loop below would skip every wall
+            continue  # nothing to add: the walls' loop below would leave every wall alone
         p = np.uintp(p_)
         fx = force[0, p]
         fy = force[1, p]

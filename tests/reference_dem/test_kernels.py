@@ -124,8 +124,11 @@ def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
     sim = _sheared_block(moments=True, damping=0.0)
     P = sim._P
     P.fixed[::7] = 1  # some driven particles among the free ones
-    prm = sim._params()._replace(gz=-9.81, local_damping=0.0)
+    P.fixed[3] = 0
+    P.torque[:, 3] = np.nan  # one corrupted free particle: both passes must count it
     n = P.radius.shape[0]
+    # a domain that ends at the median x: both passes must count the same particles as lost
+    prm = sim._params()._replace(gz=-9.81, local_damping=0.0, hi_x=float(np.median(P.pos[0])))
     saved = [a.copy() for a in (P.pos, P.vel, P.omega)]
     out = []
     for fn in (kick_drift_chunk, _kick_drift_undamped):
@@ -138,8 +141,14 @@ def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
         np.testing.assert_array_equal(fast, general)
     # the books are sums that fast-math may associate differently in the two loops: equal to
     # the rounding of a sum of ~100 terms (1e-10 relative leaves a wide margin over ~1e-14)
-    np.testing.assert_allclose(out[1][3], out[0][3], rtol=1e-10, atol=0.0)
+    # (column 6, the damping work, is 0 in the fast pass; the general one books 0 * NaN there)
+    cols = [7, 8, 9, 10, 11]
+    np.testing.assert_allclose(out[1][3][:, cols], out[0][3][:, cols], rtol=1e-10, atol=0.0)
+    assert out[1][3][0, 6] == 0.0
     moved = out[1][1] != saved[1]
     assert moved[:, P.fixed == 0].any() == kick  # the pass did kick the free particles
     assert not moved[:, P.fixed == 1].any()
-    assert out[1][3][0, 7] != 0.0 and out[1][3][0, 8] != 0.0  # gravity's and driven work
+    books = out[1][3][0]
+    assert books[10] == 1.0  # the NaN particle
+    assert (books[11] > 0.0) == drift  # the particles beyond hi_x, after a drift
+    assert np.isfinite(books[7:9]).all() and (books[7:9] != 0.0).all()  # gravity, driven
