@@ -9,8 +9,9 @@ Fields: particles, bonds, contacts (touching pairs at the end), neighbour_pairs,
 (timed runs of ``steps`` steps), wall_s (best run) and wall_s_median, cpu_s (best run, all
 threads), particle_steps_per_s (best run) and particle_steps_per_s_median,
 particle_steps_per_cpu_s, step_us (best run), serial_stage_us (one serial call each of the
-contact loop, the vectorised particle-bond loop and the per-particle gather, us, less the
-Python-to-numba dispatch of the call, which it lists as dispatch_us),
+contact loop, the vectorised particle-bond loop and the per-particle pass -- gather, kick,
+drift --, us, a real step's call from a restored state, less the Python-to-numba dispatch of
+the call, which it lists as dispatch_us),
 ns_per_bond_update and ns_per_contact_update (the same bond and contact loops per bond / per
 Verlet-list pair), threads, dt, grip_force_N, load_avg (the machine is shared: read the figures
 against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
@@ -54,10 +55,13 @@ def build(n_target: int, threads: int) -> Simulation:
 
 
 def stage_us(sim: Simulation, reps: int = 20) -> dict:
-    """Serial kernels of one step timed alone (best of 5 rounds of ``reps`` calls, zero time
-    increment so the state does not change): microseconds per call of the contact loop, the
-    vectorised particle-bond loop and the per-particle gather (walls, deferred shares; without
-    the kicks), and ns per Verlet-list pair / per bond."""
+    """Serial kernels of one step timed alone: microseconds per call of the contact loop, the
+    vectorised particle-bond loop and the per-particle pass (the gather, the second half kick
+    and the next drift), and ns per Verlet-list pair / per bond. Each call is a real step's
+    (time increment dt) from the same state, restored untimed before every call; best of
+    5 x ``reps`` calls (the machine is shared). So the three add up to the step (N2000: 187 of
+    199 us; N20000: 2,480 of 2,403); calls with a zero increment, as timed before session 9,
+    did not at N20000 (contacts 648 against 949 us)."""
     from reference_dem.bondforce import bond_block_chunk
     from reference_dem.contacts import contact_chunk
     from reference_dem.integrator import N_CH_ACC, finish_chunk
@@ -66,33 +70,40 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
     prm = sim._params()
     acc = np.zeros((1, N_CH_ACC))
     wall_ch = np.zeros((1, W.point.shape[1], 6))
-    npb, n = sim._n_particle_bonds, P.radius.shape[0]
-    force, torque = P.force.copy(), P.torque.copy()
+    npb, n, dt = sim._n_particle_bonds, P.radius.shape[0], sim.dt
+    state = [a for tup in (P, C, B, W) for a in tup if isinstance(a, np.ndarray)]
+    saved = [a.copy() for a in state]
+
+    def restore():
+        for a, v in zip(state, saved, strict=True):
+            a[...] = v
+        acc[:] = 0.0
+
     def best_us(fn):
+        restore()
         fn()
         best = np.inf
-        for _ in range(5):  # best of 5: the machine is shared
+        for _ in range(5 * reps):
+            restore()
             t = time.perf_counter()
-            for _ in range(reps):
-                fn()
-            best = min(best, (time.perf_counter() - t) / reps)
+            fn()
+            best = min(best, time.perf_counter() - t)
         return best * 1e6
 
     out, dispatch = {}, {}
     for name, fn in (
-        ("contacts", lambda m: contact_chunk(0, m, n, 0, P, C, prm, 0.0, acc)),
-        ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, prm, 0.0, sim.time,
+        ("contacts", lambda m: contact_chunk(0, m, n, 0, P, C, prm, dt, acc)),
+        ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, prm, dt, sim.time,
                                              acc)),
-        ("gather", lambda m: finish_chunk(0, m, 0, P, C, B, W, prm, 0.0, False, False, acc,
-                                          wall_ch)),
+        ("particle_pass", lambda m: finish_chunk(0, m, 0, P, C, B, W, prm, dt, True, True, acc,
+                                                 wall_ch)),
     ):
         # a call from Python unboxes every array of the NamedTuples (9-12 us, measured on an
         # empty range); inside the compiled step loop that cost does not exist, so it is taken off
         dispatch[name] = best_us(lambda fn=fn: fn(0))
         out[name] = max(best_us(lambda fn=fn: fn(n)) - dispatch[name], 0.0)
     out["dispatch_us"] = dispatch
-    P.force[:] = force  # the timing loops added into the force arrays: restore them
-    P.torque[:] = torque
+    restore()  # the timed calls changed the state: the simulation goes on from where it was
     out["ns_per_contact_update"] = out["contacts"] * 1e3 / max(C.pj.shape[0], 1)
     out["ns_per_bond_update"] = out["bonds"] * 1e3 / max(npb, 1)
     return out
@@ -125,7 +136,7 @@ def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> 
         "ns_per_bond_update": round(st["ns_per_bond_update"], 2),
         "ns_per_contact_update": round(st["ns_per_contact_update"], 2),
         "step_us": round(step_us, 1),
-        "serial_stage_us": {k: round(st[k], 1) for k in ("contacts", "bonds", "gather")},
+        "serial_stage_us": {k: round(st[k], 1) for k in ("contacts", "bonds", "particle_pass")},
         "dispatch_us": {k: round(v, 1) for k, v in st["dispatch_us"].items()},
         "threads": threads, "dt": sim.dt, "grip_force_N": float(sim.particle_forces()[
             sim.particles.fixed & (sim.particles.positions[:, 0] > sim.particles.positions[
