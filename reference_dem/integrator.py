@@ -202,8 +202,8 @@ def gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch):
     mu_d = prm.mu_d_wall
     e_h = 0.0
     e_f = 0.0
-    # particles that may touch an active wall or keep a contact history with one: a
-    # branch-free pass per wall that LLVM vectorises, with a margin (1e-6 r) far above the
+    # particles that may touch an active wall or keep a contact history with one: a cheap
+    # branch-free pass per active wall, with a margin (1e-6 r) far above the
     # rounding by which its distance could differ from the exact one below (for any wall whose
     # point lies within ~1e9 r of the particles); a non-finite distance counts as near, so that a
     # NaN position reaches the contact below and is flagged at this step, as it always was
