@@ -69,6 +69,24 @@ def _damped(f, v, alpha):
     return f - alpha * abs(f) * (1.0 if v > 0.0 else -1.0)
 
 
+@njit(inline="always", **KERNEL)
+def _drift(pos, vel, x_ref, p, dt, prm):
+    """Drift particle p, x += dt v; returns (1.0 if it left the domain else 0.0, its squared
+    displacement from the Verlet reference)."""
+    x = pos[0, p] + dt * vel[0, p]
+    y = pos[1, p] + dt * vel[1, p]
+    z = pos[2, p] + dt * vel[2, p]
+    pos[0, p] = x
+    pos[1, p] = y
+    pos[2, p] = z
+    inside = (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
+              and prm.lo_z <= z <= prm.hi_z)
+    ex = x - x_ref[0, p]
+    ey = y - x_ref[1, p]
+    ez = z - x_ref[2, p]
+    return (0.0 if inside else 1.0), ex * ex + ey * ey + ez * ez
+
+
 @njit(**KERNEL)
 def _bounds(n, nch, ch):
     size = (n + nch - 1) // nch
@@ -109,19 +127,8 @@ def drift_chunk(lo, hi, slot, P, prm, ch_acc):
                 t = _damped(torque[c, p], w, alpha)
                 e_d += (torque[c, p] - t) * w * h
                 om[c, p] = w + h * t * ii
-        x = pos[0, p] + dt * vel[0, p]
-        y = pos[1, p] + dt * vel[1, p]
-        z = pos[2, p] + dt * vel[2, p]
-        pos[0, p] = x
-        pos[1, p] = y
-        pos[2, p] = z
-        if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
-                and prm.lo_z <= z <= prm.hi_z):
-            lost += 1.0
-        ex = x - x_ref[0, p]
-        ey = y - x_ref[1, p]
-        ez = z - x_ref[2, p]
-        e2 = ex * ex + ey * ey + ez * ez
+        out, e2 = _drift(pos, vel, x_ref, p, dt, prm)
+        lost += out
         if e2 > disp:
             disp = e2
     ch_acc[slot, 6] += e_d
@@ -423,19 +430,8 @@ def kick_drift_chunk(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
                         e_d += (t - td) * wv * h
                         om[c, p] = wv + h * td * ii
         if drift:
-            x = pos[0, p] + dt * vel[0, p]
-            y = pos[1, p] + dt * vel[1, p]
-            z = pos[2, p] + dt * vel[2, p]
-            pos[0, p] = x
-            pos[1, p] = y
-            pos[2, p] = z
-            if not (prm.lo_x <= x <= prm.hi_x and prm.lo_y <= y <= prm.hi_y
-                    and prm.lo_z <= z <= prm.hi_z):
-                lost += 1.0
-            ex = x - x_ref[0, p]
-            ey = y - x_ref[1, p]
-            ez = z - x_ref[2, p]
-            e2 = ex * ex + ey * ey + ez * ez
+            out, e2 = _drift(pos, vel, x_ref, p, dt, prm)
+            lost += out
             if e2 > disp:
                 disp = e2
     ch_acc[slot, 6] += e_d
@@ -468,12 +464,6 @@ def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
     gx = prm.gx
     gy = prm.gy
     gz = prm.gz
-    lo_x = prm.lo_x
-    hi_x = prm.hi_x
-    lo_y = prm.lo_y
-    hi_y = prm.hi_y
-    lo_z = prm.lo_z
-    hi_z = prm.hi_z
     w_g = 0.0
     w_dr = 0.0
     disp = 0.0
@@ -512,23 +502,11 @@ def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
                 for c in range(3):
                     vel[c, p] = vel[c, p] + h * force[c, p] * im
                     om[c, p] = om[c, p] + h * torque[c, p] * ii
-            vx = vel[0, p]
-            vy = vel[1, p]
-            vz = vel[2, p]
         if drift:
-            x = pos[0, p] + dt * vx
-            y = pos[1, p] + dt * vy
-            z = pos[2, p] + dt * vz
-            pos[0, p] = x
-            pos[1, p] = y
-            pos[2, p] = z
-            inside = ((lo_x <= x) & (x <= hi_x) & (lo_y <= y) & (y <= hi_y) & (lo_z <= z)
-                      & (z <= hi_z))
-            lost += 0.0 if inside else 1.0
-            ex = x - x_ref[0, p]
-            ey = y - x_ref[1, p]
-            ez = z - x_ref[2, p]
-            disp = max(disp, ex * ex + ey * ey + ez * ez)
+            out, e2 = _drift(pos, vel, x_ref, p, dt, prm)
+            lost += out
+            if e2 > disp:
+                disp = e2
     ch_acc[slot, 7] += w_g
     ch_acc[slot, 8] += w_dr
     if disp > ch_acc[slot, 9]:
