@@ -32,6 +32,10 @@ one diagnosis < 30 min on this machine.
     python studies/blind_check.py [--cases 18] [--seed 2026] [--replicates 5] [--workers 2]
                                   [--out out/blind] [--library runs/gap_library/...]
 
+Each case also records where its specimens broke (``CASE.fractures.csv``, as a lab notes it);
+the diagnosis uses those positions unless ``--fractures ignore`` (the curves alone: run it on a
+copy of a check's ``cases`` and ``packings`` folders to score the same cases both ways).
+
 Prints one JSON object (the scores); writes ``scores.json``, ``cases.csv`` (one row per
 diagnosis), ``confusion.png`` and each case's CSV/JSON/overlay under ``--out``. Finished cases
 and diagnoses on disk are reused, so an interrupted check resumes.
@@ -146,9 +150,10 @@ def _compact(seed, out_dir, config):
     return time.perf_counter() - t0
 
 
-def _diagnose(spec, out_dir, library_path, variant, effects):
+def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True):
     """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
-    (the true effect left out of the library)."""
+    (the true effect left out of the library); ``use_fractures``: with the specimens'
+    fracture positions (the case's ``.fractures.csv``) or from the curves alone."""
     from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
 
     out = Path(out_dir) / "diagnoses" / f"{spec['name']}_{variant}"
@@ -161,7 +166,7 @@ def _diagnose(spec, out_dir, library_path, variant, effects):
     # case calibrate the baseline alike and share its six runs
     result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
                           effects=effects, confirm_runs=True, out_dir=out,
-                          store=Path(library_path).parent)
+                          store=Path(library_path).parent, use_fractures=use_fractures)
     result["seconds"] = time.perf_counter() - t0
     done.write_text(json.dumps(result, indent=2, default=float))
     return result
@@ -184,6 +189,7 @@ def _row(spec, variant, res) -> dict:
         "p_before_dem": conf.get("p_before"), "p_after_dem": conf.get("p_after"),
         "shrink_dem": conf.get("shrink"), "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
+        "fractures_used": res.get("fractures_used", False),
     }
 
 
@@ -333,17 +339,28 @@ magnitude and parameters, with its replicates, is at least this
 (:mod:`cohesion_sa.gap.identifiability`)."""
 
 
-def predicted_power(spec, library, replicates) -> float | None:
-    """Predicted power of the diagnosis to see a case's effect (None for effect-free cases)."""
+def predicted_power(spec, library, replicates, use_fractures=True) -> float | None:
+    """Predicted power of the diagnosis to see a case's effect (None for effect-free cases),
+    with or without the fracture positions."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.identifiability import degrees_of_freedom, detection_power, separation
+    from cohesion_sa.gap.features import FEATURES, FRACTURE
+    from cohesion_sa.gap.identifiability import (
+        _scatter,
+        degrees_of_freedom,
+        detection_power,
+        separation,
+    )
 
     if spec["effect"] == "none" or spec["effect"] not in library.candidates:
         return None
     cand = library.candidates[spec["effect"]]
     x = [spec["params"].get(n, spec["magnitude"]) for n in cand.space.names]
-    d2 = float(separation(library.baseline, cand, np.array([x]))[0])
-    return float(detection_power(d2, replicates, degrees_of_freedom(library.baseline),
+    scatter = _scatter(cand)
+    if not use_fractures:
+        scatter[FEATURES.index(FRACTURE)] = np.inf
+    d2 = float(separation(library.baseline, cand, np.array([x]), scatter=scatter)[0])
+    used = int(np.isfinite(scatter).sum())
+    return float(detection_power(d2, replicates, degrees_of_freedom(library.baseline, used),
                                  GAP_LEVEL))
 
 
@@ -455,6 +472,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
+    ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
+                    help="diagnose with the specimens' fracture positions (default) or from "
+                         "the curves alone")
     ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
                     help="score finished checks again under the current rules, then exit")
     args = ap.parse_args(argv)
@@ -503,12 +523,14 @@ def main(argv=None) -> dict:
              for s in specs if s["effect"] != "none"]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
+        use = args.fractures == "use"
         results = list(pool.map(_diagnose, [j[0] for j in jobs], [out] * len(jobs),
                                 [lib_path] * len(jobs), [j[1] for j in jobs],
-                                [j[2] for j in jobs]))
+                                [j[2] for j in jobs], [use] * len(jobs)))
     diagnose_seconds = time.perf_counter() - t0
     rows = [_row(s, v, r) for (s, v, _), r in zip(jobs, results, strict=True)]
-    power = {s["name"]: predicted_power(s, lib, args.replicates) for s in specs}
+    power = {s["name"]: predicted_power(s, lib, args.replicates, args.fractures == "use")
+             for s in specs}
     for r in rows:
         r["predicted_power"] = power[r["case"]]
     import pandas as pd
@@ -516,7 +538,7 @@ def main(argv=None) -> dict:
     pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)
     scores = score(rows)
     scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
-                   "packing_pool": args.packing_pool,
+                   "packing_pool": args.packing_pool, "fractures": args.fractures,
                    "library": str(lib_path), "candidates": list(lib.candidates),
                    "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
                    "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,

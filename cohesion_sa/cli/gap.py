@@ -47,14 +47,24 @@ def synth(
     case = S.synth_case(effect, magnitude, replicates=replicates, seed=seed, config=config,
                         params=params, settings=settings or None, runner=S.default_runner())
     csv, lab = S.write_case(out, case)
+    fx = S.fractures_path(csv) if case.fractures is not None else None
     if as_json:
-        typer.echo(json.dumps({"csv": str(csv), "label": str(lab), **case.label}, indent=2))
+        typer.echo(json.dumps({"csv": str(csv), "label": str(lab),
+                               "fractures": None if fx is None else str(fx), **case.label},
+                              indent=2))
         return
-    typer.echo(f"wrote {csv} ({len(case.curves)} replicates) and its label {lab}")
+    typer.echo(f"wrote {csv} ({len(case.curves)} replicates), its label {lab}"
+               + (f" and where each specimen broke, {fx}" if fx else ""))
 
 
 def diagnose(
     lab: Annotated[Path, typer.Argument(help="Lab CSV: displacement_mm, force_N, replicate.")],
+    fractures: Annotated[Path | None, typer.Option(
+        "--fractures", help="Where each specimen broke: CSV of replicate,fracture_offset_mm "
+        "(distance from mid-length); default LAB.fractures.csv if it exists.")] = None,
+    no_fractures: Annotated[bool, typer.Option(
+        "--no-fractures", help="Judge the curves alone, even if fracture positions exist.")]
+        = False,
     effects: Annotated[str | None, typer.Option(
         "--effects", help="Comma-separated candidate effects (default: all in the library).")]
         = None,
@@ -94,7 +104,8 @@ def diagnose(
                                 "(drop --no-build-library to build it)")
     # the confirming DEM runs are kept in the library's run store (a rerun reuses them)
     result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
-                          out_dir=out or lab.with_suffix(""), store=library.parent)
+                          out_dir=out or lab.with_suffix(""), store=library.parent,
+                          fractures=fractures, use_fractures=not no_fractures)
     if as_json:
         typer.echo(json.dumps(result, indent=2, default=float))
         return

@@ -87,12 +87,20 @@ class LabFeatures:
     names: tuple[str, ...]
 
     @classmethod
-    def from_curves(cls, curves: Mapping[str, np.ndarray]) -> LabFeatures:
+    def from_curves(cls, curves: Mapping[str, np.ndarray],
+                    fractures: Mapping[str, float] | None = None) -> LabFeatures:
+        """``fractures``: each replicate's fracture offset (mm; NaN: not recorded), None: not
+        recorded at all (the feature is then left out)."""
         if len(curves) < 3:
             raise ValueError(f"the diagnosis needs at least 3 replicate curves (to estimate "
                              f"their scatter), got {len(curves)}")
         names = tuple(str(k) for k in curves)
-        values = feature_matrix(list(curves.values()))
+        if fractures is not None:
+            missing = [n for n in curves if n not in fractures]
+            if missing:
+                raise ValueError(f"fractures: no value for replicate(s) {', '.join(missing)}")
+        values = feature_matrix(list(curves.values()), None if fractures is None
+                                else [fractures[n] for n in curves])
         if not np.all(np.isfinite(values), axis=0).any():
             raise ValueError("no curve feature is defined on every replicate")
         return cls(values, names)
@@ -166,17 +174,18 @@ def _pooled_sd(s2, model_sd, k: int, floor, prior_dof: float = PRIOR_DOF):
 
 
 def replicate_covariance(values: np.ndarray, model_sd: np.ndarray | None,
-                         prior_dof: float = PRIOR_DOF) -> tuple[np.ndarray, float]:
+                         prior_dof: float = PRIOR_DOF, floor=None) -> tuple[np.ndarray, float]:
     """Pooled replicate covariance (p, p) of ``values`` (K, p) and its degrees of freedom.
 
     Variances: the lab's (K − 1 dof) pooled with ``model_sd``² (``prior_dof``), floored at
-    :data:`cohesion_sa.gap.features.SD_FLOOR`²; correlations: Ledoit–Wolf on the standardised
-    lab values.
+    ``floor``² (default :data:`cohesion_sa.gap.features.SD_FLOOR`, p features in its order);
+    correlations: Ledoit–Wolf on the standardised lab values.
     """
     k = values.shape[0]
     s2 = np.var(values, axis=0, ddof=1)
     dof = float(k - 1) if model_sd is None else float(k - 1 + prior_dof)
-    sd = _pooled_sd(s2, model_sd, k, SD_FLOOR[: s2.size], prior_dof)
+    sd = _pooled_sd(s2, model_sd, k, SD_FLOOR[: s2.size] if floor is None else floor,
+                    prior_dof)
     raw_sd = np.sqrt(np.maximum(s2, 1e-300))
     z = (values - values.mean(axis=0)) / raw_sd
     corr = _ledoit_wolf_correlation(np.where(s2 > 0, z, 0.0))
@@ -239,6 +248,15 @@ class Calibration:
         return self.residual(lab) / np.sqrt(v)
 
 
+def emulated_features(emulator: FeatureEmulator) -> np.ndarray:
+    """(p,) bool: the features ``emulator`` predicts (finite at the centre of its space); an
+    emulator trained without fracture positions predicts NaN for that feature."""
+    space = emulator.space
+    x = space.to_physical(space.from_unit(np.full((1, space.dim), 0.5)))
+    mu, sd = emulator.predict_features(x)
+    return np.isfinite(np.asarray(mu, float)[0]) & np.isfinite(np.asarray(sd, float)[0])
+
+
 def _misfit(mu, sd_em, mean, cov_k, mask):
     """J and the Mahalanobis part for each row of mu (n, p), on the masked features."""
     r = (mean - mu)[:, mask]
@@ -254,8 +272,14 @@ def calibrate(emulator: FeatureEmulator, lab: LabFeatures, *, n_scan: int = 512,
               n_starts: int = 6, seed: int = 0) -> Calibration:
     """Calibrate ``emulator`` to the lab features (module docstring); deterministic for a seed."""
     space = emulator.space
-    mask = lab.observed
-    cov, dof = replicate_covariance(np.where(mask, lab.values, 0.0), emulator.replicate_sd)
+    mask = lab.observed & emulated_features(emulator)
+    # estimated on the features used alone (Ledoit-Wolf's shrinkage depends on how many there
+    # are); the rows and columns of the others are NaN, never read
+    model_sd = emulator.replicate_sd
+    used, dof = replicate_covariance(lab.values[:, mask], None if model_sd is None else
+                                     np.asarray(model_sd, float)[mask], floor=SD_FLOOR[mask])
+    cov = np.full((mask.size, mask.size), np.nan)
+    cov[np.ix_(mask, mask)] = used
     cov_k = cov / lab.k
     mean = lab.mean
 

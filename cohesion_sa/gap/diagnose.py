@@ -261,7 +261,8 @@ class Diagnosis:
 
 
 def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
-             candidates: Mapping[str, FeatureEmulator], *, seed: int = 0) -> Diagnosis:
+             candidates: Mapping[str, FeatureEmulator], *, seed: int = 0,
+             fractures: Mapping[str, float] | None = None) -> Diagnosis:
     """Diagnose the gap between replicate lab curves and a model (see module docstring).
 
     Parameters
@@ -273,8 +274,11 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         Each over the baseline space extended by the effect's parameters.
     seed : int
         Seed of the calibration scans and the null draws.
+    fractures : mapping of replicate id to fracture offset (mm), optional
+        Where each specimen broke (:func:`cohesion_sa.gap.features.fracture_offset`); used
+        where the emulators emulate it.
     """
-    lab = LabFeatures.from_curves(lab_curves)
+    lab = LabFeatures.from_curves(lab_curves, fractures)
     base_cal = calibrate(baseline, lab, seed=seed)
     base = judge("baseline", baseline, base_cal, lab, seed=seed)
 

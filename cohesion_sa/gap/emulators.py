@@ -23,7 +23,7 @@ import numpy as np
 from ..curve_surrogate import CurveSurrogate
 from ..space import ParameterSpace
 from ..surrogates import GPSurrogate
-from .features import FEATURES, feature_matrix
+from .features import FEATURES, FRACTURE, feature_matrix
 
 BROKEN_FRACTION = 0.1
 """A predicted curve whose last force is below this fraction of its peak ended broken: beyond
@@ -90,8 +90,9 @@ class GPFeatureEmulator:
     Attributes
     ----------
     space : ParameterSpace
-    gps : list of GPSurrogate
-        In :data:`cohesion_sa.gap.features.FEATURES` order.
+    gps : list of GPSurrogate or None
+        In :data:`cohesion_sa.gap.features.FEATURES` order; None for a feature not emulated
+        (the fracture offset of a library trained without it).
     replicate_sd : ndarray (p,)
         The fitted noise standard deviation of each feature: the model's specimen scatter.
     """
@@ -101,19 +102,26 @@ class GPFeatureEmulator:
     replicate_sd: np.ndarray
 
     @classmethod
-    def fit(cls, space: ParameterSpace, X_physical, curves, *, random_state: int = 0,
-            n_restarts_optimizer: int = 2) -> GPFeatureEmulator:
-        """Fit on physical points ``X`` and their (n_i, 2) curves (mm, N).
+    def fit(cls, space: ParameterSpace, X_physical, curves, fractures=None, *,
+            random_state: int = 0, n_restarts_optimizer: int = 2) -> GPFeatureEmulator:
+        """Fit on physical points ``X``, their (n_i, 2) curves (mm, N) and, if given, their
+        runs' fracture offsets (mm, NaN where a run recorded none).
 
-        Runs whose feature is undefined (NaN) are left out of that feature's GP only.
+        Runs whose feature is undefined (NaN) are left out of that feature's GP only. Without
+        fracture offsets that feature has no GP: it is predicted NaN (not emulated), and a
+        diagnosis leaves it out.
         """
         X = space.to_design(space.check_matrix(X_physical))
-        F = feature_matrix([_from_zero(c) for c in curves])
+        F = feature_matrix([_from_zero(c) for c in curves], fractures)
         if F.shape[0] != X.shape[0]:
             raise ValueError(f"{X.shape[0]} points but {F.shape[0]} curves")
         gps, sds = [], []
         for j, name in enumerate(FEATURES):
             ok = np.isfinite(F[:, j])
+            if name == FRACTURE and fractures is None:
+                gps.append(None)
+                sds.append(np.nan)
+                continue
             if ok.sum() < 2 * space.dim:
                 raise ValueError(f"feature {name!r} is defined on {int(ok.sum())} of "
                                  f"{F.shape[0]} training runs; need at least {2 * space.dim}")
@@ -128,7 +136,8 @@ class GPFeatureEmulator:
     def predict_features(self, X_physical) -> tuple[np.ndarray, np.ndarray]:
         """Latent mean (n, p) of each feature and its sd (the emulator's own uncertainty)."""
         X = self.space.to_design(np.atleast_2d(np.asarray(X_physical, dtype=float)))
-        out = [gp.latent(X) for gp in self.gps]
+        nan = np.full(X.shape[0], np.nan)
+        out = [(nan, nan) if gp is None else gp.latent(X) for gp in self.gps]
         return (np.column_stack([m for m, _ in out]), np.column_stack([s for _, s in out]))
 
 

@@ -6,26 +6,39 @@ and every post-peak difference hides in that band. The diagnosis therefore compa
 features of each curve, each computed by one rule for a lab record and a DEM record alike, and
 each read in one region of the curve:
 
-=================  =========  ===========================================================
-feature            region     definition (F_max, u_peak, stiffness k, u_failure as in
-                              :func:`reference_dem.tensile.responses.curve_responses`)
-=================  =========  ===========================================================
-``log_stiffness``  pre_peak   ln k (k in N/mm: the pre-peak slope, 10-50 % of F_max)
-``nonlinearity``   pre_peak   F_max / (k u_peak): the secant at the peak over the slope;
-                              1 for a linear rise, below 1 when bonds fail before the peak
-``drops``          pre_peak   ln(1 + n), n the number of load drops of at least
-                              :data:`DROP_LEVEL` F_max before the peak (bond-failure bursts)
-``log_F_max``      peak       ln F_max (F_max in N)
-``log_energy``     peak       ln W (W in J: the work to failure)
-``log_ductility``  softening  ln((u_failure - u_peak) / u_peak): how far past its peak the
-                              record travels before the force falls below 0.2 F_max
-=================  =========  ===========================================================
+===================  =========  ===========================================================
+feature              region     definition (F_max, u_peak, stiffness k, u_failure as in
+                                :func:`reference_dem.tensile.responses.curve_responses`)
+===================  =========  ===========================================================
+``log_stiffness``    pre_peak   ln k (k in N/mm: the pre-peak slope, 10-50 % of F_max)
+``nonlinearity``     pre_peak   F_max / (k u_peak): the secant at the peak over the slope;
+                                1 for a linear rise, below 1 when bonds fail before the peak
+``drops``            pre_peak   ln(1 + n), n the number of load drops of at least
+                                :data:`DROP_LEVEL` F_max before the peak (bond-failure bursts)
+``log_F_max``        peak       ln F_max (F_max in N)
+``log_energy``       peak       ln W (W in J: the work to failure)
+``log_ductility``    softening  ln((u_failure - u_peak) / u_peak): how far past its peak the
+                                record travels before the force falls below 0.2 F_max
+``fracture_offset``  rupture    distance (mm) of the rupture from the specimen's mid-length,
+                                unsigned -- not a curve feature: measured on the broken
+                                specimen (:func:`fracture_offset`); optional
+===================  =========  ===========================================================
 
 Logarithms make the specimen-to-specimen scatter of the positive quantities roughly Gaussian
 and of one size over the parameter space (it is multiplicative). The tail beyond failure is not a
 feature: the tensile test ends its record at the first point below 0.1 F_max, as a testing
 machine's break detection does, so neither a DEM record nor a lab record carries a tail to
 compare. A region of the curve is judged by its features (:data:`REGION_OF`).
+
+Where the specimen broke is the one observable that is not on the curve, and the one that tells
+a flaw from a weaker bond population: a weak plane fixes the rupture at the plane, specimen after
+specimen, while the baseline bar (waisted) breaks near its middle wherever its packing is
+weakest, and no bond parameter, viscosity or residual cohesion moves that. Labs note it (the
+crack's distance from a mid-length mark, with a rule, on each broken specimen), so the lab format
+takes it optionally (:func:`cohesion_sa.gap.synth.read_fractures`); a DEM run records it as the
+median x of the bonds broken after the peak (``fracture_x_mm`` in its meta). It is unsigned --
+which grip is which is often not kept on a specimen -- and in mm, not a logarithm (0 is a
+possible value). A lab without it leaves the feature out (:attr:`LabFeatures.observed`).
 """
 
 from __future__ import annotations
@@ -34,11 +47,14 @@ import numpy as np
 
 from reference_dem.tensile.responses import check_curve, curve_responses
 
-FEATURES = ("log_stiffness", "nonlinearity", "drops", "log_F_max", "log_energy",
-            "log_ductility")
+CURVE_FEATURES = ("log_stiffness", "nonlinearity", "drops", "log_F_max", "log_energy",
+                  "log_ductility")
+FRACTURE = "fracture_offset"
+FEATURES = (*CURVE_FEATURES, FRACTURE)
 REGION_OF = {"log_stiffness": "pre_peak", "nonlinearity": "pre_peak", "drops": "pre_peak",
-             "log_F_max": "peak", "log_energy": "peak", "log_ductility": "softening"}
-REGIONS = ("pre_peak", "peak", "softening")
+             "log_F_max": "peak", "log_energy": "peak", "log_ductility": "softening",
+             FRACTURE: "rupture"}
+REGIONS = ("pre_peak", "peak", "softening", "rupture")
 
 DROP_LEVEL = 0.03
 """A load drop counts when the force falls this fraction of F_max below the local maximum it
@@ -46,9 +62,12 @@ falls from. Three per cent is six times the 0.5 % force noise of a typical soil 
 this range (and of the synthetic cases), so noise alone does not count, while the bursts of a
 heterogeneous bond population (several per cent each in the quick bar) do."""
 
-SD_FLOOR = np.array([0.01, 0.01, 0.25, 0.01, 0.01, 0.01])
+SD_FLOOR = np.array([0.01, 0.01, 0.25, 0.01, 0.01, 0.01, 1.0])
 """Smallest replicate standard deviation admitted for each feature (FEATURES order): 1 % on the
-log features, 0.01 on the nonlinearity, and 0.25 on the log drop count, whose values are the
+log features, 0.01 on the nonlinearity, 1 mm on the fracture offset (a crack's position on a
+broken soil specimen is read to about a millimetre: its faces are rough at the grain scale, and
+the DEM's own estimate, a median over broken bonds, is resolved to a fraction of a particle
+diameter), and 0.25 on the log drop count, whose values are the
 integers' log1p (0, 0.69, 1.10, ...): a set of replicates that all show no drop still cannot
 tell a mean of 0 from one of 0.2 drops per test (log1p of a Poisson count with mean 0.1 has
 sd 0.21). Without a floor, features on which every record agrees exactly would divide by zero."""
@@ -83,8 +102,30 @@ def count_drops(force, level: float) -> int:
     return n
 
 
-def curve_features(curve) -> np.ndarray:
-    """The :data:`FEATURES` of one force-displacement curve ((n, 2): mm, N), in that order.
+def fracture_offset(fracture_x_mm, length_mm) -> float:
+    """The unsigned distance (mm) of a rupture at ``fracture_x_mm`` (from the fixed grip) from
+    the mid-length of a specimen ``length_mm`` long; NaN when either is missing (a run that did
+    not break after its peak records no position)."""
+    if fracture_x_mm is None or length_mm is None:
+        return float("nan")
+    x, length = float(fracture_x_mm), float(length_mm)
+    if not (np.isfinite(x) and np.isfinite(length) and length > 0):
+        return float("nan")
+    return abs(x - 0.5 * length)
+
+
+def run_fracture_offset(meta) -> float:
+    """:func:`fracture_offset` of a DEM tensile run from its meta (``fracture_x_mm``,
+    ``length_m``: the grip gap, the fixed grip at x = 0)."""
+    meta = meta or {}
+    length = meta.get("length_m")
+    return fracture_offset(meta.get("fracture_x_mm"),
+                           None if length is None else 1e3 * float(length))
+
+
+def curve_features(curve, fracture: float = np.nan) -> np.ndarray:
+    """The :data:`FEATURES` of one force-displacement curve ((n, 2): mm, N), in that order, with
+    ``fracture`` (the specimen's :func:`fracture_offset`, mm; NaN: not recorded) last.
 
     A feature that is undefined for the curve (no stiffness window, a peak at zero
     displacement) is NaN; a curve that never failed gets the ductility of its last point (a
@@ -103,9 +144,17 @@ def curve_features(curve) -> np.ndarray:
         np.log(r.F_max),
         np.log(r.energy) if r.energy > 0 else np.nan,
         np.log(max(ductility, MIN_DUCTILITY)) if np.isfinite(ductility) else np.nan,
+        float(fracture) if fracture is not None else np.nan,
     ])
 
 
-def feature_matrix(curves) -> np.ndarray:
-    """(n, p) features of a sequence of curves."""
-    return np.vstack([curve_features(c) for c in curves])
+def feature_matrix(curves, fractures=None) -> np.ndarray:
+    """(n, p) features of a sequence of curves; ``fractures``: their fracture offsets (mm, a
+    sequence as long as ``curves``, NaN where not recorded), None: none recorded."""
+    curves = list(curves)
+    if fractures is None:
+        fractures = [np.nan] * len(curves)
+    fractures = list(fractures)
+    if len(fractures) != len(curves):
+        raise ValueError(f"{len(curves)} curves but {len(fractures)} fracture offsets")
+    return np.vstack([curve_features(c, f) for c, f in zip(curves, fractures, strict=True)])

@@ -39,7 +39,8 @@ def _scatter(candidate: FeatureEmulator) -> np.ndarray:
     if sd is None:
         raise ValueError("the candidate emulator has no replicate scatter of its own "
                          "(replicate_sd is None); separation needs one")
-    return np.maximum(np.asarray(sd, float), SD_FLOOR)
+    sd = np.maximum(np.asarray(sd, float), SD_FLOOR)
+    return np.where(np.isfinite(sd), sd, np.inf)  # a feature it does not emulate: left out
 
 
 def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidate, *,
@@ -63,6 +64,10 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
     if scatter.shape != (target.shape[1],) or not np.all(scatter > 0):
         raise ValueError(f"scatter has shape {scatter.shape} and min {scatter.min():g}; need "
                          f"({target.shape[1]},) positive values (inf: a feature left out)")
+    # features left out (infinite scatter) or not emulated by either model weigh nothing
+    used = np.isfinite(scatter) & np.all(np.isfinite(target), axis=0)
+    target = target[:, used]
+    scatter = scatter[used]
     w = 1.0 / scatter**2
     space = baseline.space
     U0 = qmc.Sobol(space.dim, scramble=True, seed=seed).random(n_scan)
@@ -70,7 +75,8 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
     def d2(U, t):
         mu, sd = baseline.predict_features(space.to_physical(space.from_unit(
             np.clip(np.atleast_2d(U), 0.0, 1.0))))
-        wk = w if k is None else 1.0 / (scatter**2 + int(k) * np.asarray(sd) ** 2)
+        mu, sd = np.asarray(mu)[:, used], np.asarray(sd)[:, used]
+        wk = w if k is None else 1.0 / (scatter**2 + int(k) * sd**2)
         return np.sum((mu - t) ** 2 * wk, axis=1)
 
     out = np.empty(X.shape[0])
@@ -91,9 +97,11 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
     return out
 
 
-def degrees_of_freedom(baseline: FeatureEmulator) -> int:
-    """Features left free after calibrating the baseline's parameters (at least 1)."""
-    return max(1, len(FEATURES) - baseline.space.dim)
+def degrees_of_freedom(baseline: FeatureEmulator, n_features: int | None = None) -> int:
+    """Features left free after calibrating the baseline's parameters (at least 1), of
+    ``n_features`` compared (None: every feature of :data:`FEATURES`)."""
+    return max(1, (len(FEATURES) if n_features is None else int(n_features))
+               - baseline.space.dim)
 
 
 def detection_power(d2, k: int, dof: int, level: float) -> np.ndarray:
@@ -110,6 +118,10 @@ def replicates_needed(d2, dof: int, level: float, power: float = POWER,
     pw = detection_power(d2[:, None], ks[None, :], dof, level)
     ok = pw >= power
     return np.where(ok.any(axis=1), ks[np.argmax(ok, axis=1)], np.nan)
+
+
+def _baseline_point(baseline: FeatureEmulator, params: dict) -> np.ndarray:
+    return np.array([[params[n] for n in baseline.space.names]])
 
 
 def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, params: dict,
@@ -131,7 +143,9 @@ def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, param
     X = np.array([[params[n] if n != par.name else m for n in candidate.space.names]
                   for m in mags])
     d2 = separation(baseline, candidate, X, seed=seed, scatter=scatter, k=k)
-    dof = degrees_of_freedom(baseline)
+    sc = _scatter(candidate) if scatter is None else np.asarray(scatter, float)
+    mu_b, _ = baseline.predict_features(_baseline_point(baseline, params))
+    dof = degrees_of_freedom(baseline, int(np.sum(np.isfinite(sc) & np.isfinite(mu_b[0]))))
     pw = detection_power(d2, k, dof, level)
     hit = np.flatnonzero(pw >= POWER)
     return {"parameter": par.name, "limit": float(mags[hit[0]]) if hit.size else None,

@@ -43,6 +43,7 @@ from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
 from .diagnose import GAP_LEVEL, Diagnosis, diagnose, gap_size
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
+from .features import FEATURES, FRACTURE, run_fracture_offset
 
 CALIBRATED = ("YM", "NS", "NSL")
 """Parameters the diagnosis calibrates; the others are held at Table 1's middle levels."""
@@ -50,7 +51,7 @@ CALIBRATED = ("YM", "NS", "NSL")
 DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 """Candidate effects tried when none are named (see the module docstring)."""
 
-LIBRARY_VERSION = "4"
+LIBRARY_VERSION = "5"
 
 
 def calibration_space() -> ParameterSpace:
@@ -119,7 +120,8 @@ seeds (synthetic cases: 100..104, blind check: 1000 + 10 c ..) never coincide wi
 def run_training(config, effect, n, store, seed, run_opts):
     """The DEM training runs of one model: an LHS of ``n`` points, point i on packing
     ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves) of the runs that
-    finished (failed runs stay in the store as failed and are left out here)."""
+    finished (failed runs stay in the store as failed and are left out here), and the runs'
+    fracture offsets (:func:`cohesion_sa.gap.features.run_fracture_offset`)."""
     space = _space(effect)
     model = _model(config, effect)
     # a stable per-model design seed (str hash() is salted per process)
@@ -128,18 +130,20 @@ def run_training(config, effect, n, store, seed, run_opts):
     seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
     frame = run_design(model, design, store, point_seeds=seeds, **run_opts)
     store = open_store(store)
-    X, curves = [], []
+    X, curves, fractures = [], [], []
     for _, row in frame[frame["status"] == "ok"].iterrows():
-        c = store.curve(row["key"])
+        rec = store.get(row["key"])
+        c = None if rec is None else rec.curve
         if c is not None and len(c) >= 3:
             X.append(design.X[int(row["point"])])
             curves.append(c)
-    return space, np.array(X), curves
+            fractures.append(run_fracture_offset(rec.meta))
+    return space, np.array(X), curves, fractures
 
 
 def _train(config, effect, n, store, seed, run_opts):
-    space, X, curves = run_training(config, effect, n, store, seed, run_opts)
-    features = GPFeatureEmulator.fit(space, X, curves, random_state=seed)
+    space, X, curves, fractures = run_training(config, effect, n, store, seed, run_opts)
+    features = GPFeatureEmulator.fit(space, X, curves, fractures, random_state=seed)
     plot_curves = SurrogateEmulator.fit(space, X, curves, n_grid=96, random_state=seed)
     return ModelEmulator(features, plot_curves), {"runs": n, "used": len(curves)}
 
@@ -214,11 +218,13 @@ class Confirmation:
 
 
 def _dem_runs(config, effect, params, seeds, store=None):
-    """Curves of the model at ``params`` on each packing of ``seeds``: evaluated here, or with
-    ``store`` through it (runs already there are reused, new ones kept), in this process."""
+    """(curves, fracture offsets) of the model at ``params`` on each packing of ``seeds``:
+    evaluated here, or with ``store`` through it (runs already there are reused, new ones
+    kept), in this process."""
     model = _model(config, effect)
     if store is None:
-        return [model.evaluate(params, s).curve for s in seeds]
+        runs = [model.evaluate(params, s) for s in seeds]
+        return [r.curve for r in runs], [run_fracture_offset(r.meta) for r in runs]
     space = _space(effect)
     point = [float(params[n]) for n in space.names]
     design = designs.given(space, [point] * len(seeds))
@@ -229,14 +235,15 @@ def _dem_runs(config, effect, params, seeds, store=None):
         raise RuntimeError(f"DEM confirmation run(s) failed at {params} on packing(s) "
                            f"{bad['seed'].tolist()}: {bad['reason'].iloc[0]}")
     opened = open_store(store)
-    return [opened.curve(k) for k in frame["key"]]
+    recs = [opened.get(k) for k in frame["key"]]
+    return [r.curve for r in recs], [run_fracture_offset(r.meta) for r in recs]
 
 
 def _dem_gap(config, effect, params, seeds, lab, cal, store=None):
     from .features import feature_matrix
 
-    curves = _dem_runs(config, effect, params, seeds, store)
-    F = feature_matrix(curves)
+    curves, fractures = _dem_runs(config, effect, params, seeds, store)
+    F = feature_matrix(curves, fractures)
     mean = np.nanmean(F, axis=0)
     mask = cal.mask & np.all(np.isfinite(F), axis=0)
     return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds)), F
@@ -368,7 +375,6 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .features import FEATURES
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(1.6, 1))
     for i, c in enumerate(lab_curves.values()):
@@ -466,6 +472,10 @@ def summary_text(result: dict) -> str:
     lines.append(f"baseline misfit p = {base['p_value']:.3g} (a gap below {GAP_LEVEL:g}); gap "
                  f"{result['gap_before']:.2f} replicate sd; significant in: "
                  f"{where or 'no region'}")
+    if "fractures_used" in result:
+        lines.append("where the specimens broke: " + (
+            "judged (fracture_offset, region rupture)" if result["fractures_used"] else
+            "not judged (no fracture positions given, or the library does not emulate them)"))
     refuted = result.get("dem_refuted")
     for c in result["candidates"]:
         lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
@@ -500,7 +510,6 @@ def summary_text(result: dict) -> str:
 
 def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
     """The report: verdict, the feature table (lab, baseline, best candidate), the ranking."""
-    from .features import FEATURES
 
     best = diagnosis.best_candidate
     rows = ["| feature | region | lab mean | baseline | z | " +
@@ -542,24 +551,34 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
 
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
-                 store=None) -> dict:
+                 store=None, fractures=None, use_fractures: bool = True) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
-    ``store`` if given); write the report."""
-    from .synth import read_lab_curves
+    ``store`` if given); write the report.
 
-    curves = read_lab_curves(lab_path)
+    Where each specimen broke comes from ``fractures`` (a ``replicate,fracture_offset_mm``
+    file, :func:`cohesion_sa.gap.synth.read_fractures`) or, when that is None, from
+    ``NAME.fractures.csv`` beside the lab file if there is one; ``use_fractures=False`` leaves
+    them out (the curves alone).
+    """
+    from .synth import read_lab, read_lab_curves
+
+    if use_fractures:
+        curves, offsets = read_lab(lab_path, fractures)
+    else:
+        curves, offsets = read_lab_curves(lab_path), None
     names = list(library.candidates) if effects is None else list(effects)
     unknown = [n for n in names if n not in library.candidates]
     if unknown:
         raise ValueError(f"effects {', '.join(unknown)} are not in the emulator library; "
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
-                        seed=seed)
+                        seed=seed, fractures=offsets)
     conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed,
                     store=store) if confirm_runs else None)
     vetoed = dem_veto(emulated, conf)
     d = dem_refute(vetoed, conf)
-    result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict()}
+    result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
+              "fractures_used": bool(d.baseline.calibration.mask[FEATURES.index(FRACTURE)])}
     if vetoed is not emulated:
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL}

@@ -21,6 +21,13 @@ A case is written as a curve CSV (``displacement_mm,force_N,replicate``, the for
 label -- effect, magnitude, parameters, configuration, seeds, noise -- in a JSON file of the same
 name beside it (``CASE.csv`` and ``CASE.json``), so a diagnosis reads the curves without seeing
 the answer.
+
+Where each specimen broke is recorded too, as a lab notes it: the crack's unsigned distance from
+the specimen's mid-length, mm (:func:`cohesion_sa.gap.features.fracture_offset` of the run's
+``fracture_x_mm``), read with an error e ~ N(0, fracture_noise²) on the position (a rule on a
+rough crack face), in a second file beside the curves, ``CASE.fractures.csv``
+(``replicate,fracture_offset_mm``, one line per specimen; :func:`read_fractures`). A lab that
+did not note it leaves the file out; the diagnosis then goes without that feature.
 """
 
 from __future__ import annotations
@@ -38,6 +45,12 @@ from ..space import PAPER_MIDDLE
 
 NOISE_STREAM = 0x5A17
 """Fixed entropy word of the measurement-noise stream (independent of packings and effects)."""
+
+FRACTURE_STREAM = 0xF7AC
+"""Fixed entropy word of the fracture-reading noise (a stream of its own, so the curves' noise
+is the same with or without it)."""
+
+FRACTURE_HEADER = ("replicate", "fracture_offset_mm")
 
 NO_EFFECT = "none"
 
@@ -57,17 +70,23 @@ class Noise:
         White displacement noise SD, mm (an LVDT / encoder read to a few micrometres).
     disp_gain : float
         SD of the per-replicate displacement gain (relative; gauge length, calibration).
+    fracture_noise : float
+        SD of the reading of a rupture's position, mm (a rule on a crack face that is rough at
+        the grain scale).
     """
 
     force_noise: float = 0.005
     force_gain: float = 0.01
     disp_noise: float = 0.002
     disp_gain: float = 0.01
+    fracture_noise: float = 1.0
 
     def __post_init__(self):
         for name, v in asdict(self).items():
-            if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v <= 0.5):
-                raise ValueError(f"Noise.{name} = {v!r}; allowed: a number in [0, 0.5]")
+            top = 10.0 if name == "fracture_noise" else 0.5
+            if not (isinstance(v, int | float) and math.isfinite(v) and 0.0 <= v <= top):
+                raise ValueError(f"Noise.{name} = {v!r}; allowed: a number in [0, {top:g}]"
+                                 + (" mm" if name == "fracture_noise" else ""))
 
 
 def add_noise(curve, noise: Noise, rng: np.random.Generator) -> np.ndarray:
@@ -89,10 +108,13 @@ class SynthCase(NamedTuple):
 
     curves: dict  # replicate id -> (n, 2) mm, N
     label: dict
+    fractures: dict | None = None  # replicate id -> fracture offset, mm (None: not recorded)
 
 
 Runner = Callable[[Mapping[str, float], str, int, Sequence], np.ndarray]
-"""``runner(params, config, packing_seed, effects) -> (n, 2) curve`` (mm, N)."""
+"""``runner(params, config, packing_seed, effects) -> (n, 2) curve`` (mm, N). A runner with a
+``last_meta`` attribute (the meta of its last run, as :class:`DEMRunner`'s) also gives where the
+specimen broke; one without it makes a case without fracture positions."""
 
 
 class DEMRunner:
@@ -197,13 +219,19 @@ def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: i
         raise ValueError(f"noise is a {type(noise).__name__}; need a Noise")
     effects = _effects(effect, magnitude, settings)
     runner = DEMRunner() if runner is None else runner
-    curves, seeds = {}, []
+    curves, seeds, fractures = {}, [], {}
     for r in range(int(replicates)):
         packing_seed = packing_seeds[r]
         model = np.asarray(runner(params, config, packing_seed, effects), dtype=float)
         rng = np.random.default_rng([NOISE_STREAM, int(seed), r])
         curves[f"R{r + 1}"] = add_noise(model, noise, rng)
         seeds.append(packing_seed)
+        meta = getattr(runner, "last_meta", None)
+        if fractures is not None and isinstance(meta, Mapping) and "fracture_x_mm" in meta:
+            fractures[f"R{r + 1}"] = read_fracture(meta, noise, np.random.default_rng(
+                [FRACTURE_STREAM, int(seed), r]))
+        else:
+            fractures = None
     label = {
         "effect": effect,
         "magnitude": magnitude,
@@ -216,7 +244,21 @@ def synth_case(effect: str = NO_EFFECT, magnitude: float = 0.0, *, replicates: i
         "replicates": int(replicates),
         "noise": asdict(noise),
     }
-    return SynthCase(curves, label)
+    return SynthCase(curves, label, fractures)
+
+
+def read_fracture(meta: Mapping, noise: Noise, rng: np.random.Generator) -> float:
+    """A lab's reading of where a DEM specimen broke: the unsigned distance (mm) from its
+    mid-length of the run's ``fracture_x_mm`` read with N(0, fracture_noise²) error; NaN for a
+    run that recorded none."""
+    from .features import run_fracture_offset
+
+    length = meta.get("length_m")
+    x = meta.get("fracture_x_mm")
+    if x is None or length is None:
+        return float("nan")
+    return run_fracture_offset({"fracture_x_mm": float(x) + noise.fracture_noise
+                                * rng.standard_normal(), "length_m": length})
 
 
 def label_path(csv_path) -> Path:
@@ -224,8 +266,14 @@ def label_path(csv_path) -> Path:
     return Path(csv_path).with_suffix(".json")
 
 
+def fractures_path(csv_path) -> Path:
+    """The fracture-position file beside a lab CSV: ``NAME.fractures.csv``."""
+    return Path(csv_path).with_suffix(".fractures.csv")
+
+
 def write_case(path, case: SynthCase) -> tuple[Path, Path]:
-    """Write ``CASE.csv`` (curves) and ``CASE.json`` (label); returns both paths."""
+    """Write ``CASE.csv`` (curves), ``CASE.json`` (label) and, when the case has them,
+    ``CASE.fractures.csv`` (:func:`write_fractures`); returns the first two paths."""
     from reference_dem.tensile.curves import write_curves
 
     path = Path(path)
@@ -234,7 +282,94 @@ def write_case(path, case: SynthCase) -> tuple[Path, Path]:
     csv = write_curves(path, case.curves)
     lab = label_path(path)
     lab.write_text(json.dumps(case.label, indent=2, sort_keys=True) + "\n")
+    side = fractures_path(path)
+    if case.fractures is not None:
+        write_fractures(side, case.fractures)
+    elif side.exists():
+        side.unlink()  # a stale file from an earlier case would be read as this one's
     return csv, lab
+
+
+def write_fractures(path, fractures: Mapping[str, float]) -> Path:
+    """Write ``replicate,fracture_offset_mm`` lines (an empty value: not recorded)."""
+    path = Path(path)
+    lines = [",".join(FRACTURE_HEADER)]
+    for rep, v in fractures.items():
+        v = float(v)
+        lines.append(f"{rep},{repr(v) if np.isfinite(v) else ''}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def read_fractures(path, replicates: Sequence[str] | None = None) -> dict[str, float]:
+    """Fracture positions of a lab's specimens: ``{replicate: offset mm}`` from a CSV of
+    ``replicate,fracture_offset_mm`` lines (the crack's unsigned distance from the specimen's
+    mid-length; header optional, ``#`` lines ignored; an empty value: not recorded, NaN).
+
+    With ``replicates`` (the curve file's ids), every one of them must have a line and no other
+    may: a malformed line, a negative or non-numeric offset, a repeated or unknown replicate
+    each raise an error naming the file and line.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"fracture file {str(path)!r} not found")
+    out: dict[str, float] = {}
+    header_seen = False
+    for lineno, raw in enumerate(path.read_text().splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        where = f"{path}, line {lineno}"
+        fields = [f.strip() for f in line.split(",")]
+        if len(fields) != 2:
+            raise ValueError(f"{where}: {len(fields)} fields; expected 2 "
+                             f"({', '.join(FRACTURE_HEADER)}): {raw!r}")
+        if not header_seen and not out and fields[0].lower() == "replicate":
+            if not fields[1].lower().startswith("fracture_offset"):
+                raise ValueError(f"{where}: second column {fields[1]!r} should be "
+                                 "'fracture_offset_mm' (distance from mid-length, mm)")
+            header_seen = True
+            continue
+        rep, text = fields
+        if not rep:
+            raise ValueError(f"{where}: empty replicate id in {raw!r}")
+        if rep in out:
+            raise ValueError(f"{where}: replicate {rep!r} appears twice")
+        if replicates is not None and rep not in replicates:
+            raise ValueError(f"{where}: replicate {rep!r} is not in the curve file (its "
+                             f"replicates: {', '.join(replicates)})")
+        if text == "":
+            out[rep] = float("nan")
+            continue
+        try:
+            v = float(text)
+        except ValueError:
+            raise ValueError(f"{where}: fracture_offset_mm = {text!r} is not a number") from None
+        if not (np.isfinite(v) and v >= 0.0):
+            raise ValueError(f"{where}: fracture_offset_mm = {text!r}; allowed: a distance "
+                             ">= 0 mm from the specimen's mid-length (empty: not recorded)")
+        out[rep] = v
+    if not out:
+        raise ValueError(f"{path}: no data lines")
+    if replicates is not None:
+        missing = [r for r in replicates if r not in out]
+        if missing:
+            raise ValueError(f"{path}: no line for replicate(s) {', '.join(missing)}; give one "
+                             "for every replicate of the curve file (an empty value where it "
+                             "was not recorded)")
+        out = {r: out[r] for r in replicates}
+    return out
+
+
+def read_lab(path, fractures=None) -> tuple[dict[str, np.ndarray], dict[str, float] | None]:
+    """(curves, fracture offsets) of a lab file: the curves by :func:`read_lab_curves`, the
+    fracture positions from ``fractures`` (a path) or, when that is None, from
+    ``NAME.fractures.csv`` beside the curves if it exists (None where there is none)."""
+    curves = read_lab_curves(path)
+    side = Path(fractures) if fractures is not None else fractures_path(path)
+    if fractures is None and not side.is_file():
+        return curves, None
+    return curves, read_fractures(side, list(curves))
 
 
 def read_lab_curves(path) -> dict[str, np.ndarray]:

@@ -12,16 +12,21 @@ from cohesion_sa.gap.calibrate import (
     null_likelihood_ratio,
     replicate_covariance,
 )
-from cohesion_sa.gap.features import FEATURES
+from cohesion_sa.gap.features import CURVE_FEATURES, FEATURES
 from cohesion_sa.space import Parameter, ParameterSpace
 
 P = len(FEATURES)
+P_CURVE = len(CURVE_FEATURES)
 RNG = np.random.default_rng(12)
-A = RNG.normal(size=(P, 2))            # how the two parameters move the six features
+A = RNG.normal(size=(P_CURVE, 2))      # how the two parameters move the six curve features
 A[FEATURES.index("nonlinearity")] = 0.0  # ...but one, as the DEM's do not bend its rise
-B = RNG.normal(size=P)
-C = RNG.normal(size=P)                 # the candidate effect's direction
-SD = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3])  # replicate scatter of each feature
+B = RNG.normal(size=P_CURVE)
+C = RNG.normal(size=P_CURVE)           # the candidate effect's direction
+# the fracture offset (last): moved neither by the parameters nor by the candidate
+A = np.vstack([A, np.zeros((1, 2))])
+B = np.append(B, 3.0)
+C = np.append(C, 0.0)
+SD = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3, 2.0])  # replicate scatter of each feature
 
 
 class LinearEmulator:
@@ -229,7 +234,7 @@ def test_detection_limit_is_the_smallest_magnitude_with_enough_power():
     power = detection_power(got, 5, degrees_of_freedom(base), 0.01)
     first = int(np.argmax(power >= POWER))
     assert out["limit"] == pytest.approx(mags[first])
-    assert P_ == 6
+    assert P_ == len(FEATURES)
 
 
 def test_parameter_interval_is_the_least_squares_one_for_the_linear_model():

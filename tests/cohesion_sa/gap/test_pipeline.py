@@ -153,14 +153,16 @@ def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tm
     from cohesion_sa.gap.pipeline import _dem_runs
 
     params = calibration_space().point({"YM": 40.0, "NS": 1e9, "NSL": 500.0})
-    direct = _dem_runs("quick", None, params, (0, 1))
-    stored = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
+    direct, direct_fx = _dem_runs("quick", None, params, (0, 1))
+    stored, stored_fx = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
     for a, b in zip(direct, stored, strict=True):
         np.testing.assert_array_equal(a, b)  # the store keeps the curves exactly
+    # ...and where each specimen broke (from the run's meta): a finite offset within the bar
+    assert direct_fx == stored_fx and all(0.0 <= f < 25.0 for f in direct_fx)
     runs = lambda: sorted((tmp_path / "store" / "runs").rglob("*.json"))  # noqa: E731
     first = runs()
     assert len(first) == 2
-    again = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
+    again, _ = _dem_runs("quick", None, params, (0, 1), store=tmp_path / "store")
     assert runs() == first and [f.stat().st_mtime for f in runs()] == [
         f.stat().st_mtime for f in first]  # reused, not run again
     for a, b in zip(direct, again, strict=True):

@@ -1,0 +1,220 @@
+"""Where the specimen broke: the optional observable that tells a flaw from a weaker bond.
+
+The test double: the analytic curve family of :mod:`tests.cohesion_sa.gap.test_diagnose`, plus a
+fracture offset. The baseline breaks near mid-length (mean offset 3 mm); a ``flaw`` lowers the
+peak by 30 % of its magnitude -- which the baseline imitates exactly with a lower F_p, so on the
+curves alone the flaw cannot be seen -- and moves the rupture to the flaw (offset 3 + 4.5 a mm).
+With the lab's fracture positions the diagnosis must see the gap, place it in the "rupture"
+region, name the flaw, and answer "unexplained" when the flaw is not in the library.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from cohesion_sa.gap.diagnose import diagnose
+from cohesion_sa.gap.features import (
+    FEATURES,
+    FRACTURE,
+    REGION_OF,
+    curve_features,
+    feature_matrix,
+    fracture_offset,
+    run_fracture_offset,
+)
+from cohesion_sa.gap.synth import (
+    Noise,
+    fractures_path,
+    read_fractures,
+    read_lab,
+    synth_case,
+    write_case,
+    write_fractures,
+)
+from cohesion_sa.space import Parameter, ParameterSpace
+
+from .test_diagnose import BASE, GRID, family
+
+FLAW = Parameter("a", 0.0, 1.0)
+ROUNDING = Parameter("r", 0.0, 1.0)
+BASE_OFFSET, FLAW_SHIFT, OFFSET_SD = 3.0, 4.5, 1.5
+
+
+class FlawEmulator:
+    """Exact features of the family with a fracture offset; ``effect``: None, "flaw" (weaker
+    peak, rupture at the flaw) or "rounding" (a bent rise, as in test_diagnose)."""
+
+    replicate_sd = None
+
+    def __init__(self, effect=None):
+        self.effect = effect
+        extra = {"flaw": (FLAW,), "rounding": (ROUNDING,)}.get(effect, ())
+        self.space = ParameterSpace(BASE + extra)
+
+    def predict_features(self, X):
+        X = np.atleast_2d(X)
+        rows = []
+        for row in X:
+            k, f_p, soft = row[:3]
+            a = row[3] if self.effect == "flaw" else 0.0
+            bend = row[3] if self.effect == "rounding" else 0.0
+            curve = np.column_stack([GRID, family(GRID, k, f_p * (1 - 0.3 * a), soft, a=bend)])
+            rows.append(curve_features(curve, BASE_OFFSET + FLAW_SHIFT * a))
+        F = np.vstack(rows)
+        return F, np.zeros_like(F)
+
+
+def flaw_lab(seed, a=0.0, k_rep=5):
+    """Replicate curves (5 % scatter in k and F_p, 10 % in soft, 0.1 N noise) and fracture
+    offsets (sd 1.5 mm about 3 + 4.5 a, folded at 0)."""
+    rng = np.random.default_rng(seed)
+    u = np.linspace(0, 4.0, 200)
+    curves, fractures = {}, {}
+    for r in range(k_rep):
+        f = family(u, 10 * (1 + 0.05 * rng.standard_normal()),
+                   15 * (1 - 0.3 * a) * (1 + 0.05 * rng.standard_normal()),
+                   0.4 * (1 + 0.1 * rng.standard_normal()))
+        curves[f"rep{r}"] = np.column_stack([u, f + 0.1 * rng.standard_normal(u.size)])
+        fractures[f"rep{r}"] = abs(BASE_OFFSET + FLAW_SHIFT * a
+                                   + OFFSET_SD * rng.standard_normal())
+    return curves, fractures
+
+
+CANDIDATES = {"flaw": FlawEmulator("flaw"), "rounding": FlawEmulator("rounding")}
+
+
+def test_the_feature_is_the_unsigned_distance_from_mid_length():
+    assert FEATURES[-1] == FRACTURE and REGION_OF[FRACTURE] == "rupture"
+    assert fracture_offset(18.0, 50.0) == fracture_offset(32.0, 50.0) == pytest.approx(7.0)
+    assert np.isnan(fracture_offset(None, 50.0)) and np.isnan(fracture_offset(20.0, None))
+    assert run_fracture_offset({"fracture_x_mm": 20.0, "length_m": 0.05}) == pytest.approx(5.0)
+    assert np.isnan(run_fracture_offset({"fracture_x_mm": None, "length_m": 0.05}))
+    curve = np.column_stack([GRID, family(GRID, 10.0, 15.0, 0.4)])
+    assert np.isnan(curve_features(curve)[-1]) and curve_features(curve, 4.0)[-1] == 4.0
+    np.testing.assert_array_equal(curve_features(curve)[:-1], curve_features(curve, 4.0)[:-1])
+    with pytest.raises(ValueError, match="2 curves but 1 fracture offsets"):
+        feature_matrix([curve, curve], [1.0])
+
+
+def test_a_flaw_the_curves_cannot_show_is_found_by_where_the_specimens_broke():
+    curves, fractures = flaw_lab(11, a=0.8)
+    blind = diagnose(curves, FlawEmulator(), CANDIDATES, seed=0)
+    # the baseline imitates the weaker peak with a lower F_p: on the curves alone, no gap
+    assert blind.verdict == "no_gap", blind.to_dict()
+    assert FRACTURE not in blind.baseline.features
+    seen = diagnose(curves, FlawEmulator(), CANDIDATES, seed=0, fractures=fractures)
+    assert seen.verdict == "explained" and seen.best == "flaw", seen.to_dict()
+    assert seen.baseline.regions["rupture"] == [FRACTURE]
+    got = seen.best_candidate.calibration.params["a"]
+    # five offsets of sd 1.5 mm pin a = (offset - 3) / 4.5 to about 0.3 (two standard errors)
+    assert abs(got - 0.8) < 0.3
+    assert seen.shrink > 0.8
+    # without the flaw in the library the rupture gap is one no candidate explains
+    rest = diagnose(curves, FlawEmulator(), {"rounding": CANDIDATES["rounding"]}, seed=0,
+                    fractures=fractures)
+    assert rest.verdict == "unexplained", rest.to_dict()
+
+
+def test_fracture_positions_of_flaw_free_specimens_raise_no_alarm():
+    alarms = 0
+    for seed in range(20, 30):
+        curves, fractures = flaw_lab(seed)
+        alarms += diagnose(curves, FlawEmulator(), CANDIDATES, seed=0,
+                           fractures=fractures).verdict != "no_gap"
+    # the gap is declared at 1 %: ten effect-free labs give an alarm with probability ~0.1
+    assert alarms <= 1
+
+
+def test_an_emulator_without_the_feature_leaves_the_labs_positions_out():
+    class CurvesOnly(FlawEmulator):
+        def predict_features(self, X):
+            F, sd = super().predict_features(X)
+            F[:, -1] = np.nan
+            return F, sd
+
+    curves, fractures = flaw_lab(11, a=0.8)
+    d = diagnose(curves, CurvesOnly(), {"flaw": CurvesOnly("flaw")}, seed=0,
+                 fractures=fractures)
+    assert FRACTURE not in d.baseline.features and d.verdict == "no_gap"
+
+
+def test_fracture_file_round_trip_and_errors_name_the_line(tmp_path):
+    path = write_fractures(tmp_path / "lab.fractures.csv", {"A": 3.5, "B": float("nan"),
+                                                            "C": 0.0})
+    got = read_fractures(path, ["A", "B", "C"])
+    assert list(got) == ["A", "B", "C"] and got["A"] == 3.5 and np.isnan(got["B"])
+    bad = tmp_path / "bad.csv"
+    cases = [
+        ("replicate,fracture_offset_mm\nA,1.0\nB,x\n", "line 3: fracture_offset_mm = 'x'"),
+        ("replicate,fracture_offset_mm\nA,1.0\nB,-2\n", "line 3: .*allowed: a distance >= 0"),
+        ("A,1.0\nA,2.0\n", "line 2: replicate 'A' appears twice"),
+        ("A,1.0\nZ,2.0\n", "line 2: replicate 'Z' is not in the curve file"),
+        ("A,1.0,3\n", "line 1: 3 fields; expected 2"),
+        ("replicate,position\nA,1\n", "line 1: second column 'position'"),
+        ("A,1.0\nB,2.0\n", "no line for replicate\\(s\\) C"),
+        ("# nothing\n", "no data lines"),
+    ]
+    for text, message in cases:
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=message):
+            read_fractures(bad, ["A", "B", "C"])
+    with pytest.raises(FileNotFoundError, match="not found"):
+        read_fractures(tmp_path / "none.csv")
+
+
+class MetaRunner:
+    """A runner that reports where each specimen broke, as the DEM runner does."""
+
+    def __init__(self, x_mm=20.0, with_meta=True):
+        self.x_mm, self.with_meta = x_mm, with_meta
+        self.last_meta = None
+
+    def __call__(self, params, config, seed, effects):
+        if self.with_meta:
+            self.last_meta = {"fracture_x_mm": self.x_mm + 0.1 * seed, "length_m": 0.05}
+        return np.column_stack([GRID, family(GRID, 10.0, 15.0, 0.4)])
+
+
+def test_a_synthetic_case_records_where_each_specimen_broke(tmp_path):
+    case = synth_case(replicates=4, seed=7, runner=MetaRunner())
+    exact = synth_case(replicates=4, seed=7, runner=MetaRunner(),
+                       noise=Noise(fracture_noise=0.0))
+    plain = synth_case(replicates=4, seed=7, runner=MetaRunner(with_meta=False))
+    assert plain.fractures is None
+    # the reading's noise has a stream of its own: the curves are the same with or without it
+    for r in plain.curves:
+        np.testing.assert_array_equal(case.curves[r], plain.curves[r])
+    np.testing.assert_allclose(list(exact.fractures.values()),
+                               [abs(20.0 + 0.1 * (7 + r) - 25.0) for r in range(4)])
+    diff = np.array(list(case.fractures.values())) - np.array(list(exact.fractures.values()))
+    assert 0 < np.abs(diff).max() < 5.0  # N(0, 1 mm) reading errors
+    csv, _ = write_case(tmp_path / "c.csv", case)
+    curves, fractures = read_lab(csv)
+    assert fractures == pytest.approx(case.fractures) and list(curves) == list(fractures)
+    # a case without positions removes a stale file from an earlier case of that name
+    write_case(tmp_path / "c.csv", plain)
+    assert not fractures_path(csv).exists() and read_lab(csv)[1] is None
+    with pytest.raises(ValueError, match="fracture_noise = 20"):
+        Noise(fracture_noise=20.0)
+
+
+def test_diagnose_lab_reads_the_positions_beside_the_lab_file(tmp_path):
+    from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
+    from reference_dem.tensile.curves import write_curves
+
+    curves, fractures = flaw_lab(11, a=0.8)
+    csv = write_curves(tmp_path / "lab.csv", curves)
+    lib = EmulatorLibrary("analytic", FlawEmulator(), dict(CANDIDATES))
+    off = diagnose_lab(csv, lib, confirm_runs=False)
+    assert off["verdict"] == "no_gap" and off["fractures_used"] is False
+    write_fractures(fractures_path(csv), fractures)
+    on = diagnose_lab(csv, lib, confirm_runs=False, out_dir=tmp_path / "out")
+    assert on["verdict"] == "explained" and on["best"] == "flaw" and on["fractures_used"]
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "| fracture_offset | rupture |" in report
+    assert json.loads((tmp_path / "out" / "diagnosis.json").read_text())["fractures_used"]
+    assert diagnose_lab(csv, lib, confirm_runs=False, use_fractures=False)["verdict"] == "no_gap"
+    # an explicit file wins over the one beside the lab
+    other = write_fractures(tmp_path / "other.csv", {k: 3.0 for k in curves})
+    assert diagnose_lab(csv, lib, confirm_runs=False, fractures=other)["verdict"] == "no_gap"
