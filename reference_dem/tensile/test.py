@@ -357,7 +357,7 @@ def _pull(prepared, micro: MicroParams, config: TensileConfig, seed: int,
         "u_failure_mm": resp.u_failure,
         "fixed_grip_peak_N": float(np.max(data[:, 2])),
         "breaks": breaks.counts(),
-        "fracture_x_mm": _fracture_x(breaks, resp.u_peak),
+        "fracture_x_mm": _fracture_x(breaks, curve),
         "external_work_J": work,
         "energies_pull": {k: float(x) - e_start[k] for k, x in
                           (energies[-1] if energies else e_start).items()},
@@ -392,9 +392,25 @@ def _breaks(sim, t0: float, times: np.ndarray, disp: np.ndarray) -> Breaks:
                   grip=np.asarray(b.j, dtype=np.int64)[sel] < 0)
 
 
-def _fracture_x(breaks: Breaks, u_peak: float) -> float | None:
-    """Median x (mm) of the bonds broken after the peak: where the fracture ran."""
+def _fracture_x(breaks: Breaks, curve: np.ndarray) -> float | None:
+    """Median x (mm) of the bonds broken after the peak: where the fracture ran.
+
+    The grip force can peak after the last bond broke (the unloading wave from the crack takes
+    a while to reach the grip): then the crack is the last burst before the peak, the bonds
+    broken since the force last rose through 0.9 F_max. None when no bond broke there either
+    (a record that never failed). Runs with a bond broken after the peak (all but ~2 in 1,000
+    quick runs) get the same value as under the first rule alone, so the fallback did not bump
+    the run version: a stored run from before it may hold None where a new one holds a value.
+    """
+    if breaks.displacement.size == 0 or curve.shape[0] == 0:
+        return None
+    i_peak = int(np.argmax(curve[:, 1]))
+    u_peak, f_peak = float(curve[i_peak, 0]), float(curve[i_peak, 1])
     after = breaks.displacement >= u_peak
     if not after.any():
-        return None
+        below = np.flatnonzero(curve[: i_peak + 1, 1] < 0.9 * f_peak)
+        u_rise = float(curve[below[-1], 0]) if below.size else 0.0
+        after = breaks.displacement >= u_rise
+        if not after.any():
+            return None
     return float(np.median(breaks.position[after, 0]))

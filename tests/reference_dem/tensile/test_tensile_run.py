@@ -186,3 +186,28 @@ def test_release_noise_is_not_a_rupture():
     assert np.isfinite(r.responses["stiffness"])
     u_est = r.meta["estimated_failure_strain"] * r.meta["length_m"] * 1e3
     assert r.meta["u_peak_mm"] > 0.1 * u_est
+
+
+def _breaks(displacement, x):
+    from reference_dem.tensile.test import Breaks
+
+    n = len(displacement)
+    pos = np.zeros((n, 3))
+    pos[:, 0] = x
+    return Breaks(time=np.arange(n, dtype=float), displacement=np.asarray(displacement, float),
+                  position=pos, mode=np.ones(n, np.int64), grip=np.zeros(n, bool))
+
+
+def test_fracture_position_is_where_the_bonds_broke_after_the_peak():
+    from reference_dem.tensile.test import _fracture_x
+
+    # rise to 10 N at 1.0 mm, drop; force passes 0.9 F_max at 0.9 mm
+    curve = np.array([[0.0, 0.0], [0.5, 5.0], [0.8, 8.0], [0.9, 9.0], [1.0, 10.0],
+                      [1.1, 2.0], [1.2, 0.5]])
+    # bonds broken after the peak make the fracture; earlier damage does not count
+    assert _fracture_x(_breaks([0.3, 0.6, 1.05, 1.1, 1.15], [5, 6, 20, 21, 22]), curve) == 21
+    # every break before the grip force peaked (the unloading wave reaches the grip late): the
+    # burst since the force last rose through 0.9 F_max is the crack
+    assert _fracture_x(_breaks([0.3, 0.6, 0.92, 0.95, 0.98], [5, 6, 18, 19, 40]), curve) == 19
+    assert _fracture_x(_breaks([0.3, 0.6], [5, 6]), curve) is None
+    assert _fracture_x(_breaks([], []), curve) is None
