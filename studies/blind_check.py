@@ -156,7 +156,8 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
     fracture positions (the case's ``.fractures.csv``) or from the curves alone."""
     from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
 
-    out = Path(out_dir) / "diagnoses" / f"{spec['name']}_{variant}"
+    out = Path(out_dir) / "diagnoses" / (f"{spec['name']}_{variant}"
+                                         + ("" if use_fractures else "_curves"))
     done = out / "diagnosis.json"
     if done.is_file():
         return json.loads(done.read_text())
@@ -529,10 +530,11 @@ def main(argv=None) -> dict:
                                 [j[2] for j in jobs], [use] * len(jobs)))
     diagnose_seconds = time.perf_counter() - t0
     rows = [_row(s, v, r) for (s, v, _), r in zip(jobs, results, strict=True)]
-    power = {s["name"]: predicted_power(s, lib, args.replicates, args.fractures == "use")
-             for s in specs}
+    # each row's power as its diagnosis was judged: with the fracture positions or without
+    power = {(s["name"], use): predicted_power(s, lib, args.replicates, use)
+             for s in specs for use in (True, False)}
     for r in rows:
-        r["predicted_power"] = power[r["case"]]
+        r["predicted_power"] = power[r["case"], bool(r["fractures_used"])]
     import pandas as pd
 
     pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)

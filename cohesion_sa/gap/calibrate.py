@@ -98,7 +98,8 @@ class LabFeatures:
         if fractures is not None:
             missing = [n for n in curves if n not in fractures]
             if missing:
-                raise ValueError(f"fractures: no value for replicate(s) {', '.join(missing)}")
+                raise ValueError("fractures: no value for replicate(s) "
+                                 f"{', '.join(map(str, missing))}")
         values = feature_matrix(list(curves.values()), None if fractures is None
                                 else [fractures[n] for n in curves])
         if not np.all(np.isfinite(values), axis=0).any():
@@ -218,11 +219,12 @@ class Calibration:
     features_sd : ndarray (p,)
         Emulator sd there.
     covariance : ndarray (p, p)
-        The pooled replicate covariance Σ used.
+        The pooled replicate covariance Σ used (NaN in the rows and columns of the features
+        left out).
     dof : float
         Its degrees of freedom.
     mask : ndarray (p,) of bool
-        Features used (observed on the lab).
+        Features used (observed on every lab replicate and emulated by the model).
     """
 
     params: dict
@@ -269,10 +271,22 @@ def _misfit(mu, sd_em, mean, cov_k, mask):
 
 
 def calibrate(emulator: FeatureEmulator, lab: LabFeatures, *, n_scan: int = 512,
-              n_starts: int = 6, seed: int = 0) -> Calibration:
-    """Calibrate ``emulator`` to the lab features (module docstring); deterministic for a seed."""
+              n_starts: int = 6, seed: int = 0, mask=None) -> Calibration:
+    """Calibrate ``emulator`` to the lab features (module docstring); deterministic for a seed.
+
+    ``mask``: the features to judge (default: those observed on the lab and emulated); a
+    diagnosis passes one mask to every model it compares, so that their misfits are sums over
+    the same features.
+    """
     space = emulator.space
-    mask = lab.observed & emulated_features(emulator)
+    usable = lab.observed & emulated_features(emulator)
+    if mask is None:
+        mask = usable
+    else:
+        mask = np.asarray(mask, bool)
+        if mask.shape != usable.shape or np.any(mask & ~usable):
+            raise ValueError(f"mask {mask.astype(int).tolist()} asks for features the lab or "
+                             f"the emulator lacks (usable: {usable.astype(int).tolist()})")
     # estimated on the features used alone (Ledoit-Wolf's shrinkage depends on how many there
     # are); the rows and columns of the others are NaN, never read
     model_sd = emulator.replicate_sd

@@ -1,13 +1,15 @@
 """Diagnose the sim-to-real gap: calibrate, locate, rank candidate effects, decide.
 
-Steps (DESIGN.md §4), all on the curve features of :mod:`cohesion_sa.gap.features`:
+Steps (DESIGN.md §4), all on the features of :mod:`cohesion_sa.gap.features` (the curve's, and
+where the specimens broke when the lab gives it and the emulators emulate it):
 
 1. Calibrate the baseline's feature emulator to the lab replicates
    (:func:`cohesion_sa.gap.calibrate.calibrate`) and judge the remaining misfit against its
    null distribution (:func:`cohesion_sa.gap.calibrate.null_draws`): the p-value of the
    minimised misfit says whether there is a gap; each feature's standardised residual, against
    the family-wise null threshold, says where it lies — by curve region (pre-peak, peak,
-   softening) and by response (F_max, energy, stiffness).
+   softening), at the rupture (where the specimens broke) and by response (F_max, energy,
+   stiffness).
 2. Calibrate each candidate (the baseline extended by one unmodelled effect) and rank them by
    the likelihood ratio LR = J_baseline − J_candidate, judged by its own null distribution
    (:func:`cohesion_sa.gap.calibrate.null_likelihood_ratio`: the drop an extra parameter buys by
@@ -46,6 +48,7 @@ from .calibrate import (
     FeatureEmulator,
     LabFeatures,
     calibrate,
+    emulated_features,
     null_draws,
     null_likelihood_ratio,
 )
@@ -279,7 +282,11 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         where the emulators emulate it.
     """
     lab = LabFeatures.from_curves(lab_curves, fractures)
-    base_cal = calibrate(baseline, lab, seed=seed)
+    # one set of features for every model, so that likelihood ratios compare like with like
+    mask = lab.observed & emulated_features(baseline)
+    for emulator in candidates.values():
+        mask &= emulated_features(emulator)
+    base_cal = calibrate(baseline, lab, seed=seed, mask=mask)
     base = judge("baseline", baseline, base_cal, lab, seed=seed)
 
     results = []
@@ -287,7 +294,7 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         extra = set(emulator.space.names) - set(baseline.space.names)
         if not extra:
             raise ValueError(f"candidate {name!r} adds no parameter to the baseline space")
-        cal = calibrate(emulator, lab, seed=seed)
+        cal = calibrate(emulator, lab, seed=seed, mask=mask)
         lr = base_cal.misfit - cal.misfit
         null_lr = null_likelihood_ratio(baseline, base_cal, emulator, cal, lab.k, seed=seed)
         p = float((1 + np.sum(null_lr >= lr)) / (1 + null_lr.size))

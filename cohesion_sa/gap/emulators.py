@@ -1,10 +1,11 @@
 """Emulators for the diagnosis: feature emulators (what it judges) and curve emulators (what
 its pictures show), both trained on DEM runs.
 
-:class:`GPFeatureEmulator` fits one Gaussian process per curve feature
-(:mod:`cohesion_sa.gap.features`) with a white-noise term: trained on runs over several packings,
-its latent mean is the model's mean over specimens and its noise is the model's own
-specimen-to-specimen scatter (:attr:`GPFeatureEmulator.replicate_sd`), the two things the
+:class:`GPFeatureEmulator` fits one Gaussian process per feature
+(:mod:`cohesion_sa.gap.features`: the curve features, and where the specimen broke when the
+runs recorded it) with a white-noise term: trained on runs over several packings, its latent
+mean is the model's mean over specimens and its noise is the model's own specimen-to-specimen
+scatter (:attr:`GPFeatureEmulator.replicate_sd`), the two things the
 diagnosis compares with a lab's replicates (:mod:`cohesion_sa.gap.calibrate`).
 
 :class:`SurrogateEmulator` adapts a fitted :class:`cohesion_sa.curve_surrogate.CurveSurrogate`
@@ -108,8 +109,9 @@ class GPFeatureEmulator:
         runs' fracture offsets (mm, NaN where a run recorded none).
 
         Runs whose feature is undefined (NaN) are left out of that feature's GP only. Without
-        fracture offsets that feature has no GP: it is predicted NaN (not emulated), and a
-        diagnosis leaves it out.
+        fracture offsets (or with fewer than 2 d runs that recorded one) that feature has no
+        GP: it is predicted NaN (not emulated), its ``replicate_sd`` is NaN, and a diagnosis
+        leaves it out.
         """
         X = space.to_design(space.check_matrix(X_physical))
         F = feature_matrix([_from_zero(c) for c in curves], fractures)
@@ -118,7 +120,8 @@ class GPFeatureEmulator:
         gps, sds = [], []
         for j, name in enumerate(FEATURES):
             ok = np.isfinite(F[:, j])
-            if name == FRACTURE and fractures is None:
+            if name == FRACTURE and (fractures is None or ok.sum() < 2 * space.dim):
+                # not recorded (or on too few runs to fit): this feature is not emulated
                 gps.append(None)
                 sds.append(np.nan)
                 continue

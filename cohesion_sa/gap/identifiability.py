@@ -65,7 +65,7 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
         raise ValueError(f"scatter has shape {scatter.shape} and min {scatter.min():g}; need "
                          f"({target.shape[1]},) positive values (inf: a feature left out)")
     # features left out (infinite scatter) or not emulated by either model weigh nothing
-    used = np.isfinite(scatter) & np.all(np.isfinite(target), axis=0)
+    used = np.isfinite(scatter) & compared_features(baseline, target)
     target = target[:, used]
     scatter = scatter[used]
     w = 1.0 / scatter**2
@@ -97,6 +97,15 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
     return out
 
 
+def compared_features(baseline: FeatureEmulator, target) -> np.ndarray:
+    """(p,) bool: features both the candidate (its predictions ``target``, (n, p)) and the
+    baseline (at the centre of its space) emulate."""
+    space = baseline.space
+    mu, _ = baseline.predict_features(space.to_physical(space.from_unit(
+        np.full((1, space.dim), 0.5))))
+    return np.all(np.isfinite(target), axis=0) & np.isfinite(np.asarray(mu, float)[0])
+
+
 def degrees_of_freedom(baseline: FeatureEmulator, n_features: int | None = None) -> int:
     """Features left free after calibrating the baseline's parameters (at least 1), of
     ``n_features`` compared (None: every feature of :data:`FEATURES`)."""
@@ -120,10 +129,6 @@ def replicates_needed(d2, dof: int, level: float, power: float = POWER,
     return np.where(ok.any(axis=1), ks[np.argmax(ok, axis=1)], np.nan)
 
 
-def _baseline_point(baseline: FeatureEmulator, params: dict) -> np.ndarray:
-    return np.array([[params[n] for n in baseline.space.names]])
-
-
 def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, params: dict,
                     k: int, *, level: float, n_magnitudes: int = 9, seed: int = 0,
                     scatter=None) -> dict:
@@ -144,8 +149,9 @@ def detection_limit(baseline: FeatureEmulator, candidate: FeatureEmulator, param
                   for m in mags])
     d2 = separation(baseline, candidate, X, seed=seed, scatter=scatter, k=k)
     sc = _scatter(candidate) if scatter is None else np.asarray(scatter, float)
-    mu_b, _ = baseline.predict_features(_baseline_point(baseline, params))
-    dof = degrees_of_freedom(baseline, int(np.sum(np.isfinite(sc) & np.isfinite(mu_b[0]))))
+    target, _ = candidate.predict_features(X)
+    dof = degrees_of_freedom(baseline, int(np.sum(np.isfinite(sc)
+                                                  & compared_features(baseline, target))))
     pw = detection_power(d2, k, dof, level)
     hit = np.flatnonzero(pw >= POWER)
     return {"parameter": par.name, "limit": float(mags[hit[0]]) if hit.size else None,

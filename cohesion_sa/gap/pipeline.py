@@ -235,7 +235,13 @@ def _dem_runs(config, effect, params, seeds, store=None):
         raise RuntimeError(f"DEM confirmation run(s) failed at {params} on packing(s) "
                            f"{bad['seed'].tolist()}: {bad['reason'].iloc[0]}")
     opened = open_store(store)
-    recs = [opened.get(k) for k in frame["key"]]
+    recs = []
+    for k in frame["key"]:
+        rec = opened.get(k)
+        if rec is None or rec.curve is None:
+            raise KeyError(f"DEM confirmation run {k} is missing from the store {store} "
+                           "(or has no curve)")
+        recs.append(rec)
     return [r.curve for r in recs], [run_fracture_offset(r.meta) for r in recs]
 
 
@@ -375,7 +381,6 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(1.6, 1))
     for i, c in enumerate(lab_curves.values()):
         ax.plot(c[:, 0], c[:, 1], color="0.55", lw=0.9, label="lab replicates" if i == 0 else None)
@@ -510,7 +515,6 @@ def summary_text(result: dict) -> str:
 
 def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
     """The report: verdict, the feature table (lab, baseline, best candidate), the ranking."""
-
     best = diagnosis.best_candidate
     rows = ["| feature | region | lab mean | baseline | z | " +
             (f"+ {best.name} | z |" if best else ""),
@@ -562,6 +566,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     """
     from .synth import read_lab, read_lab_curves
 
+    if fractures is not None and not use_fractures:
+        raise ValueError(f"fractures = {str(fractures)!r} with use_fractures=False: give "
+                         "the fracture file or leave the positions out, not both")
     if use_fractures:
         curves, offsets = read_lab(lab_path, fractures)
     else:

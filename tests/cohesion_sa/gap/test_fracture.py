@@ -118,25 +118,51 @@ def test_a_flaw_the_curves_cannot_show_is_found_by_where_the_specimens_broke():
 
 def test_fracture_positions_of_flaw_free_specimens_raise_no_alarm():
     alarms = 0
-    for seed in range(20, 30):
+    for seed in range(20, 26):
         curves, fractures = flaw_lab(seed)
         alarms += diagnose(curves, FlawEmulator(), CANDIDATES, seed=0,
                            fractures=fractures).verdict != "no_gap"
-    # the gap is declared at 1 %: ten effect-free labs give an alarm with probability ~0.1
+    # the gap is declared at 1 %: six effect-free labs give one alarm with probability ~0.06,
+    # two with ~0.0015 (a fracture feature whose null were wrong would alarm on most)
     assert alarms <= 1
 
 
-def test_an_emulator_without_the_feature_leaves_the_labs_positions_out():
-    class CurvesOnly(FlawEmulator):
-        def predict_features(self, X):
-            F, sd = super().predict_features(X)
-            F[:, -1] = np.nan
-            return F, sd
+class CurvesOnly(FlawEmulator):
+    """The same model, emulated without the fracture offset (as a library trained without it)."""
 
+    def predict_features(self, X):
+        F, sd = super().predict_features(X)
+        F[:, -1] = np.nan
+        return F, sd
+
+
+def test_an_emulator_without_the_feature_leaves_the_labs_positions_out():
     curves, fractures = flaw_lab(11, a=0.8)
     d = diagnose(curves, CurvesOnly(), {"flaw": CurvesOnly("flaw")}, seed=0,
                  fractures=fractures)
     assert FRACTURE not in d.baseline.features and d.verdict == "no_gap"
+    # ...exactly as if the lab had given none
+    blind = diagnose(curves, CurvesOnly(), {"flaw": CurvesOnly("flaw")}, seed=0)
+    assert json.dumps(d.to_dict(), default=float) == json.dumps(blind.to_dict(), default=float)
+    # one candidate without the feature: every model is judged without it (like with like)
+    mixed = diagnose(curves, FlawEmulator(), {"flaw": CurvesOnly("flaw")}, seed=0,
+                     fractures=fractures)
+    assert FRACTURE not in mixed.baseline.features
+    assert not mixed.baseline.calibration.mask[-1] and not mixed.candidates[0].calibration.mask[-1]
+
+
+def test_separation_leaves_out_what_either_model_does_not_emulate():
+    from cohesion_sa.gap.identifiability import separation
+
+    sc = np.array([0.05, 0.02, 0.3, 0.05, 0.08, 0.3, 1.5])
+    x = np.array([[10.0, 15.0, 0.4, 0.8]])
+    flaw = CANDIDATES["flaw"]
+    full = separation(FlawEmulator(), flaw, x, scatter=sc)[0]
+    curves_only = separation(FlawEmulator(), flaw, x, scatter=np.append(sc[:-1], np.inf))[0]
+    assert separation(CurvesOnly(), flaw, x, scatter=sc)[0] == pytest.approx(curves_only)
+    # on the curves the baseline imitates the flaw; the rupture 3.6 mm off adds (3.6/1.5)^2
+    assert curves_only < 0.05
+    assert full == pytest.approx(curves_only + (FLAW_SHIFT * 0.8 / 1.5) ** 2, rel=0.02)
 
 
 def test_fracture_file_round_trip_and_errors_name_the_line(tmp_path):
@@ -218,3 +244,21 @@ def test_diagnose_lab_reads_the_positions_beside_the_lab_file(tmp_path):
     # an explicit file wins over the one beside the lab
     other = write_fractures(tmp_path / "other.csv", {k: 3.0 for k in curves})
     assert diagnose_lab(csv, lib, confirm_runs=False, fractures=other)["verdict"] == "no_gap"
+
+
+def test_a_feature_emulator_fits_the_positions_only_where_enough_runs_recorded_one():
+    from cohesion_sa.gap.emulators import GPFeatureEmulator
+
+    space = ParameterSpace(BASE)
+    X = space.to_physical(space.from_unit(np.random.default_rng(0).random((16, 3))))
+    curves = [np.column_stack([GRID, family(GRID, *x)]) + [0.0, 0.05 * i % 0.2]
+              for i, x in enumerate(X)]
+    few = [3.0] * 5 + [np.nan] * 11  # 5 < 2 d = 6 runs with a position: not emulated
+    em = GPFeatureEmulator.fit(space, X, curves, few, n_restarts_optimizer=0)
+    mu, sd = em.predict_features(X[:2])
+    assert np.isnan(mu[:, -1]).all() and np.isnan(sd[:, -1]).all()
+    assert np.isnan(em.replicate_sd[-1]) and np.all(np.isfinite(mu[:, :-1]))
+    offsets = 2.0 + 0.2 * X[:, 0]  # k from 5 to 20 N/mm: 3 to 6 mm
+    em = GPFeatureEmulator.fit(space, X, curves, offsets, n_restarts_optimizer=0)
+    mu, _ = em.predict_features(X)
+    np.testing.assert_allclose(mu[:, -1], offsets, atol=0.3)

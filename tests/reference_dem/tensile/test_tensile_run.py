@@ -201,13 +201,14 @@ def _breaks(displacement, x):
 def test_fracture_position_is_where_the_bonds_broke_after_the_peak():
     from reference_dem.tensile.test import _fracture_x
 
-    # rise to 10 N at 1.0 mm, drop; force passes 0.9 F_max at 0.9 mm
+    # rise to 10 N at 1.0 mm, drop; the last point below 0.9 F_max is at 0.8 mm
     curve = np.array([[0.0, 0.0], [0.5, 5.0], [0.8, 8.0], [0.9, 9.0], [1.0, 10.0],
                       [1.1, 2.0], [1.2, 0.5]])
     # bonds broken after the peak make the fracture; earlier damage does not count
     assert _fracture_x(_breaks([0.3, 0.6, 1.05, 1.1, 1.15], [5, 6, 20, 21, 22]), curve) == 21
     # every break before the grip force peaked (the unloading wave reaches the grip late): the
-    # burst since the force last rose through 0.9 F_max is the crack
-    assert _fracture_x(_breaks([0.3, 0.6, 0.92, 0.95, 0.98], [5, 6, 18, 19, 40]), curve) == 19
+    # burst since the force last rose through 0.9 F_max (from its last point below) is the crack
+    assert _fracture_x(_breaks([0.3, 0.6, 0.85, 0.92, 0.95, 0.98], [5, 6, 17, 18, 19, 40]),
+                       curve) == 18.5
     assert _fracture_x(_breaks([0.3, 0.6], [5, 6]), curve) is None
     assert _fracture_x(_breaks([], []), curve) is None
