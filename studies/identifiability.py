@@ -9,6 +9,7 @@ what the diagnosis found, which checks the prediction.
 
     python studies/identifiability.py [--library runs/gap_library/library_quick.joblib]
                                       [--cases out/blind3] [--out out/identifiability]
+                                      [--fractures use|ignore]
 
 Prints one JSON object; writes OUT/identifiability.json and OUT/replicates.png.
 """
@@ -34,12 +35,17 @@ def main(argv=None) -> dict:
     ap.add_argument("--magnitudes", type=int, default=8)
     ap.add_argument("--points", type=int, default=8)
     ap.add_argument("--out", default="out/identifiability")
+    ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
+                    help="count where the specimens broke (default) or the curves alone")
     args = ap.parse_args(argv)
 
     from scipy.stats import qmc
 
     from cohesion_sa.gap.diagnose import GAP_LEVEL
+    from cohesion_sa.gap.features import FEATURES, FRACTURE
     from cohesion_sa.gap.identifiability import (
+        _scatter,
+        compared_features,
         degrees_of_freedom,
         detection_power,
         replicates_needed,
@@ -50,16 +56,28 @@ def main(argv=None) -> dict:
     lib = EmulatorLibrary.load(args.library)
     base = lib.baseline
     space = base.space
-    dof = degrees_of_freedom(base)
     U = np.vstack([np.full((1, space.dim), 0.5),
                    0.2 + 0.6 * qmc.Sobol(space.dim, scramble=True, seed=0).random(args.points)])
     points = space.to_physical(space.from_unit(U))
     effects = {}
+    scatters, dofs = {}, {}
     for name, cand in lib.candidates.items():
+        # each candidate's own scatter, without the fracture feature for "--fractures ignore";
+        # the test's degrees of freedom count the features compared
+        sc = _scatter(cand)
+        if args.fractures == "ignore":
+            sc[FEATURES.index(FRACTURE)] = np.inf
+        mu, _ = cand.predict_features(cand.space.to_physical(cand.space.from_unit(
+            np.full((1, cand.space.dim), 0.5))))
+        scatters[name] = sc
+        dofs[name] = degrees_of_freedom(base, int(np.sum(np.isfinite(sc)
+                                                         & compared_features(base, mu))))
+    for name, cand in lib.candidates.items():
+        sc, dof = scatters[name], dofs[name]
         par = cand.space[cand.space.names[-1]]
         mags = np.linspace(par.low, par.high, args.magnitudes + 1)[1:]
         d2 = np.array([separation(base, cand, np.column_stack([np.tile(x, (mags.size, 1)),
-                                                               mags]))
+                                                               mags]), scatter=sc)
                        for x in points])                      # (points, magnitudes)
         med = np.median(d2, axis=0)
         effects[name] = {
@@ -85,11 +103,13 @@ def main(argv=None) -> dict:
             cand = lib.candidates[label["effect"]]
             x = [label["params"][n] if n in label["params"] else label["magnitude"]
                  for n in cand.space.names]
-            d2 = float(separation(base, cand, np.array([x]))[0])
+            name = label["effect"]
+            d2 = float(separation(base, cand, np.array([x]), scatter=scatters[name])[0])
             k = int(label["replicates"])
-            cases.append({"case": r["case"], "effect": label["effect"],
+            cases.append({"case": r["case"], "effect": name,
                           "magnitude": label["magnitude"], "separation": d2,
-                          "predicted_power": float(detection_power(d2, k, dof, GAP_LEVEL)),
+                          "predicted_power": float(detection_power(d2, k, dofs[name],
+                                                                   GAP_LEVEL)),
                           "gap_found": r["verdict"] != "no_gap",
                           "right": bool(r["verdict"] == "explained"
                                         and r["best"] == label["effect"])})
@@ -113,10 +133,12 @@ def main(argv=None) -> dict:
     ax.minorticks_off()
     ax.set_xlabel("magnitude / top of its range")
     ax.set_ylabel("replicates for 90 % detection (3 at least)")
-    ax.set_title(f"what the quick tensile test can identify (level {GAP_LEVEL:g})", fontsize=9)
+    ax.set_title(f"what the quick tensile test can identify (level {GAP_LEVEL:g}; "
+                 + ("curves and where the specimens broke)" if args.fractures == "use"
+                    else "curves alone)"), fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    result = {"library": args.library, "dof": dof, "level": GAP_LEVEL, "points": len(points),
+    result = {"library": args.library, "dof": dofs, "level": GAP_LEVEL, "points": len(points),
               "effects": effects, "cases": cases, "png": str(out / "replicates.png")}
     fig.savefig(result["png"], dpi=120)
     plt.close(fig)

@@ -135,10 +135,13 @@ def test_boxcox_selection_reuses_its_cross_validation():
     plain = select_boxcox_lambda(X, y, grid=(0.0, 0.5), random_state=2, **opts)
     assert plain.lam == chosen.lam and plain.rmse == chosen.rmse
     assert plain.model.interval_calibration_ is None
-    # the table as the selection computed it before cross_validate was factored out (ec27ce1)
+    # the table as the selection computed it before cross_validate was factored out (ec27ce1),
+    # to 1e-5: other fold splits or another fit move it by percents, while new numpy / scipy /
+    # scikit-learn releases move the GP optimiser's last digits (2e-7 seen between the
+    # versions of session 9 and those of 2026-12-21)
     assert plain.lam == 0.0
     assert plain.rmse == pytest.approx({0.0: 0.09734872562519535, 0.5: 0.12243373520498939},
-                                       rel=1e-12)
+                                       rel=1e-5)
     # other folds for the selection: the calibration is still the fit's own (5 x 3)
     other = select_boxcox_lambda(X, y, grid=(0.0, 0.5), folds=4, repeats=2, random_state=2,
                                  intervals="cv", **opts)
