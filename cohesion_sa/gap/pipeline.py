@@ -119,9 +119,10 @@ seeds (synthetic cases: 100..104, blind check: 1000 + 10 c ..) never coincide wi
 
 def run_training(config, effect, n, store, seed, run_opts):
     """The DEM training runs of one model: an LHS of ``n`` points, point i on packing
-    ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves) of the runs that
-    finished (failed runs stay in the store as failed and are left out here), and the runs'
-    fracture offsets (:func:`cohesion_sa.gap.features.run_fracture_offset`)."""
+    ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves, fracture offsets)
+    of the runs that finished (failed runs stay in the store as failed and are left out here;
+    offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN where a run recorded
+    none)."""
     space = _space(effect)
     model = _model(config, effect)
     # a stable per-model design seed (str hash() is salted per process)
@@ -145,7 +146,9 @@ def _train(config, effect, n, store, seed, run_opts):
     space, X, curves, fractures = run_training(config, effect, n, store, seed, run_opts)
     features = GPFeatureEmulator.fit(space, X, curves, fractures, random_state=seed)
     plot_curves = SurrogateEmulator.fit(space, X, curves, n_grid=96, random_state=seed)
-    return ModelEmulator(features, plot_curves), {"runs": n, "used": len(curves)}
+    return ModelEmulator(features, plot_curves), {
+        "runs": n, "used": len(curves),
+        "with_fracture_position": int(np.sum(np.isfinite(np.asarray(fractures, float))))}
 
 
 def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDIDATES, *,
