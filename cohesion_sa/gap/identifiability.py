@@ -27,7 +27,7 @@ from scipy import stats
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
-from .calibrate import FD_STEP, FeatureEmulator
+from .calibrate import FD_STEP, FeatureEmulator, emulated_features
 from .features import FEATURES, SD_FLOOR
 
 POWER = 0.9
@@ -99,11 +99,8 @@ def separation(baseline: FeatureEmulator, candidate: FeatureEmulator, X_candidat
 
 def compared_features(baseline: FeatureEmulator, target) -> np.ndarray:
     """(p,) bool: features both the candidate (its predictions ``target``, (n, p)) and the
-    baseline (at the centre of its space) emulate."""
-    space = baseline.space
-    mu, _ = baseline.predict_features(space.to_physical(space.from_unit(
-        np.full((1, space.dim), 0.5))))
-    return np.all(np.isfinite(target), axis=0) & np.isfinite(np.asarray(mu, float)[0])
+    baseline (:func:`cohesion_sa.gap.calibrate.emulated_features`) emulate."""
+    return np.all(np.isfinite(target), axis=0) & emulated_features(baseline)
 
 
 def degrees_of_freedom(baseline: FeatureEmulator, n_features: int | None = None) -> int:
