@@ -78,6 +78,9 @@ def diagnose(
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
+    dem_specimens: Annotated[int | None, typer.Option(
+        "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
+        "lab's replicates, 6 to 24).")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for diagnosis.json and "
                                              "overlay.png.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Calibration seed.")] = 0,
@@ -105,7 +108,8 @@ def diagnose(
     # the confirming DEM runs are kept in the library's run store (a rerun reuses them)
     result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
                           out_dir=out or lab.with_suffix(""), store=library.parent,
-                          fractures=fractures, use_fractures=not no_fractures)
+                          fractures=fractures, use_fractures=not no_fractures,
+                          dem_specimens=dem_specimens)
     if as_json:
         typer.echo(json.dumps(result, indent=2, default=float))
         return

@@ -10,12 +10,13 @@ stay in the store, so a rebuild recomputes nothing.
 
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
-calibrated parameters and the best candidate at its own, each on the six packings of
-:data:`CONFIRM_SEEDS`. The gap before and after that the report gives are those of the DEM
-runs, not of the emulators. The DEM runs also hold a veto (:func:`dem_veto`): a gap that rests
-on the baseline's emulated misfit stands only if the DEM runs of the calibrated baseline miss
-the lab too (:data:`CONFIRM_LEVEL`); and a refutation (:func:`dem_refute`): a named effect
-stands only if its own DEM runs are no further from the lab than the baseline's.
+calibrated parameters and the best candidate at its own, each on the packings of
+:func:`confirm_seeds` (twice as many specimens as the lab has replicates, 6 to 24). The gap
+before and after that the report gives are those of the DEM runs, not of the emulators. The
+DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
+misfit stands only if the DEM runs of the calibrated baseline miss the lab too
+(:data:`CONFIRM_LEVEL`); and a refutation (:func:`dem_refute`): a named effect stands only if
+its own DEM runs are no further from the lab than the baseline's.
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -167,10 +168,32 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
     return EmulatorLibrary(config, base, cands, {"runs": runs, "seed": seed})
 
 
-CONFIRM_SEEDS = (0, 1, 2, 3, 4, 5)
-"""Packings of the DEM confirmation runs: each calibrated model is run on six specimens and
-their features averaged, as a lab averages its replicates (one specimen alone scatters by a
-replicate's standard deviation)."""
+CONFIRM_SPECIMENS = (6, 24)
+"""Fewest and most specimens (packings) of the DEM check of one calibrated model
+(:func:`confirm_seeds`)."""
+
+
+def confirm_seeds(k: int) -> tuple[int, ...]:
+    """Packings of the DEM check for a lab of ``k`` replicates: seeds 0 .. m - 1 with
+    m = 2k, at least 6 and at most 24 (:data:`CONFIRM_SPECIMENS`).
+
+    Each calibrated model is run on m specimens and their features averaged, as the lab
+    averages its replicates. The check compares two means, so its statistic is
+    rᵀ Σ⁻¹ r / (1/k + 1/m) (:func:`cohesion_sa.gap.calibrate.two_sample_p_value`): its power
+    is set by the lab's k and the DEM's m together. Six specimens whatever the lab (the rule of
+    sessions 3-10) gave a K = 20 lab's check 43 % of the statistic its own replicates allow
+    (0.05 against 0.05 + 0.17) and vetoed real gaps the emulators had seen (blind checks of
+    session 10: 6 of 48 effect cases, emulated p ≤ 0.009, DEM p 0.12-0.34); m = 2k keeps two
+    thirds of it at any k. The cap bounds the cost: 2 x 24 runs are ~1.5 min of the quick
+    preset and ~15 min of the standard one, inside the issue's 30 minutes a diagnosis.
+    Seeds 0 .. 7 are also the emulators' training packings; that is no leak, since the lab's
+    specimens are other packings and the check asks whether the model's mean at the
+    calibrated point matches the lab's.
+    """
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+        raise ValueError(f"k = {k!r}: the lab's replicate count, an integer >= 1")
+    lo, hi = CONFIRM_SPECIMENS
+    return tuple(range(min(max(2 * int(k), lo), hi)))
 
 CONFIRM_LEVEL = 0.1
 """The DEM check's veto level. A gap that rests on the baseline's emulated misfit stands only if
@@ -253,20 +276,27 @@ def _dem_gap(config, effect, params, seeds, lab, cal, store=None):
 
     curves, fractures = _dem_runs(config, effect, params, seeds, store)
     F = feature_matrix(curves, fractures)
-    mean = np.nanmean(F, axis=0)
     mask = cal.mask & np.all(np.isfinite(F), axis=0)
+    mean = np.full(F.shape[1], np.nan)  # judged on the mask only: no mean of a NaN column
+    mean[mask] = F[:, mask].mean(axis=0)
     return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds)), F
 
 
-def confirm(diagnosis: Diagnosis, config: str, *, seeds=CONFIRM_SEEDS,
+def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
             model_sd=None, seed: int = 0, store=None) -> Confirmation:
     """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM, and
     the p-value of the baseline's DEM gap (``model_sd``: the baseline's own specimen scatter,
-    pooled into the null as in the calibration). With ``store`` the runs go through that run
-    store: a second diagnosis that lands on the same parameters reuses them."""
+    pooled into the null as in the calibration). ``seeds``: the packings, one specimen each
+    (None: :func:`confirm_seeds` of the lab's replicate count). With ``store`` the runs go
+    through that run store: a second diagnosis that lands on the same parameters reuses
+    them."""
     from .calibrate import two_sample_p_value
 
     lab = diagnosis.lab
+    seeds = confirm_seeds(lab.k) if seeds is None else tuple(int(s) for s in seeds)
+    if len(seeds) < 2 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds = {list(seeds)}: the DEM check needs at least 2 distinct "
+                         "packings")
     base = diagnosis.baseline.calibration
     b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base, store)
     p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
@@ -306,7 +336,7 @@ def dem_refutes(verdict: str, gap_before, gap_after, p_after) -> bool:
     recalibrated best candidate miss the lab (``p_after`` below
     :data:`cohesion_sa.gap.diagnose.GAP_LEVEL`, the level a gap is declared at) and are
     further from it than those of the calibrated baseline (``gap_after > gap_before``): the
-    named effect does not shrink the gap it is named for. Both, because six DEM specimens
+    named effect does not shrink the gap it is named for. Both, because a few DEM specimens
     estimate a gap with scatter: a right effect calibrated a little off can come out with a
     slightly larger gap than the baseline's (seen in an early blind check: weak plane, gap 0.83
     -> 1.37) while its runs still fit the lab.
@@ -558,9 +588,11 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
 
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
-                 store=None, fractures=None, use_fractures: bool = True) -> dict:
+                 store=None, fractures=None, use_fractures: bool = True,
+                 dem_specimens: int | None = None) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
-    ``store`` if given); write the report.
+    ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
+    twice the lab's replicates, 6 to 24); write the report.
 
     Where each specimen broke comes from ``fractures`` (a ``replicate,fracture_offset_mm``
     file, :func:`cohesion_sa.gap.synth.read_fractures`) or, when that is None, from
@@ -569,6 +601,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     """
     from .synth import read_lab, read_lab_curves
 
+    if dem_specimens is not None and (isinstance(dem_specimens, bool) or not isinstance(
+            dem_specimens, int | np.integer) or dem_specimens < 2):
+        raise ValueError(f"dem_specimens = {dem_specimens!r}; allowed: an integer >= 2 "
+                         "(packings of the DEM check per model), or None for twice the lab's "
+                         "replicates")
     if fractures is not None and not use_fractures:
         raise ValueError(f"fractures = {str(fractures)!r} with use_fractures=False: give "
                          "the fracture file or leave the positions out, not both")
@@ -583,8 +620,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets)
-    conf = (confirm(emulated, library.config, model_sd=library.baseline.replicate_sd, seed=seed,
-                    store=store) if confirm_runs else None)
+    seeds = None if dem_specimens is None else tuple(range(int(dem_specimens)))
+    conf = (confirm(emulated, library.config, seeds=seeds,
+                    model_sd=library.baseline.replicate_sd, seed=seed, store=store)
+            if confirm_runs else None)
     vetoed = dem_veto(emulated, conf)
     d = dem_refute(vetoed, conf)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),

@@ -71,7 +71,7 @@ def test_calibration_space_holds_tangential_parameters_fixed():
 
 @pytest.mark.slow  # DEM runs: a tiny library (8 runs per model) and one confirmation
 def test_dem_library_round_trip_and_confirmation(tmp_path):
-    from cohesion_sa.gap.pipeline import CONFIRM_SEEDS, build_library
+    from cohesion_sa.gap.pipeline import build_library, confirm_seeds
 
     lib = build_library("quick", ("compliance",), n_baseline=8, n_effect=8,
                         store=tmp_path / "store", backend="serial", progress=False)
@@ -86,7 +86,7 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     # the analytic family's curves are nothing like the quick bar's: a gap, measured by the DEM
     case = write_curves(tmp_path / "case.csv", lab(1))
     result = diagnose_lab(case, again, confirm_runs=True, out_dir=tmp_path / "out")
-    assert result["dem_confirmation"]["seeds"] == list(CONFIRM_SEEDS)
+    assert result["dem_confirmation"]["seeds"] == list(confirm_seeds(5))  # 5 replicates: 10
     assert result["dem_confirmation"]["gap_before"] > 1.0
     assert result["dem_confirmation"]["p_before"] < 0.01  # the DEM confirms it: no veto
     assert result["verdict"] != "no_gap"
@@ -267,3 +267,54 @@ def test_summary_puts_a_refutation_under_the_verdict():
     assert lines[0] == "verdict: unexplained"
     assert lines[1] == ("the emulators named compliance, but its DEM runs miss the lab by more "
                         "than the baseline's (gap 1.24 -> 2.90): refuted, not an explanation")
+
+
+@pytest.mark.parametrize("k, m", [(1, 6), (3, 6), (5, 10), (10, 20), (12, 24), (40, 24)])
+def test_dem_check_runs_twice_the_labs_replicates_within_its_bounds(k, m):
+    from cohesion_sa.gap.pipeline import CONFIRM_SPECIMENS, confirm_seeds
+
+    assert confirm_seeds(k) == tuple(range(m))
+    assert CONFIRM_SPECIMENS[0] <= len(confirm_seeds(k)) <= CONFIRM_SPECIMENS[1]
+
+
+@pytest.mark.parametrize("k", [0, -2, 2.5, True, "5"])
+def test_dem_check_seed_rule_rejects_a_bad_replicate_count(k):
+    from cohesion_sa.gap.pipeline import confirm_seeds
+
+    with pytest.raises(ValueError, match="k = "):
+        confirm_seeds(k)
+
+
+def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypatch):
+    """The DEM check runs each model on confirm_seeds(K) packings (or on ``dem_specimens``),
+    and its p-value counts them: the same model mean (the DEM runs stubbed: every specimen is
+    the lab family's mean curve with 3 % more force) judged on more specimens is less likely
+    under the null, p strictly falling with m."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append(tuple(seeds))
+        u = np.linspace(0, 4.0, 200)
+        curve = np.column_stack([u, family(u, 10.0, 15.0 * 1.03, 0.4, c=0.25)])
+        return [curve] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    lib = EmulatorLibrary.load(library)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))  # 5 replicates
+    default = diagnose_lab(case, lib, confirm_runs=True)
+    assert set(seen) == {tuple(range(10))}
+    assert default["dem_confirmation"]["seeds"] == list(range(10))
+    p = {}
+    for m in (3, 40):
+        seen.clear()
+        r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m)
+        assert set(seen) == {tuple(range(m))} and r["dem_confirmation"]["seeds"] == list(range(m))
+        p[m] = r["dem_confirmation"]["p_before"]
+    assert p[3] > default["dem_confirmation"]["p_before"] > p[40] > 0.1  # near the lab: no gap
+    for bad in (1, 0, 2.5, True):
+        with pytest.raises(ValueError, match="dem_specimens"):
+            diagnose_lab(case, lib, confirm_runs=True, dem_specimens=bad)
