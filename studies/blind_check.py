@@ -164,7 +164,7 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
     lib = EmulatorLibrary.load(library_path)
     t0 = time.perf_counter()
     # confirmation runs through the library's store: the full and the removed diagnosis of a
-    # case calibrate the baseline alike and share its six runs
+    # case calibrate the baseline alike and share its runs
     result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
                           effects=effects, confirm_runs=True, out_dir=out,
                           store=Path(library_path).parent, use_fractures=use_fractures)
@@ -188,7 +188,8 @@ def _row(spec, variant, res) -> dict:
         "gap_before_emulated": res["gap_before"], "gap_after_emulated": res["gap_after"],
         "gap_before_dem": conf.get("gap_before"), "gap_after_dem": conf.get("gap_after"),
         "p_before_dem": conf.get("p_before"), "p_after_dem": conf.get("p_after"),
-        "shrink_dem": conf.get("shrink"), "seconds": res.get("seconds"),
+        "shrink_dem": conf.get("shrink"), "dem_specimens": len(conf.get("seeds") or ()),
+        "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
     }
