@@ -107,9 +107,21 @@ class EmulatorLibrary:
 
 
 N_TRAINING = 128
-"""DEM training runs per model (baseline and each candidate). 64 left the emulators' bias the
-limit of the blind check (session 3: with K = 10 replicates viscosity was named weak_plane 3 of
-3 times); at 128 a quick library is 768 runs, ~15 min on one core (~1.2 s a run)."""
+"""DEM training runs per candidate effect. 64 left the emulators' bias the limit of the blind
+check (session 3: with K = 10 replicates viscosity was named weak_plane 3 of 3 times)."""
+
+N_BASELINE = 256
+"""DEM training runs of the baseline. Its emulator is what a lab is calibrated and judged
+against, so its error sets how small a gap the emulated check can see: at 128 runs the
+emulator's sd of the mean log ductility at a calibrated point (~0.12) was larger than a K = 20
+lab's standard error (~0.07), and labs with residual cohesion whose gap the DEM check saw
+(p 0.02) were judged gap-free by the emulators (p 0.3; docs/STATUS.md, #6 session 11). A
+quick library is 896 runs (~20 min on two cores)."""
+
+TRAINING_BATCH = 128
+"""A training design of n points is ceil(n / 128) Latin hypercubes of up to 128 points,
+batch b drawn with its own seed: a larger library reuses every run of a smaller one (the run
+store keys a run by its parameters and packing), and n <= 128 is one Latin hypercube."""
 
 TRAINING_SEEDS = tuple(range(8))
 """Packing seeds of the emulators' training runs: point i of a design runs on packing
@@ -118,17 +130,32 @@ TRAINING_SEEDS = tuple(range(8))
 seeds (synthetic cases: 100..104, blind check: 1000 + 10 c ..) never coincide with these."""
 
 
+def training_design(space: ParameterSpace, n: int, seed: int) -> designs.Design:
+    """The ``n`` training points: Latin hypercubes of :data:`TRAINING_BATCH` points, batch b
+    with seed ``seed + 7919 b``, the last one cut to the points left."""
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise ValueError(f"n = {n!r}: training runs, an integer >= 1")
+    parts, b = [], 0
+    while sum(len(x) for x in parts) < n:
+        m = min(TRAINING_BATCH, n - sum(len(x) for x in parts))
+        parts.append(designs.lhs(space, m, seed=seed + 7919 * b).X)
+        b += 1
+    if len(parts) == 1:
+        return designs.lhs(space, n, seed=seed)
+    return designs.given(space, np.vstack(parts), batches=len(parts), seed=seed)
+
+
 def run_training(config, effect, n, store, seed, run_opts):
-    """The DEM training runs of one model: an LHS of ``n`` points, point i on packing
-    ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves, fracture offsets)
-    of the runs that finished (failed runs stay in the store as failed and are left out here;
-    offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN where a run recorded
-    none)."""
+    """The DEM training runs of one model: the ``n`` points of :func:`training_design`, point
+    i on packing ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves,
+    fracture offsets) of the runs that finished (failed runs stay in the store as failed and
+    are left out here; offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN
+    where a run recorded none)."""
     space = _space(effect)
     model = _model(config, effect)
     # a stable per-model design seed (str hash() is salted per process)
     offset = 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
-    design = designs.lhs(space, n, seed=seed + offset)
+    design = training_design(space, n, seed + offset)
     seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
     frame = run_design(model, design, store, point_seeds=seeds, **run_opts)
     store = open_store(store)
@@ -153,7 +180,7 @@ def _train(config, effect, n, store, seed, run_opts):
 
 
 def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDIDATES, *,
-                  n_baseline: int = N_TRAINING, n_effect: int = N_TRAINING,
+                  n_baseline: int = N_BASELINE, n_effect: int = N_TRAINING,
                   store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
                   progress: bool = True, retry_failed: bool = False) -> EmulatorLibrary:

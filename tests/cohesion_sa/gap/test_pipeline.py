@@ -318,3 +318,27 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     for bad in (1, 0, 2.5, True):
         with pytest.raises(ValueError, match="dem_specimens"):
             diagnose_lab(case, lib, confirm_runs=True, dem_specimens=bad)
+
+
+def test_a_larger_training_design_keeps_the_smaller_ones_points():
+    """Training designs grow in Latin-hypercube batches, so a library of more runs reuses every
+    stored run of a smaller one (and 128 or fewer points are the one Latin hypercube)."""
+    from cohesion_sa import designs
+    from cohesion_sa.gap.pipeline import TRAINING_BATCH, training_design
+
+    space = calibration_space()
+    small = training_design(space, TRAINING_BATCH, 5).X
+    np.testing.assert_array_equal(small, designs.lhs(space, TRAINING_BATCH, seed=5).X)
+    np.testing.assert_array_equal(training_design(space, 8, 5).X,
+                                  designs.lhs(space, 8, seed=5).X)
+    big = training_design(space, 2 * TRAINING_BATCH + 10, 5).X
+    assert big.shape == (2 * TRAINING_BATCH + 10, 3)
+    np.testing.assert_array_equal(big[:TRAINING_BATCH], small)
+    assert len(np.unique(big, axis=0)) == len(big)  # the batches are different hypercubes
+    # each batch is a Latin hypercube: one point in each of its n strata per dimension
+    u = space.to_unit(space.to_design(big[TRAINING_BATCH:2 * TRAINING_BATCH]))
+    for d in range(u.shape[1]):
+        assert len(np.unique(np.floor(u[:, d] * TRAINING_BATCH))) == TRAINING_BATCH
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="n = "):
+            training_design(space, bad, 5)
