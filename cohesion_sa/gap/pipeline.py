@@ -110,13 +110,13 @@ N_TRAINING = 128
 """DEM training runs per candidate effect. 64 left the emulators' bias the limit of the blind
 check (session 3: with K = 10 replicates viscosity was named weak_plane 3 of 3 times)."""
 
-N_BASELINE = 256
+N_BASELINE = 128
 """DEM training runs of the baseline. Its emulator is what a lab is calibrated and judged
-against, so its error sets how small a gap the emulated check can see: at 128 runs the
-emulator's sd of the mean log ductility at a calibrated point (~0.12) was larger than a K = 20
-lab's standard error (~0.07), and labs with residual cohesion whose gap the DEM check saw
-(p 0.02) were judged gap-free by the emulators (p 0.3; docs/STATUS.md, #6 session 11). A
-quick library is 896 runs (~20 min on two cores)."""
+against, so its error sets how small a gap the emulated check can see. 256 were tried (session
+11, the K = 20 blind-check set, the 128 runs added as a second Latin hypercube,
+:func:`training_design`): the emulated misfit of residual-cohesion labs fell (baseline p 0.16 /
+0.30 / 0.08 -> 0.02 / 0.01 / 0.007) but none was named, one viscosity case was lost (p 0.001 ->
+0.03: "no gap"), top-1 13/16 -> 12/16 -- not adopted; ``n_baseline=256`` builds it."""
 
 TRAINING_BATCH = 128
 """A training design of n points is ceil(n / 128) Latin hypercubes of up to 128 points,
