@@ -133,16 +133,13 @@ seeds (synthetic cases: 100..104, blind check: 1000 + 10 c ..) never coincide wi
 def training_design(space: ParameterSpace, n: int, seed: int) -> designs.Design:
     """The ``n`` training points: Latin hypercubes of :data:`TRAINING_BATCH` points, batch b
     with seed ``seed + 7919 b``, the last one cut to the points left."""
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise ValueError(f"n = {n!r}: training runs, an integer >= 1")
-    parts, b = [], 0
-    while sum(len(x) for x in parts) < n:
-        m = min(TRAINING_BATCH, n - sum(len(x) for x in parts))
-        parts.append(designs.lhs(space, m, seed=seed + 7919 * b).X)
-        b += 1
-    if len(parts) == 1:
+    n = designs._check_positive_int("n", n)
+    if n <= TRAINING_BATCH:
         return designs.lhs(space, n, seed=seed)
-    return designs.given(space, np.vstack(parts), batches=len(parts), seed=seed)
+    sizes = [TRAINING_BATCH] * (n // TRAINING_BATCH) + [n % TRAINING_BATCH] * bool(
+        n % TRAINING_BATCH)
+    X = np.vstack([designs.lhs(space, m, seed=seed + 7919 * b).X for b, m in enumerate(sizes)])
+    return designs.given(space, X, batches=len(sizes), seed=seed)
 
 
 def run_training(config, effect, n, store, seed, run_opts):

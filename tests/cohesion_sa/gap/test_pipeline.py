@@ -340,5 +340,5 @@ def test_a_larger_training_design_keeps_the_smaller_ones_points():
     for d in range(u.shape[1]):
         assert len(np.unique(np.floor(u[:, d] * TRAINING_BATCH))) == TRAINING_BATCH
     for bad in (0, -1, 2.5, True):
-        with pytest.raises(ValueError, match="n = "):
+        with pytest.raises(ValueError, match="n="):
             training_design(space, bad, 5)
