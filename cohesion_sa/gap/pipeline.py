@@ -207,9 +207,10 @@ def confirm_seeds(k: int) -> tuple[int, ...]:
     is set by the lab's k and the DEM's m together. Six specimens whatever the lab (the rule of
     sessions 3-10) gave a K = 20 lab's check 23 % of the statistic its own replicates allow
     (0.05 against 0.05 + 0.17) and vetoed real gaps the emulators had seen (blind checks of
-    session 10: 6 of 48 effect cases, emulated p ≤ 0.009, DEM p 0.12-0.71); m = 2k keeps two
-    thirds of it at any k. The cap bounds the cost: 2 x 24 runs are ~1.5 min of the quick
-    preset and ~15 min of the standard one, inside the issue's 30 minutes a diagnosis.
+    session 10: 5 of 48 effect cases, emulated p ≤ 0.009, DEM p 0.12-0.71); m = 2k keeps two
+    thirds of it at any k below the cap (55 % at K = 20). The cap bounds the cost: 2 x 24
+    runs are ~1.5 min of the quick preset and ~15 min of the standard one, inside the issue's
+    30 minutes a diagnosis.
     Seeds 0 .. 7 are also the emulators' training packings; that is no leak, since the lab's
     specimens are other packings and the check asks whether the model's mean at the
     calibrated point matches the lab's.
