@@ -154,10 +154,18 @@ def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
         torque[0, p] = 0.0
         torque[1, p] = 0.0
         torque[2, p] = 0.0
-    contact_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
-    bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, prm, dt_inc, time, ch_acc)
-    npb = prm.n_particle_bonds
-    bond_chunk(npb + B.wrow[lo], npb + B.wrow[hi], hi, slot, P, B, W, prm, dt_inc, time, ch_acc)
+    # A kernel is called only when its range holds work: every call increfs (and decrefs) each
+    # array of the NamedTuples it is given, ~40 atomic operations for the bonds', so an empty
+    # call costs microseconds (the wall bonds' kernel 5.6 us, and the two threads contend for
+    # the same reference counts). Skipping it is bit for bit: an empty range adds nothing.
+    if C.start[hi] > C.start[lo]:
+        contact_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
+    if B.prow[hi] > B.prow[lo]:
+        bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, prm, dt_inc, time, ch_acc)
+    if B.wrow[hi] > B.wrow[lo]:
+        npb = prm.n_particle_bonds
+        bond_chunk(npb + B.wrow[lo], npb + B.wrow[hi], hi, slot, P, B, W, prm, dt_inc, time,
+                   ch_acc)
 
 
 @njit(**KERNEL)

@@ -275,6 +275,30 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     return decide(res["baseline"]["p_value"] >= GAP_LEVEL, ranked, fit_level)
 
 
+def _at_range_bound(res: dict, name) -> bool:
+    """:func:`cohesion_sa.gap.pipeline.at_range_bound` of candidate ``name`` from a diagnosis
+    JSON (its calibrated magnitude and 95 % interval against the effect's range)."""
+    from reference_dem.effects import make_effect
+
+    cand = next((c for c in res.get("candidates", []) if c["name"] == name), None)
+    if cand is None:
+        return False
+    for par in make_effect(name, 0.0).parameters:
+        if par.name not in cand.get("params", {}):
+            return False  # an older or a test record without the calibrated magnitude
+        lo, hi = (float("nan") if v is None else float(v)
+                  for v in cand.get("params_interval", {}).get(par.name, (None, None)))
+        tol = 1e-9 * (par.high - par.low)
+        if np.isfinite(lo) and np.isfinite(hi):
+            if lo <= par.low + tol or hi >= par.high - tol:
+                return True
+        else:
+            u = (cand["params"][par.name] - par.low) / (par.high - par.low)
+            if u <= 1e-3 or u >= 1.0 - 1e-3:
+                return True
+    return False
+
+
 def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     """A diagnosis' verdict had the DEM veto (:func:`cohesion_sa.gap.pipeline.dem_veto`) used
     ``veto_level``, a DEM closing rule (:func:`leaves_gap`) ``close_level`` (None: no veto / no
@@ -309,7 +333,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "no_gap", None
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
-    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after")):
+    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after"),
+                   _at_range_bound(res, eb)):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     res["verdict"], res["best"] = ev, eb

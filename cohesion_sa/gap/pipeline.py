@@ -30,6 +30,7 @@ carry the load, and mu_r = 0.2 moved F_max, energy and stiffness of the quick ba
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import zlib
 from collections.abc import Sequence
@@ -42,7 +43,7 @@ from .. import designs
 from ..execution import run_design
 from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
-from .diagnose import GAP_LEVEL, Diagnosis, diagnose, gap_size
+from .diagnose import CLOSE_LEVEL, GAP_LEVEL, CandidateResult, Diagnosis, diagnose, gap_size
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
 from .features import FEATURES, FRACTURE, run_fracture_offset
 
@@ -348,15 +349,13 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnos
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
     (:data:`CONFIRM_LEVEL`). A candidate supported while the baseline fits (strong evidence,
     :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
-    import dataclasses
-
     if confirmation is None or not vetoes(diagnosis.verdict, diagnosis.baseline.fits,
                                           confirmation.p_before):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
 
-def dem_refutes(verdict: str, gap_before, gap_after, p_after) -> bool:
+def dem_refutes(verdict: str, gap_before, gap_after, p_after, saturated: bool = False) -> bool:
     """The refutation rule: an "explained" verdict falls when the full DEM runs of the
     recalibrated best candidate miss the lab (``p_after`` below
     :data:`cohesion_sa.gap.diagnose.GAP_LEVEL`, the level a gap is declared at) and are
@@ -369,20 +368,79 @@ def dem_refutes(verdict: str, gap_before, gap_after, p_after) -> bool:
     Scored on every stored blind check (five quick sets, the standard one; 96 in-library
     cases): it changed three answers, each one where the emulators named a wrong effect whose
     DEM gap grew 2.2-2.3x at p_after <= 0.0007, and no right one (docs/STATUS.md, #6
-    session 7)."""
-    return (verdict == "explained" and gap_before is not None and gap_after is not None
-            and p_after is not None and bool(gap_after > gap_before)
-            and bool(p_after < GAP_LEVEL))
+    session 7).
+
+    ``saturated`` (:func:`at_range_bound`): the candidate was calibrated against an end of its
+    magnitude's range. Then a DEM miss at the gap level refutes it even where its gap is smaller
+    than the baseline's: the data ask for more of the effect than its range holds (or for none
+    of it), so no recalibration within the range can be expected to close the gap; an
+    interior candidate whose DEM runs miss may be calibrated a little off, and stands unless
+    it makes the gap worse. Seen on the three session-11 sets (K = 20, 10, 5; 88 diagnoses):
+    the three such verdicts were residual cohesion named at 0.46 - 0.5 of its 0.5 for a bond
+    viscosity left out of the library (DEM shrink 0.09 - 0.29, p_after 0.0003 - 0.008); the
+    right answers whose DEM runs missed at p < 0.01 (a weak plane, a Weibull population) were
+    interior (docs/STATUS.md, #6 session 12)."""
+    if not (verdict == "explained" and gap_before is not None and gap_after is not None
+            and p_after is not None and bool(p_after < GAP_LEVEL)):
+        return False
+    return bool(gap_after > gap_before) or bool(saturated)
 
 
-def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
-    """The diagnosis after the refutation rule (:func:`dem_refutes`): a refuted "explained"
-    becomes "unexplained" where a gap stands (the baseline misses the lab, emulated or by the
-    DEM check), else "no_gap"."""
-    import dataclasses
+def at_range_bound(candidate: CandidateResult, space: ParameterSpace,
+                   baseline_names: Sequence[str]) -> bool:
+    """Whether ``candidate``'s effect magnitude was calibrated against an end of its range in
+    ``space`` (the candidate emulator's): its 95 % interval (:class:`cohesion_sa.gap.calibrate.
+    Calibration`, clipped to the range) reaches the lower or upper bound, or, where the interval
+    is undefined (a flat or non-convex misfit), the point itself lies within 1e-3 of the unit
+    range of a bound. ``baseline_names``: the calibrated parameters the effect adds to."""
+    cal = candidate.calibration
+    extra = [i for i, n in enumerate(space.names) if n not in set(baseline_names)]
+    for i in extra:
+        par = space[space.names[i]]
+        lo, hi = (float(v) for v in cal.interval[i])
+        tol = 1e-9 * (par.high - par.low)
+        if np.isfinite(lo) and np.isfinite(hi):
+            if lo <= par.low + tol or hi >= par.high - tol:
+                return True
+        elif cal.unit[i] <= 1e-3 or cal.unit[i] >= 1.0 - 1e-3:
+            return True
+    return False
 
+
+def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
+    """The candidate whose DEM runs decide an "unexplained" verdict, or None: the best-ranked
+    supported candidate whose recalibrated emulated misfit has a p-value in [GAP_LEVEL,
+    CLOSE_LEVEL) -- no gap at the level a gap is declared, yet short of the closing level, the
+    band where a wrong effect bent far enough imitates the lab and where a right one calibrated
+    through an emulator-sized error also lands (:data:`cohesion_sa.gap.diagnose.CLOSE_LEVEL`).
+    The emulators cannot tell the two apart there; the candidate's full DEM runs can
+    (:func:`dem_settles`)."""
+    if diagnosis.verdict != "unexplained":
+        return None
+    return next((c for c in diagnosis.candidates
+                 if c.supported and GAP_LEVEL <= c.fit.p_value < CLOSE_LEVEL), None)
+
+
+def dem_settles(gap_before, gap_after, p_after) -> bool:
+    """The arbiter's rule: the candidate of :func:`arbitrated_candidate` explains the gap when
+    its DEM runs fit the lab at the closing level (``p_after`` >= CLOSE_LEVEL) and are nearer
+    to it than the calibrated baseline's (``gap_after < gap_before``); otherwise the verdict
+    stays "unexplained". Seen on the three session-11 sets (88 diagnoses): four verdicts in
+    the band, two right effects (compliance, Weibull: DEM p_after 0.14 and 0.26, shrink 0.57
+    and 0.71) and two wrong ones where the true effect was left out (p_after 0.0007 and 0.001,
+    the DEM gap grew): each decided right (docs/STATUS.md, #6 session 12)."""
+    return (gap_after is not None and p_after is not None and bool(p_after >= CLOSE_LEVEL)
+            and bool(gap_after < gap_before))
+
+
+def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None,
+               saturated: bool = False) -> Diagnosis:
+    """The diagnosis after the refutation rule (:func:`dem_refutes`; ``saturated``: the best
+    candidate is :func:`at_range_bound`): a refuted "explained" becomes "unexplained" where a
+    gap stands (the baseline misses the lab, emulated or by the DEM check), else "no_gap"."""
     if confirmation is None or not dem_refutes(diagnosis.verdict, confirmation.gap_before,
-                                               confirmation.gap_after, confirmation.p_after):
+                                               confirmation.gap_after, confirmation.p_after,
+                                               saturated):
         return diagnosis
     return dataclasses.replace(diagnosis, best=None, verdict=refuted_verdict(
         diagnosis.baseline.fits, confirmation.p_before))
@@ -559,9 +617,22 @@ def summary_text(result: dict) -> str:
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
     if refuted:  # right under the verdict, as the veto
-        lines.insert(1, f"the emulators named {refuted['emulated_best']}, but its DEM runs miss "
-                     f"the lab by more than the baseline's (gap {refuted['gap_before']:.2f} -> "
-                     f"{refuted['gap_after']:.2f}): refuted, not an explanation")
+        gaps = f"gap {refuted['gap_before']:.2f} -> {refuted['gap_after']:.2f}"
+        if refuted.get("at_range_bound") and refuted["gap_after"] <= refuted["gap_before"]:
+            why = (f"miss the lab (p = {refuted['p_after']:.3g}, {gaps}) with its magnitude "
+                   "calibrated against an end of its range")
+        else:
+            why = f"miss the lab by more than the baseline's ({gaps})"
+        lines.insert(1, f"the emulators named {refuted['emulated_best']}, but its DEM runs "
+                     f"{why}: refuted, not an explanation")
+    arb = result.get("dem_arbiter")
+    if arb:  # right under the verdict: the emulated lines show the candidate short of closing
+        lines.insert(1, f"the emulators left {arb['candidate']} short of closing the gap (misfit "
+                     f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g}); its DEM runs "
+                     + (f"fit the lab (p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
+                        f"{arb['gap_after']:.2f}): explained by the DEM" if arb["explains"] else
+                        f"do not (p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
+                        f"{arb['gap_after']:.2f}): unexplained"))
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -646,19 +717,41 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets)
     seeds = None if dem_specimens is None else tuple(range(int(dem_specimens)))
-    conf = (confirm(emulated, library.config, seeds=seeds,
+    # an "unexplained" whose best supported candidate is in the emulators' grey band: its DEM
+    # runs go with the baseline's and decide (arbitrated_candidate, dem_settles)
+    grey = arbitrated_candidate(emulated) if confirm_runs else None
+    trial = (None if grey is None else
+             dataclasses.replace(emulated, verdict="explained", best=grey.name))
+    conf = (confirm(trial or emulated, library.config, seeds=seeds,
                     model_sd=library.baseline.replicate_sd, seed=seed, store=store)
             if confirm_runs else None)
+    arbiter, drawn = None, conf
+    if trial is not None:
+        arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
+                   "gap_before": conf.gap_before, "gap_after": conf.gap_after,
+                   "p_after": conf.p_after, "level": CLOSE_LEVEL,
+                   "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}
+        if arbiter["explains"]:
+            emulated = trial
+        else:  # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
+            conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
+                                       p_after=float("nan"))
     vetoed = dem_veto(emulated, conf)
-    d = dem_refute(vetoed, conf)
+    best = vetoed.best_candidate
+    saturated = best is not None and at_range_bound(
+        best, library.candidates[best.name].space, library.baseline.space.names)
+    d = dem_refute(vetoed, conf, saturated)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "fractures_used": bool(d.baseline.calibration.mask[FEATURES.index(FRACTURE)])}
+    if arbiter is not None:
+        result["dem_arbiter"] = arbiter
     if vetoed is not emulated:
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL}
     if d is not vetoed:
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
-                                 "gap_after": conf.gap_after}
+                                 "gap_after": conf.gap_after, "p_after": conf.p_after,
+                                 "at_range_bound": bool(saturated)}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:
@@ -670,8 +763,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         set_aside = ((result["dem_refuted"]["emulated_best"], "refuted")
                      if "dem_refuted" in result else
                      (emulated.best, "no gap by the DEM") if "dem_veto" in result
-                     and emulated.best else None)
-        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, conf, library,
+                     and emulated.best else
+                     (arbiter["candidate"], "misses the lab") if arbiter is not None
+                     and not arbiter["explains"] and d.verdict == "unexplained" else None)
+        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
                                                  set_aside=set_aside))
         result["report_md"] = str(out / "report.md")
         (out / "report.md").write_text(report_markdown(result, d))

@@ -168,3 +168,23 @@ def test_rescoring_applies_the_refutation_rule_also_to_older_diagnoses():
     shrunk = _result("explained", "compliance", 0.001, 0.005, 0.3)
     shrunk["dem_confirmation"].update(gap_before=1.24, gap_after=0.3)
     assert blind.at_levels(shrunk, 0.1)["best"] == "compliance"
+
+
+def test_rescoring_refutes_a_candidate_at_its_ranges_end_whose_dem_runs_miss():
+    """The saturation part of the refutation rule read from a diagnosis JSON: residual cohesion
+    calibrated against the top of its 0 - 0.5 range, its DEM gap smaller than the baseline's
+    but still a gap (p_after 0.005)."""
+    def named(interval, p_after):
+        r = _result("explained", "residual", 0.001, 0.0003, p_after)
+        r["dem_confirmation"].update(gap_before=0.65, gap_after=0.49)
+        r["candidates"] = [{"name": "residual", "supported": True, "p_value": 0.3,
+                            "params": {"YM": 34.0, "NS": 8.9e8, "NSL": 430.0,
+                                       "residual_fraction": 0.49},
+                            "params_interval": {"residual_fraction": list(interval)}}]
+        return r
+
+    assert blind.at_levels(named((0.357, 0.5), 0.005), 0.1)["verdict"] == "unexplained"
+    assert blind.at_levels(named((0.357, 0.49), 0.005), 0.1)["best"] == "residual"  # interior
+    assert blind.at_levels(named((0.357, 0.5), 0.02), 0.1)["best"] == "residual"  # runs fit
+    # no interval (flat misfit): the point itself, 0.49 of 0.5, is not at the bound
+    assert blind.at_levels(named((None, None), 0.005), 0.1)["best"] == "residual"

@@ -212,7 +212,8 @@ def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, l
                           out_dir=tmp_path / "out")
     assert result["verdict"] == "unexplained" and result["best"] is None
     assert result["dem_refuted"] == {"emulated_best": "residual", "gap_before": 1.24,
-                                     "gap_after": 2.9}
+                                     "gap_after": 2.9, "p_after": 0.0002,
+                                     "at_range_bound": False}
     assert "the emulators named residual" in result["summary"].splitlines()[1]
     # the candidate lines and the report's table say which emulated "closes gap" the DEM refuted
     named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
@@ -342,3 +343,131 @@ def test_a_larger_training_design_keeps_the_smaller_ones_points():
     for bad in (0, -1, 2.5, True):
         with pytest.raises(ValueError, match="n="):
             training_design(space, bad, 5)
+
+
+@pytest.mark.parametrize(
+    "after, p_after, saturated, want",
+    [
+        (0.90, 0.005, True, "unexplained"),  # at its range's end, its DEM runs miss the lab
+        (0.90, 0.005, False, "explained"),   # interior: may be calibrated off, it shrinks
+        (0.90, 0.02, True, "explained"),     # at the end but its runs are within the gap level
+        (2.90, 0.0002, False, "unexplained"),  # worse and missing: refuted either way
+    ],
+)
+def test_a_candidate_at_its_ranges_end_whose_dem_runs_miss_is_refuted(after, p_after,
+                                                                      saturated, want):
+    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import Confirmation, dem_refute
+
+    d = Diagnosis("explained", "residual", ModelFit("baseline", None, 0.001, {}, 0.5))
+    conf = Confirmation((0, 1), [], 1.24, [], after, 0.005, p_after)
+    out = dem_refute(d, conf, saturated)
+    assert out.verdict == want and (out.best is None) == (want != "explained")
+
+
+def _candidate(name, p_value, evidence_p=1e-4, unit=0.5, interval=(0.2, 0.3)):
+    """A CandidateResult over YM, NS, NSL + residual_fraction (0 - 0.5) with the magnitude's
+    unit point and 95 % interval given."""
+    from cohesion_sa.gap.calibrate import Calibration
+    from cohesion_sa.gap.diagnose import CandidateResult, ModelFit
+
+    iv = np.array([[30.0, 40.0], [4e8, 6e8], [400.0, 600.0], list(interval)])
+    u = np.array([0.5, 0.5, 0.5, unit])
+    cal = Calibration({}, 1.0, 1.0, 4, iv, u, u, np.zeros(7), np.zeros(7), np.eye(7), 4.0,
+                      np.ones(7, bool))
+    return CandidateResult(ModelFit(name, cal, p_value, {}, 0.3), 10.0, evidence_p)
+
+
+@pytest.mark.parametrize(
+    "unit, interval, want",
+    [
+        (0.5, (0.2, 0.3), False),             # interior
+        (0.96, (0.36, 0.5), True),            # reaches the upper bound
+        (0.04, (0.0, 0.1), True),             # reaches the lower bound: none of it is needed
+        (0.9, (0.36, 0.4999), False),         # close to it, not at it
+        (0.9995, (np.nan, np.nan), True),     # no interval (flat misfit): the point decides
+        (0.5, (np.nan, np.nan), False),
+    ],
+)
+def test_at_range_bound_reads_the_magnitudes_interval(unit, interval, want):
+    from cohesion_sa.gap.pipeline import at_range_bound
+    from cohesion_sa.space import Parameter
+
+    space = calibration_space().with_parameters([Parameter("residual_fraction", 0.0, 0.5)])
+    cand = _candidate("residual", 0.3, unit=unit, interval=interval)
+    assert at_range_bound(cand, space, ("YM", "NS", "NSL")) is want
+
+
+def test_the_dem_arbitrates_only_an_unexplained_verdict_in_the_grey_band():
+    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import arbitrated_candidate, dem_settles
+
+    base = ModelFit("baseline", None, 0.001, {}, 0.9)
+    ranked = [_candidate("weibull", 0.0002),                  # supported, leaves a gap
+              _candidate("compliance", 0.03, evidence_p=0.5),  # in the band, not supported
+              _candidate("viscosity", 0.03),                  # the one the DEM judges
+              _candidate("residual", 0.04)]
+    d = Diagnosis("unexplained", None, base, ranked)
+    assert arbitrated_candidate(d).name == "viscosity"
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, ranked[:2])) is None
+    assert arbitrated_candidate(Diagnosis("explained", "weibull", base, ranked)) is None
+    assert arbitrated_candidate(Diagnosis("no_gap", None, base, ranked)) is None
+    # the band's edges: GAP_LEVEL in, CLOSE_LEVEL out (there the emulators close the gap)
+    edge = [_candidate("viscosity", 0.01), _candidate("residual", 0.05)]
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, edge)).name == "viscosity"
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, edge[1:])) is None
+    # it explains when its DEM runs fit the lab at the closing level and shrink the gap
+    assert dem_settles(0.86, 0.37, 0.14)
+    assert not dem_settles(0.86, 0.37, 0.04)   # its runs miss the lab
+    assert not dem_settles(0.86, 0.90, 0.20)   # fits, but no nearer than the baseline
+    assert not dem_settles(0.86, None, None)
+
+
+def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path, library,
+                                                                       monkeypatch):
+    """The wiring: an emulated "unexplained" whose supported candidate misses the closing level
+    narrowly gets its DEM runs in the one confirmation; they fit -> "explained" by the DEM,
+    they miss -> "unexplained" with no gap after reported and the runs drawn set aside."""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    real = pl.diagnose
+
+    def grey(*a, **k):  # the real diagnosis, with residual's misfit p moved into the band
+        d = real(*a, **k)
+        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=0.03))
+                 if c.name == "residual" else c for c in d.candidates]
+        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
+
+    monkeypatch.setattr(pl, "diagnose", grey)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    judged = []
+
+    def stub(conf):
+        def run(diagnosis, *a, **k):
+            judged.append((diagnosis.verdict, diagnosis.best))
+            return conf
+        return run
+
+    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 1.2, curves, 0.3,
+                                                            0.001, 0.4)))
+    lib = EmulatorLibrary.load(library)
+    result = diagnose_lab(case, lib, confirm_runs=True, out_dir=tmp_path / "fit")
+    assert judged == [("explained", "residual")]  # the candidate's runs went with the baseline's
+    assert result["verdict"] == "explained" and result["best"] == "residual"
+    assert result["dem_arbiter"]["explains"] is True
+    assert result["dem_confirmation"]["gap_after"] == 0.3
+    assert "its DEM runs fit the lab" in result["summary"].splitlines()[1]
+    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 1.2, curves, 1.5,
+                                                            0.001, 0.002)))
+    result = diagnose_lab(case, lib, confirm_runs=True, out_dir=tmp_path / "miss")
+    assert result["verdict"] == "unexplained" and result["best"] is None
+    assert result["dem_arbiter"]["explains"] is False and result["dem_arbiter"]["p_after"] == 0.002
+    assert result["dem_confirmation"]["gap_after"] is None
+    assert "do not (p = 0.002" in result["summary"].splitlines()[1]
+    assert (tmp_path / "miss" / "overlay.png").stat().st_size > 10_000
+    # without the DEM check nothing is arbitrated: the emulated answer stands
+    result = diagnose_lab(case, lib, confirm_runs=False)
+    assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
