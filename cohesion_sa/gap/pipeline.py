@@ -15,8 +15,12 @@ calibrated parameters and the best candidate at its own, each on the packings of
 before and after that the report gives are those of the DEM runs, not of the emulators. The
 DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
 misfit stands only if the DEM runs of the calibrated baseline miss the lab too
-(:data:`CONFIRM_LEVEL`); and a refutation (:func:`dem_refute`): a named effect stands only if
-its own DEM runs are no further from the lab than the baseline's.
+(:data:`CONFIRM_LEVEL`); a refutation (:func:`dem_refute`): a named effect stands only if
+its own DEM runs are no further from the lab than the baseline's and, where its magnitude was
+calibrated against an end of its range (:func:`at_range_bound`), fit the lab at the gap level;
+and an arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best
+supported candidate the emulators leave just short of the closing level is decided by that
+candidate's DEM runs.
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
