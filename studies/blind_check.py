@@ -321,6 +321,11 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "explained", refuted["emulated_best"]
     else:
         ev, eb = res["verdict"], res["best"]
+    arbiter = res.get("dem_arbiter")
+    if arbiter and arbiter.get("explains") and ev == "unexplained" and not veto:
+        # the DEM runs of the grey-band candidate decided it (pipeline.dem_settles); they ran
+        # where the emulated verdict at the diagnosis' own closing level was "unexplained"
+        ev, eb = "explained", arbiter["candidate"]
     conf = res.get("dem_confirmation") or {}
     confirmed = (veto["emulated_best"] if veto else refuted["emulated_best"] if refuted
                  else res["best"])

@@ -188,3 +188,21 @@ def test_rescoring_refutes_a_candidate_at_its_ranges_end_whose_dem_runs_miss():
     assert blind.at_levels(named((0.357, 0.5), 0.02), 0.1)["best"] == "residual"  # runs fit
     # no interval (flat misfit): the point itself, 0.49 of 0.5, is not at the bound
     assert blind.at_levels(named((None, None), 0.005), 0.1)["best"] == "residual"
+
+
+def test_rescoring_keeps_an_answer_the_dem_arbiter_gave():
+    """A grey-band candidate (emulated misfit p 0.034, short of the 0.05 closing level) whose
+    DEM runs fit the lab: the diagnosis says "explained", and rescoring at the diagnosis' own
+    closing level keeps it although the emulated answer alone is "unexplained"."""
+    r = _result("explained", "compliance", 0.0003, 0.002, 0.14,
+                candidates=[("compliance", True, 0.034), ("weibull", True, 0.0002)])
+    r["dem_confirmation"].update(gap_before=0.86, gap_after=0.37)
+    r["dem_arbiter"] = {"candidate": "compliance", "emulated_p": 0.034, "gap_before": 0.86,
+                        "gap_after": 0.37, "p_after": 0.14, "level": 0.05, "explains": True}
+    assert blind.emulated_answer(r, 0.05) == ("unexplained", None)
+    out = blind.at_levels(r, 0.1, None, 0.05)
+    assert (out["verdict"], out["best"]) == ("explained", "compliance")
+    assert out["dem_confirmation"]["gap_after"] == 0.37
+    r["dem_arbiter"]["explains"] = False  # its runs missed: the verdict stays "unexplained"
+    r.update(verdict="unexplained", best=None)
+    assert blind.at_levels(r, 0.1, None, 0.05)["verdict"] == "unexplained"
