@@ -277,7 +277,9 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
 
 def _at_range_bound(res: dict, name) -> bool:
     """:func:`cohesion_sa.gap.pipeline.at_range_bound` of candidate ``name`` from a diagnosis
-    JSON (its calibrated magnitude and 95 % interval against the effect's range)."""
+    JSON: :func:`cohesion_sa.gap.pipeline.magnitude_at_bound` of its calibrated magnitude and
+    95 % interval against the effect's range (as the effect library defines it now)."""
+    from cohesion_sa.gap.pipeline import magnitude_at_bound
     from reference_dem.effects import make_effect
 
     cand = next((c for c in res.get("candidates", []) if c["name"] == name), None)
@@ -286,16 +288,9 @@ def _at_range_bound(res: dict, name) -> bool:
     for par in make_effect(name, 0.0).parameters:
         if par.name not in cand.get("params", {}):
             return False  # an older or a test record without the calibrated magnitude
-        lo, hi = (float("nan") if v is None else float(v)
-                  for v in cand.get("params_interval", {}).get(par.name, (None, None)))
-        tol = 1e-9 * (par.high - par.low)
-        if np.isfinite(lo) and np.isfinite(hi):
-            if lo <= par.low + tol or hi >= par.high - tol:
-                return True
-        else:
-            u = (cand["params"][par.name] - par.low) / (par.high - par.low)
-            if u <= 1e-3 or u >= 1.0 - 1e-3:
-                return True
+        interval = cand.get("params_interval", {}).get(par.name, (None, None))
+        if magnitude_at_bound(par, cand["params"][par.name], interval):
+            return True
     return False
 
 
@@ -322,13 +317,14 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     else:
         ev, eb = res["verdict"], res["best"]
     arbiter = res.get("dem_arbiter")
-    if arbiter and arbiter.get("explains") and ev == "unexplained" and not veto:
+    if arbiter and arbiter.get("explains") and ev == "unexplained":
         # the DEM runs of the grey-band candidate decided it (pipeline.dem_settles); they ran
         # where the emulated verdict at the diagnosis' own closing level was "unexplained"
         ev, eb = "explained", arbiter["candidate"]
     conf = res.get("dem_confirmation") or {}
-    confirmed = (veto["emulated_best"] if veto else refuted["emulated_best"] if refuted
-                 else res["best"])
+    confirmed = (arbiter["candidate"] if arbiter and arbiter.get("explains")
+                 else veto["emulated_best"] if veto
+                 else refuted["emulated_best"] if refuted else res["best"])
     if conf and eb != confirmed:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
@@ -338,8 +334,9 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "no_gap", None
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
-    if dem_refutes(ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after"),
-                   _at_range_bound(res, eb)):
+    dem = (ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after"))
+    # the range is read only where it decides: the runs miss the lab, the gap did not grow
+    if dem_refutes(*dem) or (dem_refutes(*dem, True) and _at_range_bound(res, eb)):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     res["verdict"], res["best"] = ev, eb

@@ -15,12 +15,12 @@ calibrated parameters and the best candidate at its own, each on the packings of
 before and after that the report gives are those of the DEM runs, not of the emulators. The
 DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
 misfit stands only if the DEM runs of the calibrated baseline miss the lab too
-(:data:`CONFIRM_LEVEL`); a refutation (:func:`dem_refute`): a named effect stands only if
-its own DEM runs are no further from the lab than the baseline's and, where its magnitude was
-calibrated against an end of its range (:func:`at_range_bound`), fit the lab at the gap level;
-and an arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best
-supported candidate the emulators leave just short of the closing level is decided by that
-candidate's DEM runs.
+(:data:`CONFIRM_LEVEL`); a refutation (:func:`dem_refute`): a named effect falls when its own
+DEM runs miss the lab at the gap level and either are further from it than the baseline's or
+its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
+arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
+supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)) is
+decided by that candidate's DEM runs.
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -390,25 +390,38 @@ def dem_refutes(verdict: str, gap_before, gap_after, p_after, saturated: bool = 
     return bool(gap_after > gap_before) or bool(saturated)
 
 
+BOUND_POINT = 1e-3
+"""A calibrated magnitude within this of an end of its unit range is at that end (the misfit's
+Hessian is taken this far inside, :data:`cohesion_sa.gap.calibrate.HESSIAN_STEP`)."""
+
+
+def magnitude_at_bound(par, value: float, interval) -> bool:
+    """Whether a calibrated magnitude ``value`` of parameter ``par`` (a
+    :class:`cohesion_sa.space.Parameter`) with 95 % ``interval`` (physical, clipped to the range;
+    NaN or None where undefined) was calibrated against an end of its range: the point lies
+    within :data:`BOUND_POINT` of an end of the unit range (in the parameter's design scale), or
+    the interval reaches a bound."""
+    lo_d, hi_d = par.design_bounds
+    u = (float(par.to_design(value)) - lo_d) / (hi_d - lo_d)
+    if u <= BOUND_POINT or u >= 1.0 - BOUND_POINT:
+        return True
+    lo, hi = (float("nan") if v is None else float(v) for v in interval)
+    tol = 1e-9 * (par.high - par.low)
+    return bool(np.isfinite(lo) and np.isfinite(hi)
+                and (lo <= par.low + tol or hi >= par.high - tol))
+
+
 def at_range_bound(candidate: CandidateResult, space: ParameterSpace,
                    baseline_names: Sequence[str]) -> bool:
     """Whether ``candidate``'s effect magnitude was calibrated against an end of its range in
-    ``space`` (the candidate emulator's): its 95 % interval (:class:`cohesion_sa.gap.calibrate.
-    Calibration`, clipped to the range) reaches the lower or upper bound, or, where the interval
-    is undefined (a flat or non-convex misfit), the point itself lies within 1e-3 of the unit
-    range of a bound. ``baseline_names``: the calibrated parameters the effect adds to."""
+    ``space`` (the candidate emulator's): :func:`magnitude_at_bound` of each parameter the
+    effect adds to ``baseline_names``. The lower end is no effect at all, the upper one as much
+    as the library holds; either way, a candidate pinned there whose DEM runs miss the lab
+    cannot be recalibrated within its range to close the gap (:func:`dem_refutes`)."""
     cal = candidate.calibration
-    extra = [i for i, n in enumerate(space.names) if n not in set(baseline_names)]
-    for i in extra:
-        par = space[space.names[i]]
-        lo, hi = (float(v) for v in cal.interval[i])
-        tol = 1e-9 * (par.high - par.low)
-        if np.isfinite(lo) and np.isfinite(hi):
-            if lo <= par.low + tol or hi >= par.high - tol:
-                return True
-        elif cal.unit[i] <= 1e-3 or cal.unit[i] >= 1.0 - 1e-3:
-            return True
-    return False
+    base = set(baseline_names)
+    return any(magnitude_at_bound(space[n], float(cal.x[i]), cal.interval[i])
+               for i, n in enumerate(space.names) if n not in base)
 
 
 def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
@@ -631,12 +644,12 @@ def summary_text(result: dict) -> str:
                      f"{why}: refuted, not an explanation")
     arb = result.get("dem_arbiter")
     if arb:  # right under the verdict: the emulated lines show the candidate short of closing
+        runs = (f"(p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
+                f"{arb['gap_after']:.2f})")
         lines.insert(1, f"the emulators left {arb['candidate']} short of closing the gap (misfit "
-                     f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g}); its DEM runs "
-                     + (f"fit the lab (p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
-                        f"{arb['gap_after']:.2f}): explained by the DEM" if arb["explains"] else
-                        f"do not (p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
-                        f"{arb['gap_after']:.2f}): unexplained"))
+                     f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g}), so its DEM "
+                     "runs decide: they " + (f"fit the lab {runs}, nearer than the baseline's"
+                                             if arb["explains"] else f"do not {runs}"))
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -726,30 +739,30 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     grey = arbitrated_candidate(emulated) if confirm_runs else None
     trial = (None if grey is None else
              dataclasses.replace(emulated, verdict="explained", best=grey.name))
-    conf = (confirm(trial or emulated, library.config, seeds=seeds,
+    conf = (confirm(trial if trial is not None else emulated, library.config, seeds=seeds,
                     model_sd=library.baseline.replicate_sd, seed=seed, store=store)
             if confirm_runs else None)
-    arbiter, drawn = None, conf
+    arbiter, drawn, settled = None, conf, emulated
     if trial is not None:
         arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
                    "gap_before": conf.gap_before, "gap_after": conf.gap_after,
                    "p_after": conf.p_after, "level": CLOSE_LEVEL,
                    "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}
         if arbiter["explains"]:
-            emulated = trial
+            settled = trial
         else:  # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
             conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
                                        p_after=float("nan"))
-    vetoed = dem_veto(emulated, conf)
+    vetoed = dem_veto(settled, conf)
     best = vetoed.best_candidate
-    saturated = best is not None and at_range_bound(
-        best, library.candidates[best.name].space, library.baseline.space.names)
+    saturated = (conf is not None and best is not None and at_range_bound(
+        best, library.candidates[best.name].space, library.baseline.space.names))
     d = dem_refute(vetoed, conf, saturated)
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "fractures_used": bool(d.baseline.calibration.mask[FEATURES.index(FRACTURE)])}
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
-    if vetoed is not emulated:
+    if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL}
     if d is not vetoed:
@@ -769,7 +782,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                      (emulated.best, "no gap by the DEM") if "dem_veto" in result
                      and emulated.best else
                      (arbiter["candidate"], "misses the lab") if arbiter is not None
-                     and not arbiter["explains"] and d.verdict == "unexplained" else None)
+                     and not arbiter["explains"] else None)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
                                                  set_aside=set_aside))
         result["report_md"] = str(out / "report.md")

@@ -206,3 +206,17 @@ def test_rescoring_keeps_an_answer_the_dem_arbiter_gave():
     r["dem_arbiter"]["explains"] = False  # its runs missed: the verdict stays "unexplained"
     r.update(verdict="unexplained", best=None)
     assert blind.at_levels(r, 0.1, None, 0.05)["verdict"] == "unexplained"
+
+
+def test_rescoring_a_vetoed_arbiter_answer_at_other_veto_levels():
+    """The arbiter's runs fit (explains), the baseline's DEM p 0.15 >= 0.1 vetoed it: at the
+    0.1 veto it stays "no gap", with no veto or a 0.2 one the arbiter's answer comes back."""
+    r = _result("no_gap", None, 0.0003, 0.15, 0.3,
+                veto={"emulated_verdict": "unexplained", "emulated_best": None},
+                candidates=[("compliance", True, 0.034)])
+    r["dem_arbiter"] = {"candidate": "compliance", "explains": True}
+    assert blind.at_levels(r, 0.1, None, 0.05)["verdict"] == "no_gap"
+    for level in (None, 0.2):
+        out = blind.at_levels(r, level, None, 0.05)
+        assert (out["verdict"], out["best"]) == ("explained", "compliance")
+        assert out["dem_confirmation"]["gap_after"] == 0.3  # its DEM runs are the ones kept

@@ -373,7 +373,8 @@ def _candidate(name, p_value, evidence_p=1e-4, unit=0.5, interval=(0.2, 0.3)):
 
     iv = np.array([[30.0, 40.0], [4e8, 6e8], [400.0, 600.0], list(interval)])
     u = np.array([0.5, 0.5, 0.5, unit])
-    cal = Calibration({}, 1.0, 1.0, 4, iv, u, u, np.zeros(7), np.zeros(7), np.eye(7), 4.0,
+    x = np.array([35.0, 5e8, 500.0, 0.5 * unit])
+    cal = Calibration({}, 1.0, 1.0, 4, iv, x, u, np.zeros(7), np.zeros(7), np.eye(7), 4.0,
                       np.ones(7, bool))
     return CandidateResult(ModelFit(name, cal, p_value, {}, 0.3), 10.0, evidence_p)
 
@@ -386,6 +387,7 @@ def _candidate(name, p_value, evidence_p=1e-4, unit=0.5, interval=(0.2, 0.3)):
         (0.04, (0.0, 0.1), True),             # reaches the lower bound: none of it is needed
         (0.9, (0.36, 0.4999), False),         # close to it, not at it
         (0.9995, (np.nan, np.nan), True),     # no interval (flat misfit): the point decides
+        (0.9995, (0.49, 0.4999), True),       # on the bound, a narrow interval taken inside
         (0.5, (np.nan, np.nan), False),
     ],
 )
@@ -459,15 +461,45 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     assert result["verdict"] == "explained" and result["best"] == "residual"
     assert result["dem_arbiter"]["explains"] is True
     assert result["dem_confirmation"]["gap_after"] == 0.3
-    assert "its DEM runs fit the lab" in result["summary"].splitlines()[1]
+    assert "so its DEM runs decide: they fit the lab" in result["summary"].splitlines()[1]
     monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 1.2, curves, 1.5,
                                                             0.001, 0.002)))
     result = diagnose_lab(case, lib, confirm_runs=True, out_dir=tmp_path / "miss")
     assert result["verdict"] == "unexplained" and result["best"] is None
     assert result["dem_arbiter"]["explains"] is False and result["dem_arbiter"]["p_after"] == 0.002
     assert result["dem_confirmation"]["gap_after"] is None
-    assert "do not (p = 0.002" in result["summary"].splitlines()[1]
+    assert "they do not (p = 0.002" in result["summary"].splitlines()[1]
     assert (tmp_path / "miss" / "overlay.png").stat().st_size > 10_000
+    # the arbiter's runs fit, but the baseline's do not miss the lab (p 0.4): the veto has the
+    # last word, and its record keeps what the emulators said ("unexplained"), not the arbiter
+    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 0.3, curves, 0.1,
+                                                            0.4, 0.8)))
+    result = diagnose_lab(case, lib, confirm_runs=True)
+    assert result["verdict"] == "no_gap" and result["dem_arbiter"]["explains"] is True
+    assert result["dem_veto"]["emulated_verdict"] == "unexplained"
+    assert result["dem_veto"]["emulated_best"] is None
     # without the DEM check nothing is arbitrated: the emulated answer stands
     result = diagnose_lab(case, lib, confirm_runs=False)
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
+
+
+def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, library,
+                                                                   monkeypatch):
+    """The wiring of the saturation part: the named effect's DEM runs shrink the gap but miss the
+    lab (p 0.005) with its magnitude calibrated against an end of its range -> "unexplained",
+    recorded and said so; interior, the same runs let it stand."""
+    import cohesion_sa.gap.pipeline as pl
+
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    monkeypatch.setattr(pl, "confirm", lambda *a, **k: pl.Confirmation(
+        (0, 1), curves, 0.65, curves, 0.49, 0.0003, 0.005))
+    lib = EmulatorLibrary.load(library)
+    monkeypatch.setattr(pl, "at_range_bound", lambda *a: True)
+    result = diagnose_lab(case, lib, confirm_runs=True)
+    assert result["verdict"] == "unexplained" and result["best"] is None
+    assert result["dem_refuted"]["at_range_bound"] is True
+    assert "calibrated against an end of its range" in result["summary"].splitlines()[1]
+    monkeypatch.setattr(pl, "at_range_bound", lambda *a: False)
+    result = diagnose_lab(case, lib, confirm_runs=True)
+    assert result["verdict"] == "explained" and "dem_refuted" not in result
