@@ -379,11 +379,11 @@ def dem_refutes(verdict: str, gap_before, gap_after, p_after, saturated: bool = 
     than the baseline's: the data ask for more of the effect than its range holds (or for none
     of it), so no recalibration within the range can be expected to close the gap; an
     interior candidate whose DEM runs miss may be calibrated a little off, and stands unless
-    it makes the gap worse. Seen on the three session-11 sets (K = 20, 10, 5; 88 diagnoses):
-    the three such verdicts were residual cohesion named at 0.46 - 0.5 of its 0.5 for a bond
-    viscosity left out of the library (DEM shrink 0.09 - 0.29, p_after 0.0003 - 0.008); the
-    right answers whose DEM runs missed at p < 0.01 (a weak plane, a Weibull population) were
-    interior (docs/STATUS.md, #6 session 12)."""
+    it makes the gap worse. Seen on the session-12 blind checks (four sets, K = 20, 10, 5, 10;
+    160 diagnoses): the four such verdicts were residual cohesion named at 0.46 - 0.5 of its
+    0.5 for a bond viscosity left out of the library (DEM shrink 0.09 - 0.29, p_after 0.0003 -
+    0.008), each refuted rightly; the right answers whose DEM runs missed at p < 0.01 (a weak
+    plane, a Weibull population) were interior (docs/STATUS.md, #6 session 12)."""
     if not (verdict == "explained" and gap_before is not None and gap_after is not None
             and p_after is not None and bool(p_after < GAP_LEVEL)):
         return False
@@ -442,10 +442,12 @@ def dem_settles(gap_before, gap_after, p_after) -> bool:
     """The arbiter's rule: the candidate of :func:`arbitrated_candidate` explains the gap when
     its DEM runs fit the lab at the closing level (``p_after`` >= CLOSE_LEVEL) and are nearer
     to it than the calibrated baseline's (``gap_after < gap_before``); otherwise the verdict
-    stays "unexplained". Seen on the three session-11 sets (88 diagnoses): four verdicts in
-    the band, two right effects (compliance, Weibull: DEM p_after 0.14 and 0.26, shrink 0.57
-    and 0.71) and two wrong ones where the true effect was left out (p_after 0.0007 and 0.001,
-    the DEM gap grew): each decided right (docs/STATUS.md, #6 session 12)."""
+    stays "unexplained". Seen on the session-12 blind checks (four sets, 160 diagnoses): six
+    verdicts in the band, decided five times right -- two right effects made "explained"
+    (compliance, Weibull: DEM p_after 0.080 and 0.21, shrink 0.48 and 0.68), three wrong ones
+    where the true effect was left out kept "unexplained" (p_after 0.0002 - 0.001) -- and once
+    wrong: a bond viscosity imitating a weak plane left out at K = 10
+    (p_after 0.17, shrink 0.52) (docs/STATUS.md, #6 session 12)."""
     return (gap_after is not None and p_after is not None and bool(p_after >= CLOSE_LEVEL)
             and bool(gap_after < gap_before))
 
@@ -734,8 +736,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets)
     seeds = None if dem_specimens is None else tuple(range(int(dem_specimens)))
-    # an "unexplained" whose best supported candidate is in the emulators' grey band: its DEM
-    # runs go with the baseline's and decide (arbitrated_candidate, dem_settles)
+    # an "unexplained" with a supported candidate in the emulators' grey band: the best-ranked
+    # such candidate's DEM runs go with the baseline's and decide (arbitrated_candidate,
+    # dem_settles)
     grey = arbitrated_candidate(emulated) if confirm_runs else None
     trial = (None if grey is None else
              dataclasses.replace(emulated, verdict="explained", best=grey.name))
