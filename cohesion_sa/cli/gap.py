@@ -68,6 +68,11 @@ def diagnose(
     effects: Annotated[str | None, typer.Option(
         "--effects", help="Comma-separated candidate effects (default: all in the library).")]
         = None,
+    features: Annotated[str | None, typer.Option(
+        "--features", help="Comma-separated curve features to judge (default: all the lab "
+        "has): log_stiffness, nonlinearity, drops, log_F_max, log_energy, log_ductility, "
+        "fracture_offset. Leave out one the lab's test does not share with the DEM's, e.g. "
+        "log_ductility for a lab pulled far slower.")] = None,
     library: Annotated[Path, typer.Option("--library", help="Emulator library file.")] = Path(
         "runs/gap_library/library_quick.joblib"),
     build: Annotated[bool, typer.Option(
@@ -109,7 +114,9 @@ def diagnose(
     result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
                           out_dir=out or lab.with_suffix(""), store=library.parent,
                           fractures=fractures, use_fractures=not no_fractures,
-                          dem_specimens=dem_specimens)
+                          dem_specimens=dem_specimens,
+                          features=([f.strip() for f in features.split(",") if f.strip()]
+                                    if features is not None else None))
     if as_json:
         typer.echo(json.dumps(result, indent=2, default=float))
         return

@@ -38,7 +38,7 @@ before and after by full DEM runs is the caller's (:mod:`cohesion_sa.gap.pipelin
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -265,7 +265,8 @@ class Diagnosis:
 
 def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
              candidates: Mapping[str, FeatureEmulator], *, seed: int = 0,
-             fractures: Mapping[str, float] | None = None) -> Diagnosis:
+             fractures: Mapping[str, float] | None = None,
+             features: Sequence[str] | None = None) -> Diagnosis:
     """Diagnose the gap between replicate lab curves and a model (see module docstring).
 
     Parameters
@@ -280,12 +281,25 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
     fractures : mapping of replicate id to fracture offset (mm), optional
         Where each specimen broke (:func:`cohesion_sa.gap.features.fracture_offset`); used
         where the emulators emulate it.
+    features : sequence of feature names, optional
+        Judge only these (:data:`cohesion_sa.gap.features.FEATURES`; default all that the lab
+        has and the emulators emulate): a feature the lab's test does not share with the DEM's
+        is left out rather than read as a gap -- e.g. ``log_ductility`` for a lab pulled far
+        slower than the DEM test (the quick test's post-peak travel is not converged in the
+        pull speed).
     """
     lab = LabFeatures.from_curves(lab_curves, fractures)
     # one set of features for every model, so that likelihood ratios compare like with like
-    mask = lab.observed & emulated_features(baseline)
+    mask = lab.observed & emulated_features(baseline) & feature_selection(features)
     for emulator in candidates.values():
         mask &= emulated_features(emulator)
+    n_par = max([baseline.space.dim, *(e.space.dim for e in candidates.values())])
+    if mask.sum() <= n_par:  # a model with as many parameters as features fits any lab
+        raise ValueError(f"{int(mask.sum())} feature(s) left to judge "
+                         f"({', '.join(f for f, m in zip(FEATURES, mask, strict=True) if m)}) "
+                         f"for models of up to {n_par} calibrated parameters; the diagnosis "
+                         "needs more features than parameters (name more in features, or give "
+                         "the fracture positions)")
     base_cal = calibrate(baseline, lab, seed=seed, mask=mask)
     base = judge("baseline", baseline, base_cal, lab, seed=seed)
 
@@ -307,6 +321,23 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
 
     verdict, best = decide(base.fits, [(c.name, c.supported, c.fit.p_value) for c in results])
     return Diagnosis(verdict, best, base, results, lab)
+
+
+def feature_selection(features: Sequence[str] | None) -> np.ndarray:
+    """(p,) bool over :data:`FEATURES`: the named ones (all for None); an unknown or repeated
+    name, or an empty selection, is an error that names it and the allowed names."""
+    if features is None:
+        return np.ones(len(FEATURES), dtype=bool)
+    if isinstance(features, str):
+        features = [features]
+    names = [str(f) for f in features]
+    unknown = [f for f in names if f not in FEATURES]
+    if unknown or not names or len(set(names)) != len(names):
+        what = (f"unknown {', '.join(map(repr, unknown))}" if unknown else
+                "none given" if not names else "a name repeated")
+        raise ValueError(f"features = {names!r}: {what}; allowed: any of "
+                         f"{', '.join(FEATURES)}")
+    return np.isin(np.array(FEATURES), names)
 
 
 def decide(baseline_fits: bool, ranked, close_level: float = CLOSE_LEVEL):

@@ -49,7 +49,7 @@ from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
 from .diagnose import CLOSE_LEVEL, GAP_LEVEL, CandidateResult, Diagnosis, diagnose, gap_size
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
-from .features import FEATURES, FRACTURE, run_fracture_offset
+from .features import CURVE_FEATURES, FEATURES, FRACTURE, run_fracture_offset
 
 CALIBRATED = ("YM", "NS", "NSL")
 """Parameters the diagnosis calibrates; the others are held at Table 1's middle levels."""
@@ -616,6 +616,9 @@ def summary_text(result: dict) -> str:
         lines.append("where the specimens broke: " + (
             "judged (fracture_offset, region rupture)" if result["fractures_used"] else
             "not judged (no fracture positions given, or the library does not emulate them)"))
+    left_out = [f for f in CURVE_FEATURES if f not in result.get("features_used", CURVE_FEATURES)]
+    if left_out:
+        lines.append(f"left out of the judgement: {', '.join(left_out)}")
     refuted = result.get("dem_refuted")
     for c in result["candidates"]:
         lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
@@ -704,7 +707,8 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
                  store=None, fractures=None, use_fractures: bool = True,
-                 dem_specimens: int | None = None) -> dict:
+                 dem_specimens: int | None = None,
+                 features: Sequence[str] | None = None) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
     twice the lab's replicates, 6 to 24); write the report.
@@ -712,7 +716,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     Where each specimen broke comes from ``fractures`` (a ``replicate,fracture_offset_mm``
     file, :func:`cohesion_sa.gap.synth.read_fractures`) or, when that is None, from
     ``NAME.fractures.csv`` beside the lab file if there is one; ``use_fractures=False`` leaves
-    them out (the curves alone).
+    them out (the curves alone). ``features``: judge only these
+    (:func:`cohesion_sa.gap.diagnose.diagnose`; default all the lab has).
     """
     from .synth import read_lab, read_lab_curves
 
@@ -734,7 +739,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         raise ValueError(f"effects {', '.join(unknown)} are not in the emulator library; "
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
-                        seed=seed, fractures=offsets)
+                        seed=seed, fractures=offsets, features=features)
     seeds = None if dem_specimens is None else tuple(range(int(dem_specimens)))
     # an "unexplained" with a supported candidate in the emulators' grey band: the best-ranked
     # such candidate's DEM runs go with the baseline's and decide (arbitrated_candidate,
@@ -761,8 +766,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     saturated = (conf is not None and best is not None and at_range_bound(
         best, library.candidates[best.name].space, library.baseline.space.names))
     d = dem_refute(vetoed, conf, saturated)
+    used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
-              "fractures_used": bool(d.baseline.calibration.mask[FEATURES.index(FRACTURE)])}
+              "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
+              "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
     if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)

@@ -125,3 +125,33 @@ def test_a_candidate_closes_the_gap_only_at_the_stricter_closing_level():
     # p 0.03: no gap by the baseline's yardstick, but too close to it for a selected candidate
     assert cand(0.03).fit.fits and not cand(0.03).closes_gap
     assert cand(CLOSE_LEVEL).closes_gap and cand(0.5).closes_gap
+
+
+def test_features_left_out_are_not_judged():
+    """A 25 % residual force keeps the record above 0.2 F_max: the baseline misses it in the
+    softening (ductility). Judged without log_ductility, the softening has no feature left and
+    the calibration does not see one; the selection is what the calibration uses."""
+    from cohesion_sa.gap.features import CURVE_FEATURES, FEATURES
+
+    data = lab(2, c=0.25)
+    rounding = {"rounding": CANDIDATES["rounding"]}
+    full = diagnose(data, FamilyEmulator(), rounding, seed=0)
+    assert "softening" in full.baseline.significant_regions
+    keep = [f for f in CURVE_FEATURES if f != "log_ductility"]
+    d = diagnose(data, FamilyEmulator(), rounding, seed=0, features=keep)
+    used = [f for f, m in zip(FEATURES, d.baseline.calibration.mask, strict=True) if m]
+    assert used == keep
+    assert "softening" not in d.baseline.significant_regions
+    assert not d.baseline.regions["softening"]
+
+
+@pytest.mark.parametrize("features, message", [
+    (["log_F_max", "peak_force"], "unknown 'peak_force'"),
+    (["log_F_max", "log_F_max"], "a name repeated"),
+    ([], "none given"),
+    (["log_stiffness", "log_F_max", "log_energy", "log_ductility"],
+     "4 feature.* for models of up to 4 calibrated parameters"),
+])
+def test_a_bad_feature_selection_is_named(features, message):
+    with pytest.raises(ValueError, match=message):
+        diagnose(lab(0), FamilyEmulator(), CANDIDATES, seed=0, features=features)

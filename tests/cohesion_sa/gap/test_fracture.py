@@ -262,3 +262,24 @@ def test_a_feature_emulator_fits_the_positions_only_where_enough_runs_recorded_o
     em = GPFeatureEmulator.fit(space, X, curves, offsets, n_restarts_optimizer=0)
     mu, _ = em.predict_features(X)
     np.testing.assert_allclose(mu[:, -1], offsets, atol=0.3)
+
+
+def test_diagnose_lab_judges_only_the_features_it_is_given(tmp_path):
+    """Naming the curve features alone leaves the positions out as --no-fractures does, and
+    the answer records what it judged."""
+    from cohesion_sa.gap.features import CURVE_FEATURES
+    from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
+    from reference_dem.tensile.curves import write_curves
+
+    curves, fractures = flaw_lab(11, a=0.8)
+    csv = write_curves(tmp_path / "lab.csv", curves)
+    write_fractures(fractures_path(csv), fractures)
+    lib = EmulatorLibrary("analytic", FlawEmulator(), dict(CANDIDATES))
+    on = diagnose_lab(csv, lib, confirm_runs=False)
+    assert on["best"] == "flaw" and on["features_used"][-1] == "fracture_offset"
+    curves_only = diagnose_lab(csv, lib, confirm_runs=False, features=list(CURVE_FEATURES))
+    assert curves_only["verdict"] == "no_gap" and not curves_only["fractures_used"]
+    assert curves_only["features_used"] == list(CURVE_FEATURES)
+    fewer = diagnose_lab(csv, lib, confirm_runs=False,
+                         features=[f for f in CURVE_FEATURES if f != "drops"])
+    assert "left out of the judgement: drops" in fewer["summary"]
