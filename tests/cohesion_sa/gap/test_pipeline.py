@@ -61,6 +61,22 @@ def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
     bad.write_text("displacement_mm,force_N,replicate\n0,0,a\n0.1,x,a\n")
     assert main(["diagnose", str(bad), "--library", str(library), "--no-confirm"]) == 2
     assert "line 3" in capsys.readouterr().err
+    assert main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+                 "--features", "log_F_max,peak_force"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown 'peak_force'" in err and "log_ductility" in err
+
+
+def test_diagnose_command_judges_the_features_named(tmp_path, library, capsys):
+    """Without log_ductility the residual's 25 % tail is no longer read in the softening."""
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    keep = "log_stiffness,nonlinearity,drops,log_F_max,log_energy"
+    assert main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+                 "--features", keep, "--out", str(tmp_path / "r"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["features_used"] == keep.split(",")
+    assert not result["baseline"]["regions"]["softening"]
+    assert "left out of the judgement: log_ductility" in result["summary"]
 
 
 def test_calibration_space_holds_tangential_parameters_fixed():
