@@ -401,7 +401,13 @@ def identifiable_scores(rows) -> dict:
                and r.get("predicted_power") is not None
                and r["predicted_power"] >= IDENTIFIABLE_POWER]
     right = [r for r in eff if r["verdict"] == "explained" and r["best"] == r["effect"]]
+    powers = [r["predicted_power"] for r in rows if r["variant"] == "full"
+              and r.get("predicted_power") is not None]
     return {
+        # the share of the in-library cases the misfit test is expected to see at the gap
+        # level (mean predicted power; emulated, known scatter: an upper estimate): top-1 and
+        # "unexplained when removed" above it rest on the stricter support of a candidate alone
+        "detectable_share": float(np.mean(powers)) if powers else None,
         "identifiable_cases": len(eff),
         "top1_accuracy_identifiable": len(right) / len(eff) if eff else None,
         "gap_detected_identifiable": (sum(r["verdict"] != "no_gap" for r in eff) / len(eff)
@@ -454,7 +460,8 @@ def rescore(out_dirs) -> dict:
     from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
 
     keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
-            "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable")
+            "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
+            "detectable_share")
     out, pooled = {}, []
     for d in map(Path, out_dirs):
         specs_file = d / "specs.json"

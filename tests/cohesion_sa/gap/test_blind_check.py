@@ -103,6 +103,8 @@ def test_identifiable_scores_keep_only_cases_the_test_can_see():
     assert s["top1_accuracy_identifiable"] == 0.5
     assert s["gap_detected_identifiable"] == 1.0
     assert s["unexplained_when_removed_identifiable"] == 1.0
+    # the expected share of in-library cases the test can see: mean power of a, b, c
+    assert s["detectable_share"] == pytest.approx((1.0 + 0.2 + 0.95) / 3)
 
 
 
