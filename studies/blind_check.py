@@ -303,7 +303,13 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     before it existed): a function of the candidates, the baseline's emulated fit and the DEM
     gaps and p-values, all in the diagnosis JSON."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, dem_refutes, refuted_verdict, vetoes
+    from cohesion_sa.gap.pipeline import (
+        CONFIRM_LEVEL,
+        dem_check_power,
+        dem_refutes,
+        refuted_verdict,
+        vetoes,
+    )
 
     res = dict(res)
     veto = res.get("dem_veto")
@@ -330,7 +336,10 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
         res["dem_confirmation"] = conf
     fits = res["baseline"]["p_value"] >= GAP_LEVEL
-    if veto_level is not None and vetoes(ev, fits, conf.get("p_before"), veto_level):
+    if veto_level is not None and conf and vetoes(
+            ev, fits, conf.get("p_before"), veto_level,
+            power=dem_check_power(res["gap_before"], res["replicates"], len(conf["seeds"]),
+                                  len(res["baseline"]["features"]), veto_level)):
         ev, eb = "no_gap", None
     if leaves_gap(ev, conf.get("p_after"), close_level):
         ev, eb = "unexplained", None

@@ -15,7 +15,8 @@ calibrated parameters and the best candidate at its own, each on the packings of
 before and after that the report gives are those of the DEM runs, not of the emulators. The
 DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
 misfit stands only if the DEM runs of the calibrated baseline miss the lab too
-(:data:`CONFIRM_LEVEL`); a refutation (:func:`dem_refute`): a named effect falls when its own
+(:data:`CONFIRM_LEVEL`), where that check had the power to see it (:data:`VETO_POWER`); a
+refutation (:func:`dem_refute`): a named effect falls when its own
 DEM runs miss the lab at the gap level and either are further from it than the baseline's or
 its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
 arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
@@ -229,9 +230,11 @@ CONFIRM_LEVEL = 0.1
 """The DEM check's veto level. A gap that rests on the baseline's emulated misfit stands only if
 the DEM runs of the calibrated baseline miss the lab too, at p < CONFIRM_LEVEL
 (:func:`cohesion_sa.gap.calibrate.two_sample_p_value`); otherwise the emulators' error, not the
-model, made the gap, and the answer is "no gap". Where the emulators are right the veto costs
-little power (a real gap shows in the DEM too); where they are biased it caps the false alarms
-they cause at the veto level, 10 %, the issue's allowance. Seen before the veto (blind checks
+model, made the gap, and the answer is "no gap" -- where the check could have seen the gap
+(:data:`VETO_POWER`): with few replicates and specimens a real gap of the emulated size often
+does not show in the DEM check either, and the veto then removed right answers only. Where the
+emulators are biased it caps the false alarms they cause at the veto level, 10 %, the issue's
+allowance. Seen before the veto (blind checks
 2028 and 2029, quick, 128-run library): every false alarm had a DEM gap of 0 - 0.5 replicate sd
 at its calibrated point, the emulated gap 0.56 - 0.81."""
 
@@ -341,20 +344,57 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
     return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after)
 
 
-def vetoes(verdict: str, baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL) -> bool:
+VETO_POWER = 0.9
+"""The veto needs a DEM check that could have seen the gap: its power to find the emulated gap
+at :data:`CONFIRM_LEVEL` (:func:`dem_check_power`) must be at least this (the power the
+detection limits use, :data:`cohesion_sa.gap.identifiability.POWER`). A check that would miss
+a real gap of that size half the time says nothing when it misses this one. Seen on the
+session-12 blind checks (five sets, K = 20, 10, 5, 10, 5; 160 diagnoses): the veto fired 8
+times, all at K = 5 (m = 10), all on cases with a true effect (emulated gaps 0.51 - 0.68,
+DEM check power 0.51 - 0.76), none on the 40 effect-free cases."""
+
+
+def dem_check_power(gap: float, k: int, m: int, p: int, level: float = CONFIRM_LEVEL) -> float:
+    """Power of the DEM check (:func:`cohesion_sa.gap.calibrate.two_sample_p_value`) to find,
+    at ``level``, a gap of ``gap`` replicate sd per feature (:func:`cohesion_sa.gap.diagnose.
+    gap_size`) on ``p`` features between ``k`` lab replicates and ``m`` DEM specimens: its T²
+    taken as noncentral chi² with p degrees of freedom and noncentrality p gap² / (1/k + 1/m).
+    The real test re-estimates the covariance from the few replicates, so its own power is
+    lower: the approximation errs towards letting the veto act."""
+    from scipy.stats import chi2, ncx2
+
+    if not (k >= 1 and m >= 1 and p >= 1) or not np.isfinite(gap) or gap < 0:
+        raise ValueError(f"dem_check_power: gap = {gap!r}, k = {k!r}, m = {m!r}, p = {p!r}; "
+                         "need gap >= 0 and k, m, p >= 1")
+    lam = p * float(gap) ** 2 / (1.0 / k + 1.0 / m)
+    return float(ncx2.sf(chi2.ppf(1.0 - level, p), p, lam)) if lam > 0 else float(level)
+
+
+def vetoes(verdict: str, baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL, *,
+           power: float) -> bool:
     """The veto rule: a gap verdict that rests on the baseline's emulated misfit (the baseline
-    does not fit) falls when the DEM check's p-value is at least ``level``."""
+    does not fit) falls when the DEM check's p-value is at least ``level`` and the check had
+    the ``power`` (:func:`dem_check_power`) to see that gap (:data:`VETO_POWER`)."""
     return (verdict != "no_gap" and not baseline_fits and p_before is not None
-            and p_before >= level)
+            and p_before >= level and power >= VETO_POWER)
+
+
+def veto_power(diagnosis: Diagnosis, confirmation: Confirmation,
+               level: float = CONFIRM_LEVEL) -> float:
+    """:func:`dem_check_power` of this DEM check for the diagnosis' emulated gap."""
+    return dem_check_power(diagnosis.gap_before, diagnosis.lab.k, len(confirmation.seeds),
+                           int(diagnosis.baseline.calibration.mask.sum()), level)
 
 
 def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
     """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
-    (:data:`CONFIRM_LEVEL`). A candidate supported while the baseline fits (strong evidence,
-    :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
+    (:data:`CONFIRM_LEVEL`) though they could have (:data:`VETO_POWER`). A candidate supported
+    while the baseline fits (strong evidence, :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`)
+    is not judged by this check."""
     if confirmation is None or not vetoes(diagnosis.verdict, diagnosis.baseline.fits,
-                                          confirmation.p_before):
+                                          confirmation.p_before,
+                                          power=veto_power(diagnosis, confirmation)):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
@@ -634,8 +674,11 @@ def summary_text(result: dict) -> str:
     dc = result.get("dem_confirmation")
     if dc:
         after = dc["gap_after"]
+        power = result.get("dem_check_power")
         lines.append(f"DEM check ({len(dc['seeds'])} specimens): gap before "
-                     f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g})"
+                     f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g}"
+                     + (f"; power {power:.2f} to see the emulated gap" if power is not None
+                        else "") + ")"
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
     if refuted:  # right under the verdict, as the veto
@@ -660,7 +703,9 @@ def summary_text(result: dict) -> str:
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
                      + (f": {veto['emulated_best']}" if veto["emulated_best"] else "")
                      + f") that the DEM runs of the calibrated baseline do not show (p = "
-                     f"{veto['p_before']:.3g} >= {veto['level']:g}): an emulator error, not a gap")
+                     f"{veto['p_before']:.3g} >= {veto['level']:g}"
+                     + (f", though with power {veto['power']:.2f} to" if "power" in veto else "")
+                     + "): an emulator error, not a gap")
     return "\n".join(lines)
 
 
@@ -772,9 +817,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
+    if conf is not None:
+        result["dem_check_power"] = veto_power(settled, conf)
     if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
-                              "p_before": conf.p_before, "level": CONFIRM_LEVEL}
+                              "p_before": conf.p_before, "level": CONFIRM_LEVEL,
+                              "power": result["dem_check_power"]}
     if d is not vetoed:
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,

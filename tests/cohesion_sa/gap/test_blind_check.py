@@ -108,10 +108,18 @@ def test_identifiable_scores_keep_only_cases_the_test_can_see():
 
 
 
-def _result(verdict, best, baseline_p, p_before, p_after, veto=None, candidates=()):
-    res = {"verdict": verdict, "best": best, "baseline": {"p_value": baseline_p},
+FEATS = {f: {} for f in ("log_stiffness", "nonlinearity", "drops", "log_F_max", "log_energy",
+                         "log_ductility", "fracture_offset")}
+
+
+def _result(verdict, best, baseline_p, p_before, p_after, veto=None, candidates=(), k=20,
+            gap=0.8):
+    """A diagnosis record; by default K = 20 replicates, 24 DEM specimens and an emulated gap
+    of 0.8, which that DEM check would see (dem_check_power ~1): the veto may act."""
+    res = {"verdict": verdict, "best": best, "replicates": k, "gap_before": gap,
+           "baseline": {"p_value": baseline_p, "features": FEATS},
            "dem_confirmation": {"p_before": p_before, "p_after": p_after, "gap_after": 0.3,
-                                "shrink": 0.7},
+                                "shrink": 0.7, "seeds": list(range(min(max(2 * k, 6), 24)))},
            "candidates": [{"name": n, "supported": s, "p_value": p} for n, s, p in candidates]}
     if veto:
         res["dem_veto"] = veto
@@ -125,6 +133,10 @@ def test_rescoring_at_other_levels_starts_from_the_emulated_answer():
     assert blind.at_levels(r, None)["verdict"] == "explained"
     assert blind.at_levels(r, 0.2)["best"] == "weibull"
     assert blind.at_levels(r, 0.1)["verdict"] == "no_gap"
+    # the same at K = 5 (10 DEM specimens: power 0.50 for a gap of 0.5): no veto at any level
+    weak = _result("no_gap", None, 0.001, 0.15, 0.5, k=5, gap=0.5,
+                   veto={"emulated_verdict": "explained", "emulated_best": "weibull"})
+    assert [blind.at_levels(weak, v)["verdict"] for v in (None, 0.1, 0.2)] == ["explained"] * 3
     # a DEM closing rule: the named effect's own DEM runs miss the lab at p_after 0.004
     c = _result("explained", "viscosity", 0.001, 0.01, 0.004)
     assert blind.at_levels(c, 0.1)["best"] == "viscosity"

@@ -119,7 +119,8 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
         ("no_gap", 0.50, 0.001, "no_gap"),        # the veto only removes gaps
     ],
 )
-def test_dem_veto(verdict, baseline_p, dem_p, want):
+def test_dem_veto(verdict, baseline_p, dem_p, want, monkeypatch):
+    import cohesion_sa.gap.pipeline as pl
     from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
     from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, Confirmation, dem_veto
 
@@ -127,10 +128,55 @@ def test_dem_veto(verdict, baseline_p, dem_p, want):
     d = Diagnosis(verdict, "weibull" if verdict == "explained" else None, base)
     conf = Confirmation((0, 1), [], 0.4, None, None, dem_p)
     assert conf.confirms_gap == (dem_p < CONFIRM_LEVEL)
+    monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.95)  # a check that sees the gap
     out = dem_veto(d, conf)
     assert out.verdict == want
     assert (out.best is None) == (want != "explained")
     assert dem_veto(d, None) is d  # no DEM runs: the emulated answer stands
+    # a check too weak to have seen the emulated gap says nothing when it misses it
+    monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.85)
+    assert dem_veto(d, conf) is d
+
+
+def test_dem_check_power_against_its_noncentral_chi2_and_the_real_test():
+    """The closed form (noncentral chi2 of T²) against a simulation of that statistic, and as
+    an upper bound of the real test's power (two_sample_p_value re-estimates the covariance
+    from K replicates)."""
+    from types import SimpleNamespace
+
+    from cohesion_sa.gap.calibrate import LabFeatures, two_sample_p_value
+    from cohesion_sa.gap.features import FEATURES
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, dem_check_power
+
+    p = len(FEATURES)
+    assert dem_check_power(0.0, 5, 10, p) == pytest.approx(CONFIRM_LEVEL)
+    assert dem_check_power(3.0, 20, 24, p) > 0.999
+    # more lab replicates or more DEM specimens: more power for the same gap
+    assert dem_check_power(0.6, 5, 10, p) < dem_check_power(0.6, 10, 20, p) < \
+        dem_check_power(0.6, 20, 24, p)
+    with pytest.raises(ValueError, match="gap = -0.1"):
+        dem_check_power(-0.1, 5, 10, p)
+    k, m, gap = 5, 10, 0.6
+    rng = np.random.default_rng(3)
+    scale = 1 / k + 1 / m
+    delta = np.full(p, gap)  # unit covariance: p gap^2 = |delta|^2
+    from scipy.stats import chi2
+
+    r = delta + np.sqrt(scale) * rng.standard_normal((20000, p))
+    sim = np.mean((r**2).sum(axis=1) / scale > chi2.ppf(1 - CONFIRM_LEVEL, p))
+    want = dem_check_power(gap, k, m, p)
+    # 20,000 draws: binomial sd <= 0.0035; 0.012 is 3.4 sd
+    assert sim == pytest.approx(want, abs=0.012)
+    # the real test on 120 simulated labs (unit sd, no correlation, floors below the scatter)
+    sd = np.ones(p)
+    hits = 0
+    for i in range(120):
+        lab = LabFeatures(delta + rng.standard_normal((k, p)), tuple(f"r{j}" for j in range(k)))
+        cal = SimpleNamespace(covariance=np.eye(p), mask=np.ones(p, bool))
+        runs = rng.standard_normal((m, p))
+        hits += two_sample_p_value(lab, runs, cal, sd, n=400, seed=i) < CONFIRM_LEVEL
+    # its power lies below the closed form's (binomial sd of 120 labs <= 0.046)
+    assert hits / 120 < want + 0.1
 
 
 def test_summary_puts_a_veto_under_the_verdict():
@@ -147,6 +193,11 @@ def test_summary_puts_a_veto_under_the_verdict():
     assert lines[0] == "verdict: no_gap"
     assert "explained: compliance" in lines[1] and "p = 0.125 >= 0.1" in lines[1]
     assert "DEM check (6 specimens): gap before 0.71 (p = 0.125)" in lines[-1]
+    # with the check's power recorded, both lines say it
+    result["dem_check_power"] = result["dem_veto"]["power"] = 0.934
+    lines = summary_text(result).splitlines()
+    assert "p = 0.125 >= 0.1, though with power 0.93 to" in lines[1]
+    assert "(p = 0.125; power 0.93 to see the emulated gap)" in lines[-1]
 
 
 
@@ -490,6 +541,7 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     # last word, and its record keeps what the emulators said ("unexplained"), not the arbiter
     monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 0.3, curves, 0.1,
                                                             0.4, 0.8)))
+    monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.95)  # a check that could see it
     result = diagnose_lab(case, lib, confirm_runs=True)
     assert result["verdict"] == "no_gap" and result["dem_arbiter"]["explains"] is True
     assert result["dem_veto"]["emulated_verdict"] == "unexplained"
