@@ -704,7 +704,7 @@ def summary_text(result: dict) -> str:
                      + (f": {veto['emulated_best']}" if veto["emulated_best"] else "")
                      + f") that the DEM runs of the calibrated baseline do not show (p = "
                      f"{veto['p_before']:.3g} >= {veto['level']:g}"
-                     + (f", though with power {veto['power']:.2f} to" if "power" in veto else "")
+                     + (f", with power {veto['power']:.2f} to see it" if "power" in veto else "")
                      + "): an emulator error, not a gap")
     return "\n".join(lines)
 

@@ -196,7 +196,7 @@ def test_summary_puts_a_veto_under_the_verdict():
     # with the check's power recorded, both lines say it
     result["dem_check_power"] = result["dem_veto"]["power"] = 0.934
     lines = summary_text(result).splitlines()
-    assert "p = 0.125 >= 0.1, though with power 0.93 to" in lines[1]
+    assert "p = 0.125 >= 0.1, with power 0.93 to see it)" in lines[1]
     assert "(p = 0.125; power 0.93 to see the emulated gap)" in lines[-1]
 
 
