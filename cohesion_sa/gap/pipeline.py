@@ -386,15 +386,19 @@ def veto_power(diagnosis: Diagnosis, confirmation: Confirmation,
                            int(diagnosis.baseline.calibration.mask.sum()), level)
 
 
-def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None) -> Diagnosis:
+def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None,
+             power: float | None = None) -> Diagnosis:
     """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
-    (:data:`CONFIRM_LEVEL`) though they could have (:data:`VETO_POWER`). A candidate supported
-    while the baseline fits (strong evidence, :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`)
-    is not judged by this check."""
-    if confirmation is None or not vetoes(diagnosis.verdict, diagnosis.baseline.fits,
-                                          confirmation.p_before,
-                                          power=veto_power(diagnosis, confirmation)):
+    (:data:`CONFIRM_LEVEL`) though they could have (:data:`VETO_POWER`; ``power`` the check's,
+    :func:`veto_power` if None). A candidate supported while the baseline fits (strong
+    evidence, :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
+    if confirmation is None:
+        return diagnosis
+    if power is None:
+        power = veto_power(diagnosis, confirmation)
+    if not vetoes(diagnosis.verdict, diagnosis.baseline.fits, confirmation.p_before,
+                  power=power):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
 
@@ -806,7 +810,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         else:  # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
             conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
                                        p_after=float("nan"))
-    vetoed = dem_veto(settled, conf)
+    power = veto_power(settled, conf) if conf is not None else None
+    vetoed = dem_veto(settled, conf, power)
     best = vetoed.best_candidate
     saturated = (conf is not None and best is not None and at_range_bound(
         best, library.candidates[best.name].space, library.baseline.space.names))
@@ -817,12 +822,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
-    if conf is not None:
-        result["dem_check_power"] = veto_power(settled, conf)
+    if power is not None:
+        result["dem_check_power"] = power
     if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL,
-                              "power": result["dem_check_power"]}
+                              "power": power}
     if d is not vetoed:
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,
