@@ -17,13 +17,23 @@ log scale; the emulators are least certain at the edges, and a lab soil is calib
 space, not at its corners), TS and TSL at the middle levels (what the diagnosis holds them at).
 Magnitudes: uniform over the upper part of each effect's range (:data:`MAGNITUDES`): the check
 asks whether a clear effect is found, not where the detection limit lies (the scores list each
-case's magnitude, so the limit can be read off). Packing seeds: case c uses seeds 1000 + 10 c ..,
-never seeds 0..7 (the packings of the emulators' training runs), so no replicate is a training
-run. With ``--packing-pool P`` (for the standard preset, whose packings take minutes each to
-compact) the replicates come from a pool of P packings instead, seeds 1000 .. 1000 + P - 1,
-compacted first, once each: case c's replicate r is packing 1000 + (K c + r) mod P, so a case's
-K specimens are distinct (P >= K) and consecutive cases take the next K of the pool (with K
-dividing P, case c and c + P/K have the same specimens); each case keeps its own noise stream.
+case's magnitude, so the limit can be read off). That range is not clear everywhere: residual
+cohesion at 0.15 - 0.4 and a bond viscosity at 1 - 2 leave, at most points of the space, no gap
+that K <= 20 replicates can show (docs/STATUS.md, #6 sessions 13-14), and no diagnosis can name
+an effect that left no trace. So ``--draw resolvable`` (the default) keeps an in-library draw
+only where the emulated power of the test to see its effect with these K replicates, the
+emulators' own error counted, is at least 0.9 (:func:`predicted_power`,
+:data:`RESOLVABLE_POWER`), drawing point and magnitude again otherwise; how often each effect
+passed (``draw_acceptance`` in the scores) says how much of the drawn range shows it at all.
+``--draw range`` keeps every draw (the check of sessions 1 - 13).
+
+Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
+emulators' training runs), so no replicate is a training run. With ``--packing-pool P`` (for the
+standard preset, whose packings take minutes each to compact) the replicates come from a pool of
+P packings instead, seeds 1000 .. 1000 + P - 1, compacted first, once each: case c's replicate r
+is packing 1000 + (K c + r) mod P, so a case's K specimens are distinct (P >= K) and consecutive
+cases take the next K of the pool (with K dividing P, case c and c + P/K have the same
+specimens); each case keeps its own noise stream.
 
 Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
 "unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
@@ -75,9 +85,26 @@ CENTRAL = (0.2, 0.8)
 """Parameter points are drawn in this part of the unit cube of the calibration space."""
 
 
-def draw_cases(n: int, seed: int, effects) -> list[dict]:
+RESOLVABLE_POWER = 0.9
+"""``--draw resolvable`` keeps an in-library draw only where the predicted power of the test to
+see its effect, the emulators' own error counted (:func:`predicted_power` with
+``emulator_error``), is at least this (the power of the detection limits)."""
+
+MAX_TRIES = 400
+"""Draws of (point, magnitude) tried per in-library case under ``--draw resolvable``."""
+
+
+def draw_cases(n: int, seed: int, effects, power=None) -> list[dict]:
     """``n`` case specifications: a third effect-free, the rest spread evenly over ``effects``
-    (in a shuffled order), each with a drawn parameter point and magnitude."""
+    (in a shuffled order), each with a drawn parameter point and magnitude.
+
+    ``power`` (None: every draw is kept, the *range* draw): a function of a specification
+    giving the predicted power of the test to see its effect; an in-library case then draws
+    its point and magnitude again until that power is at least :data:`RESOLVABLE_POWER` (the
+    *resolvable* draw: the range draw conditioned on the effect leaving a gap the test can see
+    with these replicates). Each such case records ``draw_tries`` and ``draw_power``; after
+    :data:`MAX_TRIES` fruitless draws it is ``unresolvable`` (the effect left no visible gap
+    anywhere it was drawn) and the check leaves it out."""
     from cohesion_sa.gap.pipeline import calibration_space
 
     rng = np.random.default_rng([0xB11D, int(seed)])
@@ -85,19 +112,49 @@ def draw_cases(n: int, seed: int, effects) -> list[dict]:
     n_none = max(1, n // 3)
     kinds = ["none"] * n_none + [effects[k % len(effects)] for k in range(n - n_none)]
     kinds = [kinds[k] for k in rng.permutation(len(kinds))]
+
+    def draw(kind, stream):
+        u = stream.uniform(*CENTRAL, size=(1, space.dim))
+        params = space.point(space.to_physical(space.from_unit(u))[0])
+        mag = 0.0 if kind == "none" else float(stream.uniform(*MAGNITUDES[kind]))
+        return mag, {k: float(v) for k, v in params.items()}
+
     cases = []
     for c, kind in enumerate(kinds):
-        u = rng.uniform(*CENTRAL, size=(1, space.dim))
-        params = space.point(space.to_physical(space.from_unit(u))[0])
-        if kind == "none":
-            mag = 0.0
-        else:
-            lo, hi = MAGNITUDES[kind]
-            mag = float(rng.uniform(lo, hi))
-        cases.append({"name": f"case{c:03d}", "effect": kind, "magnitude": mag,
-                      "params": {k: float(v) for k, v in params.items()},
-                      "seed": 1000 + 10 * c})
+        mag, params = draw(kind, rng)
+        spec = {"name": f"case{c:03d}", "effect": kind, "magnitude": mag, "params": params,
+                "seed": 1000 + 10 * c}
+        if power is not None and kind != "none":
+            # redraws from the case's own stream: the first try is the range draw's case, and
+            # the other cases are drawn as there
+            again = np.random.default_rng([0xB11D, int(seed), c])
+            for tries in range(1, MAX_TRIES + 1):
+                pw = float(power(spec))
+                if pw >= RESOLVABLE_POWER:
+                    break
+                if tries < MAX_TRIES:
+                    spec["magnitude"], spec["params"] = draw(kind, again)
+            spec.update(draw_tries=tries, draw_power=pw,
+                        unresolvable=bool(pw < RESOLVABLE_POWER))
+        cases.append(spec)
     return cases
+
+
+def draw_acceptance(specs) -> dict:
+    """Per effect, under the resolvable draw: cases, draws tried, and the share of draws whose
+    effect the test could see (cases found / draws tried; an estimate of how much of the
+    drawn range and space shows the effect with these replicates)."""
+    out = {}
+    for s in specs:
+        if "draw_tries" not in s:
+            continue
+        e = out.setdefault(s["effect"], {"cases": 0, "unresolvable": 0, "draws": 0})
+        e["cases"] += 1
+        e["unresolvable"] += int(s["unresolvable"])
+        e["draws"] += s["draw_tries"]
+    for e in out.values():
+        e["resolvable_share"] = (e["cases"] - e["unresolvable"]) / e["draws"]
+    return out
 
 
 POOL_BASE = 1000
@@ -377,9 +434,14 @@ magnitude and parameters, with its replicates, is at least this
 (:mod:`cohesion_sa.gap.identifiability`)."""
 
 
-def predicted_power(spec, library, replicates, use_fractures=True) -> float | None:
+def predicted_power(spec, library, replicates, use_fractures=True,
+                    emulator_error=False) -> float | None:
     """Predicted power of the diagnosis to see a case's effect (None for effect-free cases),
-    with or without the fracture positions."""
+    with or without the fracture positions. ``emulator_error``: the baseline emulator's own
+    uncertainty counted as the diagnosis's test counts it for these replicates
+    (:func:`cohesion_sa.gap.identifiability.separation`'s ``k``; lower, and nearer what the
+    test sees at many replicates, where that error is a large part of the yardstick); without
+    it the emulators are taken as exact (the known-scatter limit)."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.features import FEATURES, FRACTURE
     from cohesion_sa.gap.identifiability import (
@@ -396,7 +458,8 @@ def predicted_power(spec, library, replicates, use_fractures=True) -> float | No
     scatter = _scatter(cand)
     if not use_fractures:
         scatter[FEATURES.index(FRACTURE)] = np.inf
-    d2 = float(separation(library.baseline, cand, np.array([x]), scatter=scatter)[0])
+    d2 = float(separation(library.baseline, cand, np.array([x]), scatter=scatter,
+                          k=int(replicates) if emulator_error else None)[0])
     used = int(np.isfinite(scatter).sum())
     return float(detection_power(d2, replicates, degrees_of_freedom(library.baseline, used),
                                  GAP_LEVEL))
@@ -476,7 +539,7 @@ def rescore(out_dirs) -> dict:
         specs_file = d / "specs.json"
         if not specs_file.is_file():
             raise SystemExit(f"{d} holds no blind check (no specs.json)")
-        specs = json.loads(specs_file.read_text())
+        specs = [s for s in json.loads(specs_file.read_text()) if not s.get("unresolvable")]
         power = {}
         cases = pd.read_csv(d / "cases.csv") if (d / "cases.csv").is_file() else None
         if cases is not None and "predicted_power" in cases:
@@ -520,6 +583,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
                     help="diagnose with the specimens' fracture positions (default) or from "
                          "the curves alone")
+    ap.add_argument("--draw", choices=("range", "resolvable"), default="resolvable",
+                    help="in-library cases: magnitude and point as drawn (range), or drawn "
+                         "again until the test could see the effect with these replicates "
+                         "(resolvable, default; see the module docstring)")
     ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
                     help="score finished checks again under the current rules, then exit")
     args = ap.parse_args(argv)
@@ -549,11 +616,19 @@ def main(argv=None) -> dict:
         raise SystemExit(f"the library {lib_path} lacks candidates {', '.join(missing)}; "
                          "delete it to rebuild")
 
-    specs = draw_cases(args.cases, args.seed, effects)
+    use = args.fractures == "use"
+    power = ((lambda spec: predicted_power(spec, lib, args.replicates, use, emulator_error=True))
+             if args.draw == "resolvable" else None)
+    drawn = draw_cases(args.cases, args.seed, effects, power)
     if args.packing_pool:
-        for c, spec in enumerate(specs):
+        for c, spec in enumerate(drawn):
             spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool)
-    (out / "specs.json").write_text(json.dumps(specs, indent=2))
+    specs_path = out / "specs.json"
+    if specs_path.is_file() and json.loads(specs_path.read_text()) != drawn:
+        raise SystemExit(f"{specs_path} holds other cases (another --seed, --cases, --draw, "
+                         "--replicates or packing pool): use another --out")
+    specs_path.write_text(json.dumps(drawn, indent=2))
+    specs = [s for s in drawn if not s.get("unresolvable")]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         if args.packing_pool:  # each pool packing once, before two cases could race for it
@@ -568,7 +643,6 @@ def main(argv=None) -> dict:
              for s in specs if s["effect"] != "none"]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
-        use = args.fractures == "use"
         results = list(pool.map(_diagnose, [j[0] for j in jobs], [out] * len(jobs),
                                 [lib_path] * len(jobs), [j[1] for j in jobs],
                                 [j[2] for j in jobs], [use] * len(jobs)))
@@ -585,6 +659,8 @@ def main(argv=None) -> dict:
     scores = score(rows)
     scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
                    "packing_pool": args.packing_pool, "fractures": args.fractures,
+                   "draw": args.draw, "draw_acceptance": draw_acceptance(drawn),
+                   "unresolvable_cases": [s["name"] for s in drawn if s.get("unresolvable")],
                    "library": str(lib_path), "candidates": list(lib.candidates),
                    "magnitude_ranges": MAGNITUDES, "library_seconds": library_seconds,
                    "synth_seconds": synth_seconds, "diagnose_seconds": diagnose_seconds,

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from cohesion_sa.gap.features import FEATURES
+
 _PATH = Path(__file__).parents[3] / "studies" / "blind_check.py"
 _spec = importlib.util.spec_from_file_location("blind_check", _PATH)
 blind = importlib.util.module_from_spec(_spec)
@@ -27,6 +29,59 @@ def test_draws_are_seeded_balanced_and_inside_the_space():
             lo, hi = blind.MAGNITUDES[c["effect"]]
             assert lo <= c["magnitude"] <= hi
     assert len({c["seed"] for c in a}) == 9
+
+
+def test_the_resolvable_draw_keeps_only_draws_the_test_could_see():
+    # a stand-in for the emulated power: only a Weibull magnitude above 0.7 can be seen, a
+    # compliance never
+    def power(spec):
+        return 0.95 if spec["effect"] == "weibull" and spec["magnitude"] > 0.7 else 0.1
+
+    a = blind.draw_cases(9, 7, EFFECTS, power)
+    assert a == blind.draw_cases(9, 7, EFFECTS, power)  # seeded
+    plain = blind.draw_cases(9, 7, EFFECTS)
+    assert [c["effect"] for c in a] == [c["effect"] for c in plain]  # the same kinds
+    for c, p in zip(a, plain, strict=True):
+        if c["effect"] == "none":
+            assert c == p and "draw_tries" not in c  # effect-free cases are not redrawn
+        elif c["effect"] == "weibull":
+            assert c["magnitude"] > 0.7 and c["draw_power"] == 0.95 and not c["unresolvable"]
+            assert c["draw_tries"] >= 1 and 20 <= c["params"]["YM"] <= 60
+        else:
+            assert c["unresolvable"] and c["draw_tries"] == blind.MAX_TRIES
+    acc = blind.draw_acceptance(a)
+    assert acc["compliance"] == {"cases": 3, "unresolvable": 3, "draws": 3 * blind.MAX_TRIES,
+                                 "resolvable_share": 0.0}
+    # Weibull is drawn on (0.4, 0.8): about a quarter of the draws lie above 0.7
+    assert acc["weibull"]["cases"] == 3 and 0.0 < acc["weibull"]["resolvable_share"] <= 1.0
+
+
+def test_predicted_power_with_the_emulators_error_is_lower():
+    import numpy as np
+
+    from cohesion_sa.gap.pipeline import EmulatorLibrary
+
+    from .test_fracture import FlawEmulator
+
+    class Scattered(FlawEmulator):  # a specimen-to-specimen sd of its own, as a DEM emulator
+        replicate_sd = np.full(len(FEATURES), 5.0)
+
+    class Uncertain(FlawEmulator):  # a baseline emulator unsure by 2 in every feature
+        def predict_features(self, X):
+            F, sd = super().predict_features(X)
+            return F, sd + 2.0
+
+    lib = EmulatorLibrary("analytic", Uncertain(), {"flaw": Scattered("flaw")})
+    spec = {"effect": "flaw", "magnitude": 0.1, "params": {"k": 10.0, "f_p": 15.0,
+                                                            "soft": 0.4}}
+    exact = blind.predicted_power(spec, lib, 5)
+    counted = blind.predicted_power(spec, lib, 5, emulator_error=True)
+    assert 0.1 < counted < exact < 0.9  # (0.28 and 0.58)
+    exact_ = FlawEmulator()  # an exact baseline emulator: nothing to count
+    lib0 = EmulatorLibrary("analytic", exact_, {"flaw": Scattered("flaw")})
+    assert blind.predicted_power(spec, lib0, 5, emulator_error=True) == pytest.approx(
+        blind.predicted_power(spec, lib0, 5), rel=1e-9)
+    assert blind.predicted_power({**spec, "effect": "none"}, lib, 5) is None
 
 
 def test_pool_packings_are_distinct_within_a_case_and_never_training_seeds():
