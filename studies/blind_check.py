@@ -232,6 +232,7 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
 
 def _row(spec, variant, res) -> dict:
     conf = res.get("dem_confirmation") or {}
+    ref = res.get("dem_refined") or {}
     ranked = [c["name"] for c in res.get("candidates", [])]
     return {
         "case": spec["name"], "variant": variant, "effect": spec["effect"],
@@ -246,6 +247,8 @@ def _row(spec, variant, res) -> dict:
         "gap_before_dem": conf.get("gap_before"), "gap_after_dem": conf.get("gap_after"),
         "p_before_dem": conf.get("p_before"), "p_after_dem": conf.get("p_after"),
         "shrink_dem": conf.get("shrink"), "dem_specimens": len(conf.get("seeds") or ()),
+        "gap_before_refined": ref.get("gap_before"), "gap_after_refined": ref.get("gap_after"),
+        "p_after_refined": ref.get("p_after"), "shrink_refined": ref.get("shrink"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
@@ -262,6 +265,8 @@ def score(rows) -> dict:
     explained_right = [r for r in eff if r["verdict"] == "explained" and r["best"] == r["effect"]]
     ranked_right = [r for r in eff if r["top_ranked"] == r["effect"]]
     shrinks = [r["shrink_dem"] for r in explained_right if r["shrink_dem"] is not None]
+    refined = [r["shrink_refined"] for r in explained_right
+               if r.get("shrink_refined") is not None]
     removed_gap = [r for r in removed if r["verdict"] != "no_gap"]
 
     def frac(a, b):
@@ -293,6 +298,10 @@ def score(rows) -> dict:
         "median_shrink_dem": float(np.median(shrinks)) if shrinks else None,
         "median_shrink_target": 0.8,
         "shrink_cases": len(shrinks),
+        # both models recalibrated with their emulators corrected by the check's runs, run on
+        # fresh packings (cohesion_sa.gap.pipeline.refine)
+        "median_shrink_refined": float(np.median(refined)) if refined else None,
+        "shrink_refined_cases": len(refined),
         "max_diagnosis_seconds": max((r["seconds"] or 0.0) for r in rows) if rows else None,
         "median_diagnosis_seconds": float(np.median([r["seconds"] or 0.0 for r in full]))
         if full else None,
@@ -405,6 +414,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     if dem_refutes(*dem) or (dem_refutes(*dem, True) and _at_range_bound(res, eb)):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
+    if res.get("dem_refined") and (ev != "explained" or eb != res["best"]):
+        res.pop("dem_refined")  # refined for the diagnosis' own answer, not this one
     res["verdict"], res["best"] = ev, eb
     return res
 
@@ -532,6 +543,7 @@ def rescore(out_dirs) -> dict:
     from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
 
     keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
+            "median_shrink_refined",
             "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
             "detectable_share")
     out, pooled = {}, []

@@ -83,6 +83,9 @@ def diagnose(
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
+    no_refine: Annotated[bool, typer.Option(
+        "--no-refine", help="Skip the refined DEM runs of an explained gap (the two models "
+        "recalibrated with the emulators corrected by the check's runs).")] = False,
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,
@@ -114,7 +117,7 @@ def diagnose(
     result = diagnose_lab(lab, lib, effects=names, confirm_runs=not no_confirm, seed=seed,
                           out_dir=out or lab.with_suffix(""), store=library.parent,
                           fractures=fractures, use_fractures=not no_fractures,
-                          dem_specimens=dem_specimens,
+                          dem_specimens=dem_specimens, refine_runs=not no_refine,
                           features=([f.strip() for f in features.split(",") if f.strip()]
                                     if features is not None else None))
     if as_json:

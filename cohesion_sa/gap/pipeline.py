@@ -257,6 +257,9 @@ class Confirmation:
     gap_after: float | None
     p_before: float = float("nan")
     p_after: float = float("nan")
+    # the runs' features (m, p), what :func:`refine` corrects the calibrations by
+    baseline_features: np.ndarray | None = field(default=None, repr=False, compare=False)
+    extended_features: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def confirms_gap(self) -> bool:
@@ -333,7 +336,7 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
     base = diagnosis.baseline.calibration
     b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base, store)
     p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
-    e_curves = after = None
+    e_curves = after = F_ext = None
     p_after = float("nan")
     best = diagnosis.best_candidate
     if best is not None:
@@ -341,7 +344,77 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
         e_curves, after, F_ext = _dem_gap(config, best.name, best.calibration.params, seeds,
                                           lab, base, store)
         p_after = two_sample_p_value(lab, F_ext, base, model_sd, seed=seed)
-    return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after)
+    return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after,
+                        F, F_ext)
+
+
+def refine_seeds(seeds) -> tuple[int, ...]:
+    """Packings of the refined runs (:func:`refine`): as many as the DEM check's ``seeds``,
+    numbered on from the highest of them, so that none is one the bias was measured on."""
+    seeds = tuple(int(s) for s in seeds)
+    top = max(seeds) + 1
+    return tuple(range(top, top + len(seeds)))
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """The baseline and the named candidate calibrated again with the emulators corrected by
+    their DEM check's runs (:func:`cohesion_sa.gap.refine.refined_calibration`), and run again
+    on fresh packings (``seeds``): the gap before and after of the refined calibrations, on the
+    baseline's yardstick as in :class:`Confirmation`."""
+
+    seeds: tuple
+    baseline_params: dict
+    extended_params: dict
+    baseline_curves: list
+    extended_curves: list
+    gap_before: float
+    gap_after: float
+    p_before: float
+    p_after: float
+
+    @property
+    def shrink(self) -> float:
+        if self.gap_before <= 0:
+            return 0.0
+        return 1.0 - self.gap_after / self.gap_before
+
+    def to_dict(self) -> dict:
+        return {"seeds": list(self.seeds), "baseline_params": self.baseline_params,
+                "extended_params": self.extended_params, "gap_before": self.gap_before,
+                "gap_after": self.gap_after, "shrink": self.shrink,
+                "p_before": self.p_before, "p_after": self.p_after}
+
+
+def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
+           model_sd=None, seed: int = 0, store=None) -> Refinement | None:
+    """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
+    with its emulator shifted by the bias its DEM check's runs showed at its calibrated point
+    (:mod:`cohesion_sa.gap.refine`), then run on :func:`refine_seeds` packings; None for any
+    other verdict or a check without the candidate's runs. Both models are refined alike, so
+    the shrink compares each at the point its own DEM runs favour."""
+    from .calibrate import two_sample_p_value
+    from .refine import refined_calibration
+
+    best = diagnosis.best_candidate
+    if (diagnosis.verdict != "explained" or best is None
+            or confirmation.baseline_features is None
+            or confirmation.extended_features is None):
+        return None
+    lab = diagnosis.lab
+    base = diagnosis.baseline.calibration
+    seeds = refine_seeds(confirmation.seeds)
+    cal_b = refined_calibration(library.baseline, base, confirmation.baseline_features, lab,
+                                seed=seed)
+    cal_e = refined_calibration(library.candidates[best.name], best.calibration,
+                                confirmation.extended_features, lab, seed=seed)
+    b_curves, before, F_b = _dem_gap(library.config, None, cal_b.params, seeds, lab, base,
+                                     store)
+    e_curves, after, F_e = _dem_gap(library.config, best.name, cal_e.params, seeds, lab, base,
+                                    store)
+    return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
+                      two_sample_p_value(lab, F_b, base, model_sd, seed=seed),
+                      two_sample_p_value(lab, F_e, base, model_sd, seed=seed))
 
 
 VETO_POWER = 0.9
@@ -685,6 +758,13 @@ def summary_text(result: dict) -> str:
                         else "") + ")"
                      + (f", after {after:.2f} (p = {dc.get('p_after', float('nan')):.3g}, "
                         f"shrink {dc['shrink']:.0%})" if after is not None else ""))
+    ref = result.get("dem_refined")
+    if ref:
+        lines.append(f"DEM-refined calibrations ({len(ref['seeds'])} fresh specimens each, the "
+                     f"emulators corrected by the check's runs): gap before "
+                     f"{ref['gap_before']:.2f} (p = {ref['p_before']:.3g}), after "
+                     f"{ref['gap_after']:.2f} (p = {ref['p_after']:.3g}, shrink "
+                     f"{ref['shrink']:.0%})")
     if refuted:  # right under the verdict, as the veto
         gaps = f"gap {refuted['gap_before']:.2f} -> {refuted['gap_after']:.2f}"
         if refuted.get("at_range_bound") and refuted["gap_after"] <= refuted["gap_before"]:
@@ -757,7 +837,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
                  store=None, fractures=None, use_fractures: bool = True,
                  dem_specimens: int | None = None,
-                 features: Sequence[str] | None = None) -> dict:
+                 features: Sequence[str] | None = None, refine_runs: bool = True) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
     twice the lab's replicates, 6 to 24); write the report.
@@ -766,7 +846,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     file, :func:`cohesion_sa.gap.synth.read_fractures`) or, when that is None, from
     ``NAME.fractures.csv`` beside the lab file if there is one; ``use_fractures=False`` leaves
     them out (the curves alone). ``features``: judge only these
-    (:func:`cohesion_sa.gap.diagnose.diagnose`; default all the lab has).
+    (:func:`cohesion_sa.gap.diagnose.diagnose`; default all the lab has). ``refine_runs``
+    (with ``confirm_runs``): an "explained" answer's two models are also recalibrated with
+    their emulators corrected by the DEM check's runs and run again on fresh packings
+    (:func:`refine`): the refined gap before and after (``dem_refined``).
     """
     from .synth import read_lab, read_lab_curves
 
@@ -809,13 +892,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
             settled = trial
         else:  # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
             conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
-                                       p_after=float("nan"))
+                                       p_after=float("nan"), extended_features=None)
     power = veto_power(settled, conf) if conf is not None else None
     vetoed = dem_veto(settled, conf, power)
     best = vetoed.best_candidate
     saturated = (conf is not None and best is not None and at_range_bound(
         best, library.candidates[best.name].space, library.baseline.space.names))
     d = dem_refute(vetoed, conf, saturated)
+    refined = (refine(d, conf, library, model_sd=library.baseline.replicate_sd, seed=seed,
+                      store=store) if conf is not None and refine_runs else None)
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
@@ -836,6 +921,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
+    if refined is not None:
+        result["dem_refined"] = refined.to_dict()
     result["summary"] = summary_text(result)
     if out_dir is not None:
         out = Path(out_dir)

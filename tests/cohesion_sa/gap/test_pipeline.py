@@ -571,3 +571,43 @@ def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, lib
     monkeypatch.setattr(pl, "at_range_bound", lambda *a: False)
     result = diagnose_lab(case, lib, confirm_runs=True)
     assert result["verdict"] == "explained" and "dem_refuted" not in result
+
+
+def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, library,
+                                                                   monkeypatch):
+    """The DEM-corrected recalibration (pipeline.refine), wired: the "DEM" is the emulators'
+    own family with 4 % more force, an error the parameters can absorb (a 4 % lower slope and
+    peak), so the refined calibrations land about 4 % lower in k and F_p and their fresh runs
+    (packings 10..19 after the check's 0..9) fit the lab better than the check's did."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        f = 1.04 * family(u, params["k"], params["F_p"], params["soft"], c=params.get("c", 0.0))
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    lib = EmulatorLibrary.load(library)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    result = diagnose_lab(case, lib, confirm_runs=True)
+    assert result["verdict"] == "explained" and result["best"] == "residual"
+    ref = result["dem_refined"]
+    assert ref["seeds"] == list(range(10, 20))
+    assert set(seen) == {(None, tuple(range(10))), ("residual", tuple(range(10))),
+                         (None, tuple(range(10, 20))), ("residual", tuple(range(10, 20)))}
+    conf = result["dem_confirmation"]
+    assert ref["gap_after"] < 0.5 * conf["gap_after"] and ref["p_after"] > conf["p_after"]
+    best = next(c for c in result["candidates"] if c["name"] == "residual")
+    for name in ("k", "F_p"):
+        ratio = ref["extended_params"][name] / best["params"][name]
+        assert ratio == pytest.approx(1 / 1.04, rel=0.02), name
+    assert "DEM-refined calibrations (10 fresh specimens each" in result["summary"]
+    seen.clear()
+    plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
+    assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(10))),
+                                                        ("residual", tuple(range(10)))}
