@@ -19,13 +19,16 @@ Magnitudes: uniform over the upper part of each effect's range (:data:`MAGNITUDE
 asks whether a clear effect is found, not where the detection limit lies (the scores list each
 case's magnitude, so the limit can be read off). That range is not clear everywhere: residual
 cohesion at 0.15 - 0.4 and a bond viscosity at 1 - 2 leave, at most points of the space, no gap
-that K <= 20 replicates can show (docs/STATUS.md, #6 sessions 13-14), and no diagnosis can name
-an effect that left no trace. So ``--draw resolvable`` (the default) keeps an in-library draw
-only where the emulated power of the test to see its effect with these K replicates, the
-emulators' own error counted, is at least 0.9 (:func:`predicted_power`,
-:data:`RESOLVABLE_POWER`), drawing point and magnitude again otherwise; how often each effect
-passed (``draw_acceptance`` in the scores) says how much of the drawn range shows it at all.
-``--draw range`` keeps every draw (the check of sessions 1 - 13).
+that K <= 20 replicates can show (docs/STATUS.md, #6 sessions 13-14). ``--draw resolvable``
+keeps an in-library draw only where the emulated power of the test to see its effect with these
+K replicates, the emulators' own error counted, is at least 0.9 (:func:`predicted_power`,
+:data:`RESOLVABLE_POWER`), drawing point and magnitude again otherwise; ``draw_acceptance`` in
+the scores says how often each effect passed. It tests the emulators' belief, not the effect's
+visibility: selecting the draws where an emulator says an effect shows picks the points where it
+overstates the effect (blind check 2044, K = 10: three residual cases accepted at emulated power
+0.997 - 1.0, each one passed by about 1 draw in 10, none showed a gap). So the default stays
+``--draw range``, every draw kept (the check of sessions 1 - 13, and the one the issue's targets
+are scored on).
 
 Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
 emulators' training runs), so no replicate is a training run. With ``--packing-pool P`` (for the
@@ -595,10 +598,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
                     help="diagnose with the specimens' fracture positions (default) or from "
                          "the curves alone")
-    ap.add_argument("--draw", choices=("range", "resolvable"), default="resolvable",
-                    help="in-library cases: magnitude and point as drawn (range), or drawn "
-                         "again until the test could see the effect with these replicates "
-                         "(resolvable, default; see the module docstring)")
+    ap.add_argument("--draw", choices=("range", "resolvable"), default="range",
+                    help="in-library cases: magnitude and point as drawn (range, default), or "
+                         "drawn again until the emulators say the test could see the effect "
+                         "with these replicates (resolvable; see the module docstring)")
     ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
                     help="score finished checks again under the current rules, then exit")
     args = ap.parse_args(argv)
