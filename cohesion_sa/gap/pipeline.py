@@ -48,7 +48,16 @@ from .. import designs
 from ..execution import run_design
 from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
-from .diagnose import CLOSE_LEVEL, GAP_LEVEL, CandidateResult, Diagnosis, diagnose, gap_size
+from .diagnose import (
+    CLOSE_LEVEL,
+    EXPLAIN_LEVEL,
+    GAP_LEVEL,
+    CandidateResult,
+    Diagnosis,
+    decide,
+    diagnose,
+    gap_size,
+)
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
 from .features import CURVE_FEATURES, FEATURES, FRACTURE, run_fracture_offset
 
@@ -386,6 +395,20 @@ class Refinement:
                 "p_before": self.p_before, "p_after": self.p_after}
 
 
+def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base, model_sd,
+                  seed, store):
+    """(params, curves, gap, p) of model ``effect`` (None: the baseline) recalibrated from
+    ``cal`` with its emulator corrected by ``runs`` (its DEM check's features there), run on
+    ``seeds``; gap and p on the baseline calibration ``base``'s yardstick."""
+    from .calibrate import two_sample_p_value
+    from .refine import refined_calibration
+
+    emulator = library.baseline if effect is None else library.candidates[effect]
+    new = refined_calibration(emulator, cal, runs, lab, seed=seed)
+    curves, gap, F = _dem_gap(library.config, effect, new.params, seeds, lab, base, store)
+    return new.params, curves, gap, two_sample_p_value(lab, F, base, model_sd, seed=seed)
+
+
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
            model_sd=None, seed: int = 0, store=None) -> Refinement | None:
     """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
@@ -393,9 +416,6 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
     (:mod:`cohesion_sa.gap.refine`), then run on :func:`refine_seeds` packings; None for any
     other verdict or a check without the candidate's runs. Both models are refined alike, so
     the shrink compares each at the point its own DEM runs favour."""
-    from .calibrate import two_sample_p_value
-    from .refine import refined_calibration
-
     best = diagnosis.best_candidate
     if (diagnosis.verdict != "explained" or best is None
             or confirmation.baseline_features is None
@@ -404,17 +424,52 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
     seeds = refine_seeds(confirmation.seeds)
-    cal_b = refined_calibration(library.baseline, base, confirmation.baseline_features, lab,
-                                seed=seed)
-    cal_e = refined_calibration(library.candidates[best.name], best.calibration,
-                                confirmation.extended_features, lab, seed=seed)
-    b_curves, before, F_b = _dem_gap(library.config, None, cal_b.params, seeds, lab, base,
-                                     store)
-    e_curves, after, F_e = _dem_gap(library.config, best.name, cal_e.params, seeds, lab, base,
-                                    store)
-    return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
-                      two_sample_p_value(lab, F_b, base, model_sd, seed=seed),
-                      two_sample_p_value(lab, F_e, base, model_sd, seed=seed))
+    par_b, b_curves, before, p_b = _refined_runs(library, None, base,
+                                                 confirmation.baseline_features, seeds, lab,
+                                                 base, model_sd, seed, store)
+    par_e, e_curves, after, p_e = _refined_runs(library, best.name, best.calibration,
+                                                confirmation.extended_features, seeds, lab,
+                                                base, model_sd, seed, store)
+    return Refinement(seeds, par_b, par_e, b_curves, e_curves, before, after, p_b, p_e)
+
+
+DEM_GAP_LEVEL = CLOSE_LEVEL
+"""A gap the emulators did not see stands when the DEM runs of the calibrated baseline miss the
+lab at this level and so do those of its DEM-refined calibration on fresh packings
+(:func:`dem_detection`). The refined runs guard against the emulators' calibration error, which
+alone makes the first runs miss (seen: effect-free labs at DEM p 0.0003 - 0.005). Seen on the
+blind checks 2036 - 2044 (nine sets, 144 in-library and 72 effect-free cases) before the rule:
+of the emulated "no gap" answers, 8 of 39 in-library cases had DEM p < 0.05 at the emulated
+calibration, 1 of 69 effect-free ones."""
+
+
+def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
+                  model_sd=None, seed: int = 0, store=None) -> dict | None:
+    """For an emulated "no gap" whose DEM check misses the lab (p_before < DEM_GAP_LEVEL): the
+    baseline recalibrated with its emulator corrected by those runs
+    (:func:`cohesion_sa.gap.refine.refined_calibration`) and run on :func:`refine_seeds`
+    packings; ``detects`` when these miss the lab too. None where the rule does not apply."""
+    if (diagnosis.verdict != "no_gap" or confirmation.baseline_features is None
+            or not bool(confirmation.p_before < DEM_GAP_LEVEL)):
+        return None
+    seeds = refine_seeds(confirmation.seeds)
+    base = diagnosis.baseline.calibration
+    params, _, gap, p = _refined_runs(library, None, base, confirmation.baseline_features,
+                                      seeds, diagnosis.lab, base, model_sd, seed, store)
+    return {"p_before": confirmation.p_before, "seeds": list(seeds), "refined_params": params,
+            "gap_refined": gap, "p_refined": p, "level": DEM_GAP_LEVEL,
+            "detects": bool(p < DEM_GAP_LEVEL)}
+
+
+def dem_detected(diagnosis: Diagnosis) -> Diagnosis:
+    """The diagnosis re-decided as where the baseline misses the lab (the DEM's finding,
+    :func:`dem_detection`): the candidates counted as supported at the closed-testing level
+    :data:`cohesion_sa.gap.diagnose.EXPLAIN_LEVEL`, as after an emulated gap (the global test
+    came first, here the DEM's); "explained" by a supported candidate that closes the gap,
+    else "unexplained"."""
+    cands = [dataclasses.replace(c, level=EXPLAIN_LEVEL) for c in diagnosis.candidates]
+    verdict, best = decide(False, [(c.name, c.supported, c.fit.p_value) for c in cands])
+    return dataclasses.replace(diagnosis, verdict=verdict, best=best, candidates=cands)
 
 
 VETO_POWER = 0.9
@@ -782,6 +837,16 @@ def summary_text(result: dict) -> str:
                      f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g}), so its DEM "
                      "runs decide: they " + (f"fit the lab {runs}, nearer than the baseline's"
                                              if arb["explains"] else f"do not {runs}"))
+    det = result.get("dem_detection")
+    if det:  # right under the verdict: the emulated lines below show no gap
+        runs = (f"the DEM runs of the calibrated baseline miss the lab (p = {det['p_before']:.3g}"
+                f" < {det['level']:g})")
+        refined = (f"its DEM-refined calibration on {len(det['seeds'])} fresh packings "
+                   f"(p = {det['p_refined']:.3g})")
+        lines.insert(1, f"the emulators saw no gap, but {runs} and so do those of {refined}: "
+                     "a gap the emulators missed" if det["detects"] else
+                     f"{runs}, but not those of {refined}: the emulators' calibration error, "
+                     "not a gap")
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -882,7 +947,17 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     conf = (confirm(trial if trial is not None else emulated, library.config, seeds=seeds,
                     model_sd=library.baseline.replicate_sd, seed=seed, store=store)
             if confirm_runs else None)
-    arbiter, drawn, settled = None, conf, emulated
+    arbiter, settled = None, emulated
+    detection = (dem_detection(emulated, conf, library, model_sd=library.baseline.replicate_sd,
+                               seed=seed, store=store)
+                 if conf is not None and refine_runs and trial is None else None)
+    if detection is not None and detection["detects"]:
+        settled = dem_detected(emulated)
+        detection.update(verdict=settled.verdict, best=settled.best)
+        if settled.best is not None:  # its DEM runs join the check (the baseline's are stored)
+            conf = confirm(settled, library.config, seeds=seeds,
+                           model_sd=library.baseline.replicate_sd, seed=seed, store=store)
+    drawn = conf
     if trial is not None:
         arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
                    "gap_before": conf.gap_before, "gap_after": conf.gap_after,
@@ -907,6 +982,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
+    if detection is not None:
+        result["dem_detection"] = detection
     if power is not None:
         result["dem_check_power"] = power
     if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)

@@ -611,3 +611,39 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
     assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(10))),
                                                         ("residual", tuple(range(10)))}
+
+
+@pytest.mark.parametrize("dem, detects", [("scaled", False), ("tail", True)])
+def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, library,
+                                                                     monkeypatch, dem, detects):
+    """An effect-free lab, so the emulators (the exact family) see no gap. The stubbed DEM
+    misses it at the emulated calibration either way: by 8 % more force ("scaled", an error
+    the parameters absorb: the DEM-refined baseline on fresh packings fits, "no gap" stands) or
+    by a residual tail at 30 % of the peak that no baseline parameter makes ("tail": the refined
+    runs miss too, a gap the emulators missed; no candidate is supported, "unexplained")."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    def runs(config, effect, params, seeds, store=None):
+        u = np.linspace(0, 4.0, 200)
+        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+        f = (1.08 * family(u, k, f_p, soft) if dem == "scaled"
+             else family(u, k, f_p, soft, c=0.3))
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    case = write_curves(tmp_path / "case.csv", lab(0))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    det = result["dem_detection"]
+    assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(10, 20))
+    assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
+    line = result["summary"].splitlines()[1]
+    if detects:
+        assert result["verdict"] == "unexplained" and det["verdict"] == "unexplained"
+        assert "a gap the emulators missed" in line
+    else:
+        assert result["verdict"] == "no_gap" and "the emulators' calibration error" in line
+    plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                         refine_runs=False)
+    assert plain["verdict"] == "no_gap" and "dem_detection" not in plain
