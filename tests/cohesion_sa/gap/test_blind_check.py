@@ -289,3 +289,27 @@ def test_rescoring_a_vetoed_arbiter_answer_at_other_veto_levels():
         out = blind.at_levels(r, level, None, 0.05)
         assert (out["verdict"], out["best"]) == ("explained", "compliance")
         assert out["dem_confirmation"]["gap_after"] == 0.3  # its DEM runs are the ones kept
+
+
+def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_own():
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
+
+    # the emulators saw no gap (baseline p 0.3); the DEM did, twice: "unexplained" stands at
+    # every veto level (the veto acts only on emulated gaps)
+    res = _result("unexplained", None, 0.3, 0.02, None)
+    res["dem_detection"] = {"p_before": 0.02, "p_refined": 0.01, "detects": True,
+                            "verdict": "unexplained", "best": None}
+    for level in (None, CONFIRM_LEVEL, 0.2):
+        assert blind.at_levels(res, level)["verdict"] == "unexplained"
+    # a refined gap after belongs to the answer it was run for: kept for it, dropped when a
+    # rescoring at another level changes the answer (here: the veto removes the gap)
+    ex = _result("explained", "weibull", 0.001, 0.15, 0.3)
+    ex["dem_refined"] = {"gap_before": 0.8, "gap_after": 0.1, "shrink": 0.875}
+    assert "dem_refined" in blind.at_levels(ex, None)
+    vetoed = blind.at_levels(ex, CONFIRM_LEVEL)
+    assert vetoed["verdict"] == "no_gap" and "dem_refined" not in vetoed
+    assert blind._row({"name": "a", "effect": "weibull", "magnitude": 0.5,
+                       "params": {"YM": 40, "NS": 1e9, "NSL": 500}}, "full",
+                      {**ex, "effects_tried": ["weibull"], "gap_after": 0.3,
+                       "baseline": {**ex["baseline"], "significant_regions": []}}
+                      )["shrink_refined"] == 0.875
