@@ -21,7 +21,12 @@ DEM runs miss the lab at the gap level and either are further from it than the b
 its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
 arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
 supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)) is
-decided by that candidate's DEM runs.
+decided by that candidate's DEM runs. Then the DEM corrects the emulators (:func:`refine`,
+:mod:`cohesion_sa.gap.refine`): an "explained" answer's two models are recalibrated with their
+emulators shifted by what the check's runs showed at their calibrated points and run again on
+fresh packings, for the refined gap before and after; and an emulated "no gap" whose DEM check
+misses the lab is a gap only if the refined baseline's fresh runs miss it too
+(:func:`dem_detection`, :func:`dem_detected`).
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
