@@ -337,11 +337,14 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     """The emulated verdict and best candidate had a candidate needed a recalibrated misfit
     p-value of at least ``fit_level`` to close the gap: the diagnosis' own decision rule
     (:func:`cohesion_sa.gap.diagnose.decide`) on the candidates of the diagnosis JSON (ranked by
-    likelihood ratio there)."""
+    likelihood ratio there). Where the DEM found a gap the emulators did not
+    (:func:`cohesion_sa.gap.pipeline.dem_detection`) the baseline counts as missing the lab, and
+    the candidates' support is as the diagnosis re-judged it (``dem_detected``)."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL, decide
 
     ranked = [(c["name"], c["supported"], c["p_value"]) for c in res["candidates"]]
-    return decide(res["baseline"]["p_value"] >= GAP_LEVEL, ranked, fit_level)
+    detected = bool((res.get("dem_detection") or {}).get("detects"))
+    return decide(res["baseline"]["p_value"] >= GAP_LEVEL and not detected, ranked, fit_level)
 
 
 def _at_range_bound(res: dict, name) -> bool:

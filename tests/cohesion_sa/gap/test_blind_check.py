@@ -301,6 +301,10 @@ def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_o
                             "verdict": "unexplained", "best": None}
     for level in (None, CONFIRM_LEVEL, 0.2):
         assert blind.at_levels(res, level)["verdict"] == "unexplained"
+        # also where the emulated answer is recomputed at a closing level (as --rescore does)
+        assert blind.at_levels(res, level, None, 0.05)["verdict"] == "unexplained"
+    assert blind.at_levels({**res, "dem_detection": {"detects": False}}, CONFIRM_LEVEL, None,
+                           0.05)["verdict"] == "no_gap"
     # a refined gap after belongs to the answer it was run for: kept for it, dropped when a
     # rescoring at another level changes the answer (here: the veto removes the gap)
     ex = _result("explained", "weibull", 0.001, 0.15, 0.3)
