@@ -399,6 +399,10 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         # the DEM runs of the grey-band candidate decided it (pipeline.dem_settles); they ran
         # where the emulated verdict at the diagnosis' own closing level was "unexplained"
         ev, eb = "explained", arbiter["candidate"]
+    det = res.get("dem_detection") or {}
+    if (det.get("detects") and det.get("candidate") and not det.get("explains")
+            and ev == "explained" and eb == det["candidate"]):
+        ev, eb = "unexplained", None  # a DEM-detected gap its candidate's DEM runs missed
     conf = res.get("dem_confirmation") or {}
     confirmed = (arbiter["candidate"] if arbiter and arbiter.get("explains")
                  else veto["emulated_best"] if veto
@@ -635,14 +639,19 @@ def main(argv=None) -> dict:
                          "delete it to rebuild")
 
     use = args.fractures == "use"
-    power = ((lambda spec: predicted_power(spec, lib, args.replicates, use, emulator_error=True))
-             if args.draw == "resolvable" else None)
-    drawn = draw_cases(args.cases, args.seed, effects, power)
+    seen = ((lambda spec: predicted_power(spec, lib, args.replicates, use, emulator_error=True))
+            if args.draw == "resolvable" else None)
+    drawn = draw_cases(args.cases, args.seed, effects, seen)
     if args.packing_pool:
         for c, spec in enumerate(drawn):
             spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool)
     specs_path = out / "specs.json"
-    if specs_path.is_file() and json.loads(specs_path.read_text()) != drawn:
+
+    def ident(specs):  # what makes a case (a resolvable draw's power may differ in its last bits)
+        keys = ("name", "effect", "magnitude", "params", "seed", "packing_seeds", "unresolvable")
+        return [{k: s.get(k) for k in keys} for s in specs]
+
+    if specs_path.is_file() and ident(json.loads(specs_path.read_text())) != ident(drawn):
         raise SystemExit(f"{specs_path} holds other cases (another --seed, --cases, --draw, "
                          "--replicates or packing pool): use another --out")
     specs_path.write_text(json.dumps(drawn, indent=2))

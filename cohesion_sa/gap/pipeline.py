@@ -362,12 +362,15 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
                         F, F_ext)
 
 
-def refine_seeds(seeds) -> tuple[int, ...]:
-    """Packings of the refined runs (:func:`refine`): as many as the DEM check's ``seeds``,
-    numbered on from the highest of them, so that none is one the bias was measured on."""
+def refine_seeds(seeds, n: int | None = None) -> tuple[int, ...]:
+    """Packings of the refined runs (:func:`refine`): ``n`` of them (None: as many as
+    ``seeds``, the DEM check's), numbered on from the highest of ``seeds``, so that none is one
+    the bias was measured on."""
     seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise ValueError("refine_seeds: no packings given to number on from")
     top = max(seeds) + 1
-    return tuple(range(top, top + len(seeds)))
+    return tuple(range(top, top + (len(seeds) if n is None else int(n))))
 
 
 @dataclass(frozen=True)
@@ -415,12 +418,13 @@ def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base,
 
 
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
-           model_sd=None, seed: int = 0, store=None) -> Refinement | None:
+           model_sd=None, seed: int = 0, store=None, seeds=None) -> Refinement | None:
     """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
     with its emulator shifted by the bias its DEM check's runs showed at its calibrated point
-    (:mod:`cohesion_sa.gap.refine`), then run on :func:`refine_seeds` packings; None for any
-    other verdict or a check without the candidate's runs. Both models are refined alike, so
-    the shrink compares each at the point its own DEM runs favour."""
+    (:mod:`cohesion_sa.gap.refine`), then run on ``seeds`` (None: :func:`refine_seeds` of the
+    check's packings); None for any other verdict or a check without the candidate's runs.
+    Both models are refined alike, so the shrink compares each at the point its own DEM runs
+    favour."""
     best = diagnosis.best_candidate
     if (diagnosis.verdict != "explained" or best is None
             or confirmation.baseline_features is None
@@ -428,7 +432,10 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
         return None
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
-    seeds = refine_seeds(confirmation.seeds)
+    seeds = refine_seeds(confirmation.seeds) if seeds is None else tuple(int(s) for s in seeds)
+    if set(seeds) & set(confirmation.seeds):
+        raise ValueError(f"refine: seeds {list(seeds)} overlap the check's packings "
+                         f"{list(confirmation.seeds)}; the refined runs need fresh ones")
     par_b, b_curves, before, p_b = _refined_runs(library, None, base,
                                                  confirmation.baseline_features, seeds, lab,
                                                  base, model_sd, seed, store)
@@ -438,7 +445,7 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
     return Refinement(seeds, par_b, par_e, b_curves, e_curves, before, after, p_b, p_e)
 
 
-DEM_GAP_LEVEL = CLOSE_LEVEL
+DEM_GAP_LEVEL = 0.05
 """A gap the emulators did not see stands when the DEM runs of the calibrated baseline miss the
 lab at this level and so do those of its DEM-refined calibration on fresh packings
 (:func:`dem_detection`). The refined runs guard against the emulators' calibration error, which
@@ -471,7 +478,8 @@ def dem_detected(diagnosis: Diagnosis) -> Diagnosis:
     :func:`dem_detection`): the candidates counted as supported at the closed-testing level
     :data:`cohesion_sa.gap.diagnose.EXPLAIN_LEVEL`, as after an emulated gap (the global test
     came first, here the DEM's); "explained" by a supported candidate that closes the gap,
-    else "unexplained"."""
+    else "unexplained". The emulators saw no gap, so their "closes" says little: the
+    candidate's DEM runs then decide (:func:`dem_settles`, in :func:`diagnose_lab`)."""
     cands = [dataclasses.replace(c, level=EXPLAIN_LEVEL) for c in diagnosis.candidates]
     verdict, best = decide(False, [(c.name, c.supported, c.fit.p_value) for c in cands])
     return dataclasses.replace(diagnosis, verdict=verdict, best=best, candidates=cands)
@@ -848,8 +856,11 @@ def summary_text(result: dict) -> str:
                 f" < {det['level']:g})")
         refined = (f"its DEM-refined calibration on {len(det['seeds'])} fresh packings "
                    f"(p = {det['p_refined']:.3g})")
+        tried = (f"; {det['candidate']}'s DEM runs " + ("fit it" if det["explains"] else
+                                                         "do not fit it")
+                 if det.get("candidate") else "")
         lines.insert(1, f"the emulators saw no gap, but {runs} and so do those of {refined}: "
-                     "a gap the emulators missed" if det["detects"] else
+                     f"a gap the emulators missed{tried}" if det["detects"] else
                      f"{runs}, but not those of {refined}: the emulators' calibration error, "
                      "not a gap")
     veto = result.get("dem_veto")
@@ -919,7 +930,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     (:func:`cohesion_sa.gap.diagnose.diagnose`; default all the lab has). ``refine_runs``
     (with ``confirm_runs``): an "explained" answer's two models are also recalibrated with
     their emulators corrected by the DEM check's runs and run again on fresh packings
-    (:func:`refine`): the refined gap before and after (``dem_refined``).
+    (:func:`refine`): the refined gap before and after (``dem_refined``); and an emulated "no
+    gap" whose DEM check misses the lab is checked so (:func:`dem_detection`), which can turn
+    it into a gap. False skips both.
     """
     from .synth import read_lab, read_lab_curves
 
@@ -956,12 +969,22 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     detection = (dem_detection(emulated, conf, library, model_sd=library.baseline.replicate_sd,
                                seed=seed, store=store)
                  if conf is not None and refine_runs and trial is None else None)
+    refined_seeds = None
     if detection is not None and detection["detects"]:
         settled = dem_detected(emulated)
-        detection.update(verdict=settled.verdict, best=settled.best)
-        if settled.best is not None:  # its DEM runs join the check (the baseline's are stored)
+        # the refined baseline's runs decided that the gap stands: a shrink measured on them
+        # would start from runs kept because they missed, so refine() takes a third block
+        refined_seeds = refine_seeds(tuple(conf.seeds) + tuple(detection["seeds"]),
+                                     len(conf.seeds))
+        if settled.best is not None:
+            # the candidate's DEM runs join the check (the baseline's come from the store, or
+            # are run again without one) and decide, as the arbiter's do (dem_settles)
             conf = confirm(settled, library.config, seeds=seeds,
                            model_sd=library.baseline.replicate_sd, seed=seed, store=store)
+            detection.update(candidate=settled.best, explains=dem_settles(
+                conf.gap_before, conf.gap_after, conf.p_after))
+            if not detection["explains"]:
+                settled = dataclasses.replace(settled, verdict="unexplained", best=None)
     drawn = conf
     if trial is not None:
         arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
@@ -980,7 +1003,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         best, library.candidates[best.name].space, library.baseline.space.names))
     d = dem_refute(vetoed, conf, saturated)
     refined = (refine(d, conf, library, model_sd=library.baseline.replicate_sd, seed=seed,
-                      store=store) if conf is not None and refine_runs else None)
+                      store=store, seeds=refined_seeds)
+               if conf is not None and refine_runs else None)
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],

@@ -29,8 +29,8 @@ from .features import SD_FLOOR
 @dataclass(frozen=True)
 class BiasCorrected:
     """``emulator`` plus a constant feature offset ``bias`` (p,), whose own uncertainty
-    ``bias_sd`` (p,) adds to the emulator's sd; the space and specimen scatter are the
-    emulator's."""
+    ``bias_sd`` (p,) adds to the emulator's variance (sd in quadrature); the space and specimen
+    scatter are the emulator's."""
 
     emulator: object
     bias: np.ndarray

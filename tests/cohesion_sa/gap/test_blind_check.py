@@ -46,7 +46,9 @@ def test_the_resolvable_draw_keeps_only_draws_the_test_could_see():
             assert c == p and "draw_tries" not in c  # effect-free cases are not redrawn
         elif c["effect"] == "weibull":
             assert c["magnitude"] > 0.7 and c["draw_power"] == 0.95 and not c["unresolvable"]
-            assert c["draw_tries"] >= 1 and 20 <= c["params"]["YM"] <= 60
+            assert 20 <= c["params"]["YM"] <= 60
+            if c["draw_tries"] == 1:  # the first try is the range draw's own case
+                assert {k: c[k] for k in p} == p
         else:
             assert c["unresolvable"] and c["draw_tries"] == blind.MAX_TRIES
     acc = blind.draw_acceptance(a)
@@ -305,6 +307,14 @@ def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_o
         assert blind.at_levels(res, level, None, 0.05)["verdict"] == "unexplained"
     assert blind.at_levels({**res, "dem_detection": {"detects": False}}, CONFIRM_LEVEL, None,
                            0.05)["verdict"] == "no_gap"
+    # a detected gap whose candidate's DEM runs did not fit: "unexplained" also when the
+    # emulated answer is recomputed (the candidate supported and closing, emulated)
+    tried = _result("unexplained", None, 0.3, 0.02, 0.01,
+                    candidates=[("weibull", True, 0.4)])
+    tried["dem_detection"] = {"detects": True, "candidate": "weibull", "explains": False}
+    assert blind.at_levels(tried, CONFIRM_LEVEL, None, 0.05)["verdict"] == "unexplained"
+    tried["dem_detection"]["explains"] = True
+    assert blind.at_levels(tried, CONFIRM_LEVEL, None, 0.05)["best"] == "weibull"
     # a refined gap after belongs to the answer it was run for: kept for it, dropped when a
     # rescoring at another level changes the answer (here: the veto removes the gap)
     ex = _result("explained", "weibull", 0.001, 0.15, 0.3)

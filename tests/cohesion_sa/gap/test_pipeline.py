@@ -640,10 +640,62 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
     line = result["summary"].splitlines()[1]
     if detects:
-        assert result["verdict"] == "unexplained" and det["verdict"] == "unexplained"
+        assert result["verdict"] == "unexplained" and "candidate" not in det  # none supported
         assert "a gap the emulators missed" in line
     else:
         assert result["verdict"] == "no_gap" and "the emulators' calibration error" in line
     plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                          refine_runs=False)
     assert plain["verdict"] == "no_gap" and "dem_detection" not in plain
+
+
+@pytest.mark.parametrize("candidate_runs, explains", [("fit", True), ("miss", False)])
+def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
+        tmp_path, library, monkeypatch, candidate_runs, explains):
+    """A DEM-detected gap (the baseline's stub DEM runs carry a tail no parameter makes) with a
+    candidate the emulators support at the closed-testing level (its evidence p set to 0.005):
+    it is named only if its own DEM runs fit the lab (as the arbiter decides), and the refined
+    shrink is then measured on a third block of packings (20..29), not on the runs that decided
+    the gap stands (10..19)."""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    real = pl.diagnose
+
+    def diagnose(*a, **k):
+        d = real(*a, **k)
+        top = dataclasses.replace(d.candidates[0], evidence_p=0.005)
+        return dataclasses.replace(d, candidates=[top, *d.candidates[1:]])
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+        if effect is None:
+            f = family(u, k, f_p, soft, c=0.3)
+        else:
+            kw = {"c": params["c"]} if "c" in params else {"a": params["a"]}
+            f = family(u, k, f_p, soft, **kw) * (1.0 if candidate_runs == "fit" else 1.3)
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "diagnose", diagnose)
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    case = write_curves(tmp_path / "case.csv", lab(0))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    det = result["dem_detection"]
+    top = result["candidates"][0]["name"]
+    assert det["detects"] and det["candidate"] == top and det["explains"] is explains
+    assert (top, tuple(range(10))) in seen  # the candidate ran on the check's packings
+    if explains:
+        assert result["verdict"] == "explained" and result["best"] == top
+        assert result["dem_refined"]["seeds"] == list(range(20, 30))
+        assert (None, tuple(range(20, 30))) in seen and (top, tuple(range(20, 30))) in seen
+        assert f"{top}'s DEM runs fit it" in result["summary"]
+    else:
+        assert result["verdict"] == "unexplained" and "dem_refined" not in result
+        assert f"{top}'s DEM runs do not fit it" in result["summary"]
