@@ -692,10 +692,12 @@ def _recoil_only_below(ax, frac: float) -> bool:
 
 def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
                  library: EmulatorLibrary | None = None,
-                 set_aside: tuple[str, str] | None = None):
+                 set_aside: tuple[str, str] | None = None,
+                 refined: Refinement | None = None):
     """Lab replicates, baseline and extended model curves; the feature z-scores beside them
     (``set_aside``: (candidate, why) when the DEM check set the emulators' answer aside -- its
-    DEM runs are drawn dashed and labelled so)."""
+    DEM runs are drawn dashed and labelled so; ``refined``: the DEM-refined gaps, given in the
+    legend beside the check's)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -708,13 +710,16 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     if confirmation is not None:
         for i, c in enumerate(confirmation.baseline_curves):
             ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8,
-                    label=f"baseline DEM (gap {confirmation.gap_before:.2f})" if i == 0 else None)
+                    label=f"baseline DEM (gap {confirmation.gap_before:.2f}"
+                    + (f"; refined {refined.gap_before:.2f})" if refined else ")")
+                    if i == 0 else None)
         name, why = ((diagnosis.best, None) if diagnosis.best or set_aside is None
                      else set_aside)
         for i, c in enumerate(confirmation.extended_curves or ()):
             ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8, ls="--" if why else "-",
                     label=f"+ {name} DEM (gap {confirmation.gap_after:.2f}"
-                    + (f", {why})" if why else ")") if i == 0 else None)
+                    + (f", {why})" if why else f"; refined {refined.gap_after:.2f})" if refined
+                       else ")") if i == 0 else None)
     elif library is not None:
         u_end = max(float(c[-1, 0]) for c in lab_curves.values())
         grid = np.linspace(0.0, 1.3 * u_end, 300)
@@ -1040,7 +1045,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                      (arbiter["candidate"], "misses the lab") if arbiter is not None
                      and not arbiter["explains"] else None)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
-                                                 set_aside=set_aside))
+                                                 set_aside=set_aside, refined=refined))
         result["report_md"] = str(out / "report.md")
         (out / "report.md").write_text(report_markdown(result, d))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))

@@ -594,8 +594,9 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     monkeypatch.setattr(pl, "_dem_runs", runs)
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
-    result = diagnose_lab(case, lib, confirm_runs=True)
+    result = diagnose_lab(case, lib, confirm_runs=True, out_dir=tmp_path / "out")
     assert result["verdict"] == "explained" and result["best"] == "residual"
+    assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000  # refined gaps in legend
     ref = result["dem_refined"]
     assert ref["seeds"] == list(range(10, 20))
     assert set(seen) == {(None, tuple(range(10))), ("residual", tuple(range(10))),
