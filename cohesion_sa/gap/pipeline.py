@@ -452,7 +452,9 @@ lab at this level and so do those of its DEM-refined calibration on fresh packin
 alone makes the first runs miss (seen: effect-free labs at DEM p 0.0003 - 0.005). Seen on the
 blind checks 2036 - 2044 (nine sets, 144 in-library and 72 effect-free cases) before the rule:
 of the emulated "no gap" answers, 8 of 39 in-library cases had DEM p < 0.05 at the emulated
-calibration, 1 of 69 effect-free ones."""
+calibration, 1 of 69 effect-free ones. A detected answer whose candidate is later refuted stays
+a gap ("unexplained", :func:`refuted_verdict`) because this level lies below the veto's
+:data:`CONFIRM_LEVEL`: the DEM check that found it also confirms it."""
 
 
 def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
