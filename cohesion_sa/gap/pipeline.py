@@ -253,6 +253,14 @@ allowance. Seen before the veto (blind checks
 at its calibrated point, the emulated gap 0.56 - 0.81."""
 
 
+def shrink_of(gap_before: float, gap_after: float | None) -> float:
+    """1 - gap_after / gap_before: the share of the gap the named effect closes (0 without a
+    gap after, or without a gap before)."""
+    if gap_after is None or gap_before <= 0:
+        return 0.0
+    return 1.0 - gap_after / gap_before
+
+
 @dataclass(frozen=True)
 class Confirmation:
     """DEM runs of the calibrated baseline and of the recalibrated best candidate.
@@ -282,9 +290,7 @@ class Confirmation:
 
     @property
     def shrink(self) -> float:
-        if self.gap_after is None or self.gap_before <= 0:
-            return 0.0
-        return 1.0 - self.gap_after / self.gap_before
+        return shrink_of(self.gap_before, self.gap_after)
 
     def to_dict(self) -> dict:
         return {"seeds": list(self.seeds), "gap_before": self.gap_before,
@@ -392,9 +398,7 @@ class Refinement:
 
     @property
     def shrink(self) -> float:
-        if self.gap_before <= 0:
-            return 0.0
-        return 1.0 - self.gap_after / self.gap_before
+        return shrink_of(self.gap_before, self.gap_after)
 
     def to_dict(self) -> dict:
         return {"seeds": list(self.seeds), "baseline_params": self.baseline_params,
