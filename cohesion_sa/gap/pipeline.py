@@ -217,9 +217,20 @@ CONFIRM_SPECIMENS = (6, 24)
 (:func:`confirm_seeds`)."""
 
 
+CHECK_SEED_BASE = max(TRAINING_SEEDS) + 1
+"""The DEM check's packings are numbered from here (:func:`check_seeds`), past the emulators'
+training packings :data:`TRAINING_SEEDS`."""
+
+
+def check_seeds(m: int) -> tuple[int, ...]:
+    """The ``m`` packings of a DEM check: seeds :data:`CHECK_SEED_BASE` .. + m - 1, none of
+    them a training packing of the emulators."""
+    return tuple(range(CHECK_SEED_BASE, CHECK_SEED_BASE + int(m)))
+
+
 def confirm_seeds(k: int) -> tuple[int, ...]:
-    """Packings of the DEM check for a lab of ``k`` replicates: seeds 0 .. m - 1 with
-    m = 2k, at least 6 and at most 24 (:data:`CONFIRM_SPECIMENS`).
+    """Packings of the DEM check for a lab of ``k`` replicates: m = 2k seeds, at least 6 and at
+    most 24 (:data:`CONFIRM_SPECIMENS`), from :data:`CHECK_SEED_BASE` on (:func:`check_seeds`).
 
     Each calibrated model is run on m specimens and their features averaged, as the lab
     averages its replicates. The check compares two means, so its statistic is
@@ -231,14 +242,21 @@ def confirm_seeds(k: int) -> tuple[int, ...]:
     thirds of it at any k below the cap (55 % at K = 20). The cap bounds the cost: 2 x 24
     runs are ~1.5 min of the quick preset and ~15 min of the standard one, inside the issue's
     30 minutes a diagnosis.
-    Seeds 0 .. 7 are also the emulators' training packings; that is no leak, since the lab's
-    specimens are other packings and the check asks whether the model's mean at the
-    calibrated point matches the lab's.
+
+    None of the packings is one of the emulators' training packings (:data:`TRAINING_SEEDS`).
+    A packing's own arrangement moves every feature of a specimen (its part of the scatter
+    the lab's replicates show), and the emulators' means carry the average of their eight
+    training packings' offsets: a check run on those packings (the rule up to session 14,
+    seeds 0 .. m - 1, so 8 of a five-replicate lab's 10 specimens) shares that average with the
+    calibration it checks, and its runs agree with the emulated point more than independent
+    specimens would, against the 1/k + 1/m scatter its statistic assumes. (Seen in session 14:
+    at K = 5 the refined runs on fresh packings lowered the median shrink from 0.89 to 0.78.)
     """
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
         raise ValueError(f"k = {k!r}: the lab's replicate count, an integer >= 1")
     lo, hi = CONFIRM_SPECIMENS
-    return tuple(range(min(max(2 * int(k), lo), hi)))
+    return check_seeds(min(max(2 * int(k), lo), hi))
+
 
 CONFIRM_LEVEL = 0.1
 """The DEM check's veto level. A gap that rests on the baseline's emulated misfit stands only if
@@ -966,7 +984,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets, features=features)
-    seeds = None if dem_specimens is None else tuple(range(int(dem_specimens)))
+    seeds = None if dem_specimens is None else check_seeds(dem_specimens)
     # an "unexplained" with a supported candidate in the emulators' grey band: the best-ranked
     # such candidate's DEM runs go with the baseline's and decide (arbitrated_candidate,
     # dem_settles)

@@ -339,9 +339,10 @@ def test_summary_puts_a_refutation_under_the_verdict():
 
 @pytest.mark.parametrize("k, m", [(1, 6), (3, 6), (5, 10), (10, 20), (12, 24), (40, 24)])
 def test_dem_check_runs_twice_the_labs_replicates_within_its_bounds(k, m):
-    from cohesion_sa.gap.pipeline import CONFIRM_SPECIMENS, confirm_seeds
+    from cohesion_sa.gap.pipeline import CONFIRM_SPECIMENS, TRAINING_SEEDS, confirm_seeds
 
-    assert confirm_seeds(k) == tuple(range(m))
+    assert confirm_seeds(k) == tuple(range(8, 8 + m))
+    assert not set(confirm_seeds(k)) & set(TRAINING_SEEDS)  # never an emulator's packing
     assert CONFIRM_SPECIMENS[0] <= len(confirm_seeds(k)) <= CONFIRM_SPECIMENS[1]
 
 
@@ -374,13 +375,14 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))  # 5 replicates
     default = diagnose_lab(case, lib, confirm_runs=True)
-    assert set(seen) == {tuple(range(10))}
-    assert default["dem_confirmation"]["seeds"] == list(range(10))
+    assert set(seen) == {tuple(range(8, 18))}  # past the emulators' training packings 0..7
+    assert default["dem_confirmation"]["seeds"] == list(range(8, 18))
     p = {}
     for m in (3, 40):
         seen.clear()
         r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m)
-        assert set(seen) == {tuple(range(m))} and r["dem_confirmation"]["seeds"] == list(range(m))
+        want = tuple(range(8, 8 + m))
+        assert set(seen) == {want} and r["dem_confirmation"]["seeds"] == list(want)
         p[m] = r["dem_confirmation"]["p_before"]
     assert p[3] > default["dem_confirmation"]["p_before"] > p[40] > 0.1  # near the lab: no gap
     for bad in (1, 0, 2.5, True):
@@ -578,7 +580,7 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     """The DEM-corrected recalibration (pipeline.refine), wired: the "DEM" is the emulators'
     own family with 4 % more force, an error the parameters can absorb (a 4 % lower slope and
     peak), so the refined calibrations land about 4 % lower in k and F_p and their fresh runs
-    (packings 10..19 after the check's 0..9) fit the lab better than the check's did."""
+    (packings 18..27 after the check's 8..17) fit the lab better than the check's did."""
     import cohesion_sa.gap.pipeline as pl
 
     from .test_diagnose import family
@@ -598,9 +600,9 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     assert result["verdict"] == "explained" and result["best"] == "residual"
     assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000  # refined gaps in legend
     ref = result["dem_refined"]
-    assert ref["seeds"] == list(range(10, 20))
-    assert set(seen) == {(None, tuple(range(10))), ("residual", tuple(range(10))),
-                         (None, tuple(range(10, 20))), ("residual", tuple(range(10, 20)))}
+    assert ref["seeds"] == list(range(18, 28))
+    assert set(seen) == {(None, tuple(range(8, 18))), ("residual", tuple(range(8, 18))),
+                         (None, tuple(range(18, 28))), ("residual", tuple(range(18, 28)))}
     conf = result["dem_confirmation"]
     assert ref["gap_after"] < 0.5 * conf["gap_after"] and ref["p_after"] > conf["p_after"]
     best = next(c for c in result["candidates"] if c["name"] == "residual")
@@ -610,8 +612,8 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     assert "DEM-refined calibrations (10 fresh specimens each" in result["summary"]
     seen.clear()
     plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
-    assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(10))),
-                                                        ("residual", tuple(range(10)))}
+    assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(8, 18))),
+                                                        ("residual", tuple(range(8, 18)))}
 
 
 @pytest.mark.parametrize("dem, detects", [("scaled", False), ("tail", True)])
@@ -637,7 +639,7 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
-    assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(10, 20))
+    assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(18, 28))
     assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
     line = result["summary"].splitlines()[1]
     if detects:
@@ -656,8 +658,8 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     """A DEM-detected gap (the baseline's stub DEM runs carry a tail no parameter makes) with a
     candidate the emulators support at the closed-testing level (its evidence p set to 0.005):
     it is named only if its own DEM runs fit the lab (as the arbiter decides), and the refined
-    shrink is then measured on a third block of packings (20..29), not on the runs that decided
-    the gap stands (10..19)."""
+    shrink is then measured on a third block of packings (28..37), not on the runs that decided
+    the gap stands (18..27)."""
     import dataclasses
 
     import cohesion_sa.gap.pipeline as pl
@@ -691,11 +693,11 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     det = result["dem_detection"]
     top = result["candidates"][0]["name"]
     assert det["detects"] and det["candidate"] == top and det["explains"] is explains
-    assert (top, tuple(range(10))) in seen  # the candidate ran on the check's packings
+    assert (top, tuple(range(8, 18))) in seen  # the candidate ran on the check's packings
     if explains:
         assert result["verdict"] == "explained" and result["best"] == top
-        assert result["dem_refined"]["seeds"] == list(range(20, 30))
-        assert (None, tuple(range(20, 30))) in seen and (top, tuple(range(20, 30))) in seen
+        assert result["dem_refined"]["seeds"] == list(range(28, 38))
+        assert (None, tuple(range(28, 38))) in seen and (top, tuple(range(28, 38))) in seen
         assert f"{top}'s DEM runs fit it" in result["summary"]
     else:
         assert result["verdict"] == "unexplained" and "dem_refined" not in result
