@@ -469,11 +469,13 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
 
 
 # The vectorised particle-bond kernel. Bonds are taken in blocks of BLK: a scalar pass gathers
-# each bond's particle data and state into the scratch S, a branch-free pass over the block
-# (which LLVM turns into SIMD code: every array it reads or writes has one base pointer and
-# compile-time row offsets, so no aliasing check defeats the vectoriser) computes forces, new
-# state and the break test into the scratch Q, and a scalar pass scatters the forces, stores
-# the state and handles breakage. Same law and formulas as :func:`bond_chunk`.
+# each bond's particle data into the scratch S and contiguous row copies add the bonds' state,
+# a branch-free pass over the block (which LLVM turns into SIMD code: every array it reads or
+# writes has one base pointer and compile-time row offsets, so no aliasing check defeats the
+# vectoriser) computes forces, new state and the break test into the scratch Q, a scalar pass
+# scatters the forces and handles breakage (σ and τ, with their square roots, only for a bond
+# that breaks), and row copies store the new state of the bonds still intact. Same law and
+# formulas as :func:`bond_chunk`.
 BLK = BOND_BLOCK
 # rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0) -- gathered per
 # lane --, 13-15 s_t, 16-18 θ_t, 19 θ_n -- copied row by row (:func:`_rows_in`)
@@ -487,36 +489,43 @@ N_VISC = 9
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _row_in(S, r, src, b0, m):
-    for k in range(m):
-        S[r * BLK + k] = src[b0 + k]
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _rows_in(S, s_t, theta_t, theta_n, b0, m):
-    """Rows 13-19 of S from the state of bonds b0 .. b0 + m - 1 (lanes past m stay as they
-    were), one loop a row: each a contiguous copy that LLVM vectorises."""
-    for c in range(3):
-        _row_in(S, 13 + c, s_t[c], b0, m)
-        _row_in(S, 16 + c, theta_t[c], b0, m)
-    _row_in(S, 19, theta_n, b0, m)
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _row_out(dst, Q, r, intact, b0, m):
-    for k in range(m):
-        b = b0 + k
-        dst[b] = Q[r * BLK + k] if intact[b] else dst[b]
+    """Rows 13-19 of S from the state of bonds b0 .. b0 + m - 1 (lanes past m keep what they
+    held), one loop a row: each a contiguous copy that LLVM vectorises (unsigned indices, so
+    no negative-index wrap-around; rows indexed in place, no view per row)."""
+    base = np.uintp(b0)
+    for c_ in range(3):
+        c = np.uintp(c_)
+        for k_ in range(m):
+            k = np.uintp(k_)
+            S[np.uintp((13 + c_) * BLK) + k] = s_t[c, base + k]
+        for k_ in range(m):
+            k = np.uintp(k_)
+            S[np.uintp((16 + c_) * BLK) + k] = theta_t[c, base + k]
+    for k_ in range(m):
+        k = np.uintp(k_)
+        S[np.uintp(19 * BLK) + k] = theta_n[base + k]
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
 def _rows_out(Q, s_t, theta_t, theta_n, intact, b0, m):
     """The new state of the intact bonds among b0 .. b0 + m - 1 from rows 10-16 of Q (the
     others keep theirs), one loop a row as in :func:`_rows_in`."""
-    for c in range(3):
-        _row_out(s_t[c], Q, 10 + c, intact, b0, m)
-        _row_out(theta_t[c], Q, 13 + c, intact, b0, m)
-    _row_out(theta_n, Q, 16, intact, b0, m)
+    base = np.uintp(b0)
+    for c_ in range(3):
+        c = np.uintp(c_)
+        for k_ in range(m):
+            k = np.uintp(k_)
+            b = base + k
+            s_t[c, b] = Q[np.uintp((10 + c_) * BLK) + k] if intact[b] else s_t[c, b]
+        for k_ in range(m):
+            k = np.uintp(k_)
+            b = base + k
+            theta_t[c, b] = Q[np.uintp((13 + c_) * BLK) + k] if intact[b] else theta_t[c, b]
+    for k_ in range(m):
+        k = np.uintp(k_)
+        b = base + k
+        theta_n[b] = Q[np.uintp(16 * BLK) + k] if intact[b] else theta_n[b]
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
@@ -726,7 +735,9 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 S[11 * BLK + k] = om[2, j]
                 S[12 * BLK + k] = 1.0
             else:
-                # an idle lane: a unit separation keeps its (discarded) arithmetic finite
+                # an idle lane: a unit separation keeps its (discarded) arithmetic finite (its
+                # rows 13-19 hold a finite state: a broken bond's frozen one, or past m the
+                # previous block's)
                 for r in range(N_GATHERED):
                     S[r * BLK + k] = 0.0
                 S[k] = 1.0

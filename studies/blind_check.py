@@ -210,6 +210,17 @@ def _compact(seed, out_dir, config):
     return time.perf_counter() - t0
 
 
+def checked_as_now(res: dict) -> bool:
+    """Whether a stored diagnosis' DEM check ran on the packings the current rule gives its lab
+    (:func:`cohesion_sa.gap.pipeline.confirm_seeds`; up to session 14 they were seeds 0 .. m - 1,
+    among them the emulators' training packings): a resumed check redoes one that did not, so
+    that no set mixes the two rules. One without a DEM check counts as current."""
+    from cohesion_sa.gap.pipeline import confirm_seeds
+
+    seeds = (res.get("dem_confirmation") or {}).get("seeds")
+    return seeds is None or list(seeds) == list(confirm_seeds(int(res["replicates"])))
+
+
 def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True):
     """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
     (the true effect left out of the library); ``use_fractures``: with the specimens'
@@ -220,7 +231,12 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
                                          + ("" if use_fractures else "_curves"))
     done = out / "diagnosis.json"
     if done.is_file():
-        return json.loads(done.read_text())
+        stored = json.loads(done.read_text())
+        if checked_as_now(stored):
+            return stored
+        print(f"{out.name}: its DEM check ran on packings "
+              f"{stored['dem_confirmation']['seeds']}, not the current rule's: diagnosed again",
+              file=sys.stderr)
     lib = EmulatorLibrary.load(library_path)
     t0 = time.perf_counter()
     # confirmation runs through the library's store: the full and the removed diagnosis of a

@@ -228,6 +228,16 @@ def check_seeds(m: int) -> tuple[int, ...]:
     return tuple(range(CHECK_SEED_BASE, CHECK_SEED_BASE + int(m)))
 
 
+def _not_training(seeds, where: str) -> None:
+    """A DEM check or refinement on one of the emulators' training packings is refused
+    (:func:`confirm_seeds` says why)."""
+    shared = sorted(set(seeds) & set(TRAINING_SEEDS))
+    if shared:
+        raise ValueError(f"{where}: seeds {shared} are training packings of the emulators "
+                         f"(seeds {TRAINING_SEEDS[0]}..{TRAINING_SEEDS[-1]}); a DEM check "
+                         f"needs others, e.g. check_seeds(m) from {CHECK_SEED_BASE}")
+
+
 def confirm_seeds(k: int) -> tuple[int, ...]:
     """Packings of the DEM check for a lab of ``k`` replicates: m = 2k seeds, at least 6 and at
     most 24 (:data:`CONFIRM_SPECIMENS`), from :data:`CHECK_SEED_BASE` on (:func:`check_seeds`).
@@ -371,6 +381,7 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
     if len(seeds) < 2 or len(set(seeds)) != len(seeds):
         raise ValueError(f"seeds = {list(seeds)}: the DEM check needs at least 2 distinct "
                          "packings")
+    _not_training(seeds, "confirm")
     base = diagnosis.baseline.calibration
     b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base, store)
     p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
@@ -455,6 +466,7 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
     seeds = refine_seeds(confirmation.seeds) if seeds is None else tuple(int(s) for s in seeds)
+    _not_training(seeds, "refine")
     if set(seeds) & set(confirmation.seeds):
         raise ValueError(f"refine: seeds {list(seeds)} overlap the check's packings "
                          f"{list(confirmation.seeds)}; the refined runs need fresh ones")

@@ -327,3 +327,17 @@ def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_o
                       {**ex, "effects_tried": ["weibull"], "gap_after": 0.3,
                        "baseline": {**ex["baseline"], "significant_regions": []}}
                       )["shrink_refined"] == 0.875
+
+
+def test_a_resumed_check_redoes_a_diagnosis_whose_dem_check_ran_on_other_packings():
+    """Up to session 14 the DEM check ran on seeds 0 .. m - 1 (among them the emulators'
+    training packings 0..7); a resumed set keeps a stored diagnosis only if its check ran on
+    the packings the current rule gives its lab."""
+    from cohesion_sa.gap.pipeline import confirm_seeds
+
+    now = {"replicates": 5, "dem_confirmation": {"seeds": list(confirm_seeds(5))}}
+    old = {"replicates": 5, "dem_confirmation": {"seeds": list(range(10))}}
+    assert blind.checked_as_now(now) and not blind.checked_as_now(old)
+    assert blind.checked_as_now({"replicates": 5})  # no DEM check: nothing to redo
+    assert not blind.checked_as_now({"replicates": 20, "dem_confirmation": {
+        "seeds": list(confirm_seeds(5))}})  # the check sized for another lab

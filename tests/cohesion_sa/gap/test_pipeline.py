@@ -702,3 +702,17 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     else:
         assert result["verdict"] == "unexplained" and "dem_refined" not in result
         assert f"{top}'s DEM runs do not fit it" in result["summary"]
+
+
+def test_a_dem_check_on_the_emulators_training_packings_is_refused():
+    """Their packings' offsets are in the emulators' means (confirm_seeds says why): a check
+    or a refinement given such seeds is an error that names them."""
+    from types import SimpleNamespace
+
+    from cohesion_sa.gap.pipeline import _not_training, check_seeds, confirm
+
+    with pytest.raises(ValueError, match=r"seeds \[6, 7\] are training packings"):
+        confirm(SimpleNamespace(lab=None), "quick", seeds=(6, 7, 8, 9))
+    with pytest.raises(ValueError, match="refine: seeds"):
+        _not_training((0, 20), "refine")
+    _not_training(check_seeds(24), "confirm")  # the rule's own packings pass
