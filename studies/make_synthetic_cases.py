@@ -8,7 +8,7 @@ cases, their labels and the replicate-mean responses) are written too. Cases alr
 kept (delete a file to remake it), so an interrupted run resumes. All cases share the packing
 seeds seed..seed+K-1, so the DEM prepares each sample once and the effects differ from the
 baseline by the effect alone, not by other packings. The default seed 100 keeps every replicate
-off packing seed 0, on which the diagnosis's emulators are trained. Prints one JSON object.
+off packing seeds 0..7, on which the diagnosis's emulators are trained. Prints one JSON object.
 
     python studies/make_synthetic_cases.py [--out data/synthetic] [--replicates 5] [--seed 100]
 """
