@@ -469,63 +469,20 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
 
 
 # The vectorised particle-bond kernel. Bonds are taken in blocks of BLK: a scalar pass gathers
-# each bond's particle data into the scratch S and contiguous row copies add the bonds' state,
-# a branch-free pass over the block (which LLVM turns into SIMD code: every array it reads or
-# writes has one base pointer and compile-time row offsets, so no aliasing check defeats the
-# vectoriser) computes forces, new state and the break test into the scratch Q, a scalar pass
-# scatters the forces and handles breakage (σ and τ, with their square roots, only for a bond
-# that breaks), and row copies store the new state of the bonds still intact. Same law and
-# formulas as :func:`bond_chunk`.
+# each bond's particle data and state into the scratch S, a branch-free pass over the block
+# (which LLVM turns into SIMD code: every array it reads or writes has one base pointer and
+# compile-time row offsets, so no aliasing check defeats the vectoriser) computes forces, new
+# state and the break test into the scratch Q, and a scalar pass scatters the forces, stores
+# the state and handles breakage. Same law and formulas as :func:`bond_chunk`.
 BLK = BOND_BLOCK
-# rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0) -- gathered per
-# lane --, 13-15 s_t, 16-18 θ_t, 19 θ_n -- copied row by row (:func:`_rows_in`)
+# rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0), 13-15 s_t,
+# 16-18 θ_t, 19 θ_n
 N_S = 20
-N_GATHERED = 13
 # rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-12 s_t,
-# 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 F_n, 19 |M_t|², 20 |F_t|² (σ and τ from them on breakage)
-N_O = 21
+# 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 σ, 19 τ
+N_O = 20
 # rows of V (damped runs): the columns of BondArrays.viscous
 N_VISC = 9
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _rows_in(S, s_t, theta_t, theta_n, b0, m):
-    """Rows 13-19 of S from the state of bonds b0 .. b0 + m - 1 (lanes past m keep what they
-    held), one loop a row: each a contiguous copy that LLVM vectorises (unsigned indices, so
-    no negative-index wrap-around; rows indexed in place, no view per row)."""
-    base = np.uintp(b0)
-    for c_ in range(3):
-        c = np.uintp(c_)
-        for k_ in range(m):
-            k = np.uintp(k_)
-            S[np.uintp((13 + c_) * BLK) + k] = s_t[c, base + k]
-        for k_ in range(m):
-            k = np.uintp(k_)
-            S[np.uintp((16 + c_) * BLK) + k] = theta_t[c, base + k]
-    for k_ in range(m):
-        k = np.uintp(k_)
-        S[np.uintp(19 * BLK) + k] = theta_n[base + k]
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def _rows_out(Q, s_t, theta_t, theta_n, intact, b0, m):
-    """The new state of the intact bonds among b0 .. b0 + m - 1 from rows 10-16 of Q (the
-    others keep theirs), one loop a row as in :func:`_rows_in`."""
-    base = np.uintp(b0)
-    for c_ in range(3):
-        c = np.uintp(c_)
-        for k_ in range(m):
-            k = np.uintp(k_)
-            b = base + k
-            s_t[c, b] = Q[np.uintp((10 + c_) * BLK) + k] if intact[b] else s_t[c, b]
-        for k_ in range(m):
-            k = np.uintp(k_)
-            b = base + k
-            theta_t[c, b] = Q[np.uintp((13 + c_) * BLK) + k] if intact[b] else theta_t[c, b]
-    for k_ in range(m):
-        k = np.uintp(k_)
-        b = base + k
-        theta_n[b] = Q[np.uintp(16 * BLK) + k] if intact[b] else theta_n[b]
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
@@ -639,9 +596,8 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
         Q[17 * BLK + k] = (0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
                            + 0.5 * ktj * th_n * th_n
                            + 0.5 * kni * (thx * thx + thy * thy + thz * thz))
-        Q[18 * BLK + k] = f_n  # σ and τ are taken from these three for a bond that breaks
-        Q[19 * BLK + k] = mt2
-        Q[20 * BLK + k] = ft2
+        Q[18 * BLK + k] = f_n * inv_area + math.sqrt(mt2) * r_over_i
+        Q[19 * BLK + k] = math.sqrt(ft2) * inv_area + 0.5 * abs(m_n) * r_over_i
     return e_v
 
 
@@ -734,16 +690,18 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 S[10 * BLK + k] = om[1, j]
                 S[11 * BLK + k] = om[2, j]
                 S[12 * BLK + k] = 1.0
+                S[13 * BLK + k] = s_t[0, b]
+                S[14 * BLK + k] = s_t[1, b]
+                S[15 * BLK + k] = s_t[2, b]
+                S[16 * BLK + k] = theta_t[0, b]
+                S[17 * BLK + k] = theta_t[1, b]
+                S[18 * BLK + k] = theta_t[2, b]
+                S[19 * BLK + k] = theta_n[b]
             else:
-                # an idle lane: a unit separation keeps its (discarded) arithmetic finite (its
-                # rows 13-19 hold a finite state: a broken bond's frozen one, or past m the
-                # previous block's)
-                for r in range(N_GATHERED):
+                # an idle lane: a unit separation keeps its (discarded) arithmetic finite
+                for r in range(N_S):
                     S[r * BLK + k] = 0.0
                 S[k] = 1.0
-        # the bonds' own state, row by row (contiguous copies, which LLVM vectorises; a broken
-        # bond's frozen state goes in too, its lane inactive all the same)
-        _rows_in(S, s_t, theta_t, theta_n, b0, m)
         e_v += _bond_block_math(S, Q, K, b0, dt_inc, mom)
         if damped:
             _block_viscous(S, V, K, b0)
@@ -760,12 +718,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
             if Q[9 * BLK + k] > 0.0:
                 smax = K[K_SIGMA_MAX, b]
                 tmax = K[K_TAU_MAX, b]
-                # σ = F_n/A + |M_t| r_b/I, τ = |F_t|/A + |M_n| r_b/J, |M_n| = K_t J |θ_n|
-                inv_area = K[K_INV_AREA, b]
-                r_over_i = K[K_R_OVER_I, b]
-                m_n = -(K[K_KTJ, b] * mom) * Q[16 * BLK + k]
-                sigma = Q[18 * BLK + k] * inv_area + math.sqrt(Q[19 * BLK + k]) * r_over_i
-                tau = math.sqrt(Q[20 * BLK + k]) * inv_area + 0.5 * abs(m_n) * r_over_i
+                sigma = Q[18 * BLK + k]
+                tau = Q[19 * BLK + k]
                 mode = 1 if sigma * tmax >= tau * smax else 2  # the larger of sigma/NSL, tau/TSL
                 intact[b] = 0
                 bmode[b] = mode
@@ -791,6 +745,13 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
             if damped:
                 for c in range(N_VISC):
                     visc[b, c] = V[c * BLK + k]
+            s_t[0, b] = Q[10 * BLK + k]
+            s_t[1, b] = Q[11 * BLK + k]
+            s_t[2, b] = Q[12 * BLK + k]
+            theta_t[0, b] = Q[13 * BLK + k]
+            theta_t[1, b] = Q[14 * BLK + k]
+            theta_t[2, b] = Q[15 * BLK + k]
+            theta_n[b] = Q[16 * BLK + k]
             hx = Q[k]
             hy = Q[BLK + k]
             hz = Q[2 * BLK + k]
@@ -814,9 +775,6 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 out_tj[0, b] = Q[6 * BLK + k]
                 out_tj[1, b] = Q[7 * BLK + k]
                 out_tj[2, b] = Q[8 * BLK + k]
-        # the new state of the bonds still intact after the scatter (those that broke this step
-        # keep the state they broke from), row by row as it came in
-        _rows_out(Q, s_t, theta_t, theta_n, intact, b0, m)
     ch_acc[slot, 2] += e_v
     ch_acc[slot, 3] += e_r
     ch_acc[slot, 4] += n_t
