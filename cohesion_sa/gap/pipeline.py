@@ -259,8 +259,10 @@ def confirm_seeds(k: int) -> tuple[int, ...]:
     training packings' offsets: a check run on those packings (the rule up to session 14,
     seeds 0 .. m - 1, so 8 of a five-replicate lab's 10 specimens) shares that average with the
     calibration it checks, and its runs agree with the emulated point more than independent
-    specimens would, against the 1/k + 1/m scatter its statistic assumes. (Seen in session 14:
-    at K = 5 the refined runs on fresh packings lowered the median shrink from 0.89 to 0.78.)
+    specimens would, against the 1/k + 1/m scatter its statistic assumes. (Seen on the same
+    eight effect-free labs of blind check 2046, K = 20: at the emulated calibration three had a
+    check p below 0.05 on packings 0..23, five on 8..31; the refined runs of
+    :func:`dem_detection` kept every one "no gap", docs/STATUS.md #6 session 15.)
     """
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
         raise ValueError(f"k = {k!r}: the lab's replicate count, an integer >= 1")
