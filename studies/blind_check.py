@@ -257,6 +257,12 @@ def _row(spec, variant, res) -> dict:
         "case": spec["name"], "variant": variant, "effect": spec["effect"],
         "magnitude": spec["magnitude"], **{k: spec["params"][k] for k in ("YM", "NS", "NSL")},
         "verdict": res["verdict"], "best": res["best"],
+        # what the DEM check's first runs alone decided (before a second look; older
+        # diagnoses without one: the verdict)
+        "verdict_first_check": (res.get("first_check") or res)["verdict"],
+        "best_first_check": (res.get("first_check") or res)["best"],
+        "second_look": (res.get("dem_second_look") or {}).get("rule"),
+        "second_look_overturns": (res.get("dem_second_look") or {}).get("overturns"),
         "top_ranked": ranked[0] if ranked else None,
         "likelihood_ratio_top": res["candidates"][0]["likelihood_ratio"] if ranked else None,
         "evidence_p_top": res["candidates"][0]["evidence_p"] if ranked else None,
@@ -274,8 +280,9 @@ def _row(spec, variant, res) -> dict:
     }
 
 
-def score(rows) -> dict:
-    """The four scores of the issue from the per-diagnosis rows."""
+def score(rows, first_check: bool = False) -> dict:
+    """The four scores of the issue from the per-diagnosis rows (``first_check``: without the
+    nested scores of :func:`first_check_scores`)."""
     full = [r for r in rows if r["variant"] == "full"]
     none = [r for r in full if r["effect"] == "none"]
     eff = [r for r in full if r["effect"] != "none"]
@@ -326,7 +333,24 @@ def score(rows) -> dict:
         if full else None,
         "by_effect": by_effect,
         **identifiable_scores(rows),
+        **({} if first_check else {"first_check": first_check_scores(rows)}),
     }
+
+
+def first_check_scores(rows) -> dict:
+    """Top-1, no false alarm and "unexplained when removed" as the DEM check's first runs
+    alone decided them (``verdict_first_check``: before the second look of
+    :func:`cohesion_sa.gap.pipeline.second_look_refutes`), and how many answers the second
+    look changed."""
+    swapped = [{**r, "verdict": r.get("verdict_first_check", r["verdict"]),
+                "best": r.get("best_first_check", r["best"])} for r in rows]
+    sc = score(swapped, first_check=True)
+    changed = [r for r in rows if (r.get("verdict_first_check", r["verdict"]), r.get(
+        "best_first_check", r["best"])) != (r["verdict"], r["best"])]
+    return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")} | {
+        "changed_by_second_look": [f"{r['case']}:{r['variant']}:{r['effect']}:"
+                                   f"{r.get('verdict_first_check')}->{r['verdict']}"
+                                   + (f":{r['best']}" if r["best"] else "") for r in changed]}
 
 
 VETO_LEVELS = (None, 0.1, 0.2)
@@ -411,16 +435,21 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     else:
         ev, eb = res["verdict"], res["best"]
     arbiter = res.get("dem_arbiter")
-    if arbiter and arbiter.get("explains") and ev == "unexplained":
+    look = res.get("dem_second_look") or {}
+    # a candidate whose refined runs overturned a "no" of the first check's (second look)
+    second = look.get("candidate") if look.get("overturns") else None
+    if arbiter and (arbiter.get("explains") or second == arbiter["candidate"]) and (
+            ev == "unexplained"):
         # the DEM runs of the grey-band candidate decided it (pipeline.dem_settles); they ran
         # where the emulated verdict at the diagnosis' own closing level was "unexplained"
         ev, eb = "explained", arbiter["candidate"]
     det = res.get("dem_detection") or {}
     if (det.get("detects") and det.get("candidate") and not det.get("explains")
-            and ev == "explained" and eb == det["candidate"]):
+            and second != det["candidate"] and ev == "explained" and eb == det["candidate"]):
         ev, eb = "unexplained", None  # a DEM-detected gap its candidate's DEM runs missed
     conf = res.get("dem_confirmation") or {}
-    confirmed = (arbiter["candidate"] if arbiter and arbiter.get("explains")
+    confirmed = (arbiter["candidate"] if arbiter and (arbiter.get("explains")
+                                                      or second == arbiter["candidate"])
                  else veto["emulated_best"] if veto
                  else refuted["emulated_best"] if refuted else res["best"])
     if conf and eb != confirmed:
@@ -437,7 +466,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = "unexplained", None
     dem = (ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after"))
     # the range is read only where it decides: the runs miss the lab, the gap did not grow
-    if dem_refutes(*dem) or (dem_refutes(*dem, True) and _at_range_bound(res, eb)):
+    if eb != second and (dem_refutes(*dem) or (dem_refutes(*dem, True)
+                                                and _at_range_bound(res, eb))):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     if res.get("dem_refined") and (ev != "explained" or eb != res["best"]):

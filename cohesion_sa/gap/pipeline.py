@@ -426,6 +426,9 @@ class Refinement:
     gap_after: float
     p_before: float
     p_after: float
+    # the refined candidate's magnitude against an end of its range (at_range_bound), what the
+    # refutation rule reads when these runs decide (second_look_refutes)
+    extended_at_bound: bool = False
 
     @property
     def shrink(self) -> float:
@@ -435,21 +438,22 @@ class Refinement:
         return {"seeds": list(self.seeds), "baseline_params": self.baseline_params,
                 "extended_params": self.extended_params, "gap_before": self.gap_before,
                 "gap_after": self.gap_after, "shrink": self.shrink,
-                "p_before": self.p_before, "p_after": self.p_after}
+                "p_before": self.p_before, "p_after": self.p_after,
+                "extended_at_bound": self.extended_at_bound}
 
 
 def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base, model_sd,
                   seed, store):
-    """(params, curves, gap, p) of model ``effect`` (None: the baseline) recalibrated from
-    ``cal`` with its emulator corrected by ``runs`` (its DEM check's features there), run on
-    ``seeds``; gap and p on the baseline calibration ``base``'s yardstick."""
+    """(calibration, curves, gap, p) of model ``effect`` (None: the baseline) recalibrated
+    from ``cal`` with its emulator corrected by ``runs`` (its DEM check's features there), run
+    on ``seeds``; gap and p on the baseline calibration ``base``'s yardstick."""
     from .calibrate import two_sample_p_value
     from .refine import refined_calibration
 
     emulator = library.baseline if effect is None else library.candidates[effect]
     new = refined_calibration(emulator, cal, runs, lab, seed=seed)
     curves, gap, F = _dem_gap(library.config, effect, new.params, seeds, lab, base, store)
-    return new.params, curves, gap, two_sample_p_value(lab, F, base, model_sd, seed=seed)
+    return new, curves, gap, two_sample_p_value(lab, F, base, model_sd, seed=seed)
 
 
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
@@ -472,13 +476,30 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
     if set(seeds) & set(confirmation.seeds):
         raise ValueError(f"refine: seeds {list(seeds)} overlap the check's packings "
                          f"{list(confirmation.seeds)}; the refined runs need fresh ones")
-    par_b, b_curves, before, p_b = _refined_runs(library, None, base,
+    cal_b, b_curves, before, p_b = _refined_runs(library, None, base,
                                                  confirmation.baseline_features, seeds, lab,
                                                  base, model_sd, seed, store)
-    par_e, e_curves, after, p_e = _refined_runs(library, best.name, best.calibration,
+    cal_e, e_curves, after, p_e = _refined_runs(library, best.name, best.calibration,
                                                 confirmation.extended_features, seeds, lab,
                                                 base, model_sd, seed, store)
-    return Refinement(seeds, par_b, par_e, b_curves, e_curves, before, after, p_b, p_e)
+    bound = calibration_at_bound(cal_e, library.candidates[best.name].space,
+                                 library.baseline.space.names)
+    return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
+                      p_b, p_e, bool(bound))
+
+
+def second_look_refutes(refinement: Refinement) -> bool:
+    """The refutation rule (:func:`dem_refutes`) on the refined runs of :func:`refine`: the
+    named effect falls only if, recalibrated with its emulator corrected by its check's runs
+    and run on fresh packings, it still misses the lab at the gap level and is further from it
+    than the refined baseline, or is pinned at an end of its range there too
+    (``extended_at_bound``). :func:`diagnose_lab` asks it before a first check's refutation
+    or arbiter's "no" stands (the second look): the first runs judge each model at the point
+    its emulator chose, and where that emulator is off there a right effect misses the lab by
+    the emulator's error (seen in session 15's four blind sets: six right answers lost so,
+    Weibull, compliance and viscosity, each at an emulator-sized miss)."""
+    return dem_refutes("explained", refinement.gap_before, refinement.gap_after,
+                       refinement.p_after, refinement.extended_at_bound)
 
 
 DEM_GAP_LEVEL = 0.05
@@ -504,9 +525,10 @@ def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: Emu
         return None
     seeds = refine_seeds(confirmation.seeds)
     base = diagnosis.baseline.calibration
-    params, _, gap, p = _refined_runs(library, None, base, confirmation.baseline_features,
-                                      seeds, diagnosis.lab, base, model_sd, seed, store)
-    return {"p_before": confirmation.p_before, "seeds": list(seeds), "refined_params": params,
+    cal, _, gap, p = _refined_runs(library, None, base, confirmation.baseline_features,
+                                   seeds, diagnosis.lab, base, model_sd, seed, store)
+    return {"p_before": confirmation.p_before, "seeds": list(seeds),
+            "refined_params": cal.params,
             "gap_refined": gap, "p_refined": p, "level": DEM_GAP_LEVEL,
             "detects": bool(p < DEM_GAP_LEVEL)}
 
@@ -641,7 +663,12 @@ def at_range_bound(candidate: CandidateResult, space: ParameterSpace,
     effect adds to ``baseline_names``. The lower end is no effect at all, the upper one as much
     as the library holds; either way, a candidate pinned there whose DEM runs miss the lab
     cannot be recalibrated within its range to close the gap (:func:`dem_refutes`)."""
-    cal = candidate.calibration
+    return calibration_at_bound(candidate.calibration, space, baseline_names)
+
+
+def calibration_at_bound(cal, space: ParameterSpace, baseline_names: Sequence[str]) -> bool:
+    """:func:`at_range_bound` of a calibration ``cal`` (a
+    :class:`cohesion_sa.gap.calibrate.Calibration` in ``space``)."""
     base = set(baseline_names)
     return any(magnitude_at_bound(space[n], float(cal.x[i]), cal.interval[i])
                for i, n in enumerate(space.names) if n not in base)
@@ -906,6 +933,18 @@ def summary_text(result: dict) -> str:
                      f"a gap the emulators missed{tried}" if det["detects"] else
                      f"{runs}, but not those of {refined}: the emulators' calibration error, "
                      "not a gap")
+    look = result.get("dem_second_look")
+    if look:  # after the line of the rule it reconsidered (refutation, arbiter, detection)
+        runs = (f"p = {look['p_after']:.3g}, gap {look['gap_before']:.2f} -> "
+                f"{look['gap_after']:.2f}")
+        at = 2 if lines[1].startswith("the emulators") else 1
+        lines.insert(at, f"second look at {look['candidate']}: its first DEM runs (at the "
+                     "emulators' calibration) did not fit the lab; with it and the baseline "
+                     "recalibrated, their emulators corrected by those runs, its runs on "
+                     f"{len(look['seeds'])} fresh packings "
+                     + (f"fit it ({runs}): the first miss was the emulator's error, and "
+                        f"{look['candidate']} stands" if look["overturns"] else
+                        f"do not fit it either ({runs})"))
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -955,6 +994,23 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
         "null p-value; the interval is the Laplace approximation at the best point, nan where "
         "the misfit is flat there)", "", *cands,
         "", "![overlay](overlay.png)", ""])
+
+
+def _settles(refinement: Refinement | None) -> bool:
+    """:func:`dem_settles` on a refinement's runs (False without one)."""
+    return refinement is not None and dem_settles(refinement.gap_before, refinement.gap_after,
+                                                  refinement.p_after)
+
+
+def _veto_and_refute(settled: Diagnosis, conf: Confirmation | None, library: EmulatorLibrary):
+    """(the check's power, the diagnosis after :func:`dem_veto`, whether its best candidate is
+    :func:`at_range_bound`, the diagnosis after :func:`dem_refute` as well)."""
+    power = veto_power(settled, conf) if conf is not None else None
+    vetoed = dem_veto(settled, conf, power)
+    best = vetoed.best_candidate
+    saturated = (conf is not None and best is not None and at_range_bound(
+        best, library.candidates[best.name].space, library.baseline.space.names))
+    return power, vetoed, saturated, dem_refute(vetoed, conf, saturated)
 
 
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
@@ -1008,13 +1064,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     conf = (confirm(trial if trial is not None else emulated, library.config, seeds=seeds,
                     model_sd=library.baseline.replicate_sd, seed=seed, store=store)
             if confirm_runs else None)
-    arbiter, settled = None, emulated
-    detection = (dem_detection(emulated, conf, library, model_sd=library.baseline.replicate_sd,
-                               seed=seed, store=store)
+    refine_kw = {"model_sd": library.baseline.replicate_sd, "seed": seed, "store": store}
+    # ``first``: what the check's first runs alone decide; ``second``: the refinement whose
+    # fresh runs overturned a "no" of theirs (the second look, second_look_refutes)
+    arbiter, settled, first, second, look = None, emulated, emulated, None, None
+    detection = (dem_detection(emulated, conf, library, **refine_kw)
                  if conf is not None and refine_runs and trial is None else None)
     refined_seeds = None
     if detection is not None and detection["detects"]:
-        settled = dem_detected(emulated)
+        settled = first = dem_detected(emulated)
         # the refined baseline's runs decided that the gap stands: a shrink measured on them
         # would start from runs kept because they missed, so refine() takes a third block
         refined_seeds = refine_seeds(tuple(conf.seeds) + tuple(detection["seeds"]),
@@ -1027,7 +1085,13 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
             detection.update(candidate=settled.best, explains=dem_settles(
                 conf.gap_before, conf.gap_after, conf.p_after))
             if not detection["explains"]:
-                settled = dataclasses.replace(settled, verdict="unexplained", best=None)
+                first = dataclasses.replace(settled, verdict="unexplained", best=None)
+                look = ("detection", settled.best, refine(settled, conf, library,
+                                                          seeds=refined_seeds, **refine_kw))
+                if _settles(look[2]):
+                    second = look[2]
+                else:
+                    settled = first
     drawn = conf
     if trial is not None:
         arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
@@ -1035,18 +1099,30 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                    "p_after": conf.p_after, "level": CLOSE_LEVEL,
                    "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}
         if arbiter["explains"]:
-            settled = trial
-        else:  # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
-            conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
-                                       p_after=float("nan"), extended_features=None)
-    power = veto_power(settled, conf) if conf is not None else None
-    vetoed = dem_veto(settled, conf, power)
-    best = vetoed.best_candidate
-    saturated = (conf is not None and best is not None and at_range_bound(
-        best, library.candidates[best.name].space, library.baseline.space.names))
-    d = dem_refute(vetoed, conf, saturated)
-    refined = (refine(d, conf, library, model_sd=library.baseline.replicate_sd, seed=seed,
-                      store=store, seeds=refined_seeds)
+            settled = first = trial
+        else:
+            if refine_runs:
+                look = ("arbiter", grey.name, refine(trial, conf, library, **refine_kw))
+                if _settles(look[2]):
+                    settled, second = trial, look[2]
+            if second is None:
+                # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
+                conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
+                                           p_after=float("nan"), extended_features=None)
+    power, vetoed, saturated, d = _veto_and_refute(settled, conf, library)
+    first_d = d if first is settled else _veto_and_refute(first, conf, library)[3]
+    if d is not vetoed and second is not None:
+        d = vetoed  # refined runs that settled the arbiter's or the detection's "no" fit the lab
+    elif d is not vetoed and refine_runs:
+        # refuted by the check's first runs: the refined runs decide (second_look_refutes)
+        look = ("refutation", vetoed.best, refine(vetoed, conf, library, seeds=refined_seeds,
+                                                  **refine_kw))
+        if look[2] is not None and not second_look_refutes(look[2]):
+            d, second = vetoed, look[2]
+    if second is not None and d.verdict != "explained":
+        second = None  # vetoed after the arbiter's or the detection's second look
+    refined = (second if second is not None else
+               refine(d, conf, library, seeds=refined_seeds, **refine_kw)
                if conf is not None and refine_runs else None)
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
@@ -1066,6 +1142,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,
                                  "at_range_bound": bool(saturated)}
+    if look is not None and look[2] is not None:
+        rule, name, ref = look
+        result["dem_second_look"] = {"rule": rule, "candidate": name,
+                                     "overturns": second is ref, **ref.to_dict()}
+    if conf is not None:
+        result["first_check"] = {"verdict": first_d.verdict, "best": first_d.best}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
     if conf is not None:

@@ -261,6 +261,43 @@ def test_rescoring_refutes_a_candidate_at_its_ranges_end_whose_dem_runs_miss():
     assert blind.at_levels(named((None, None), 0.005), 0.1)["best"] == "residual"
 
 
+def test_a_second_look_that_overturned_a_refutation_is_kept_and_scored_both_ways():
+    """A candidate pinned at its range's end whose first DEM runs missed (p_after 0.005) but
+    whose refined runs fit: the diagnosis kept it (dem_second_look overturns), so rescoring at
+    its own levels keeps it too; without the overturn the same record is refuted. The rows
+    carry the first check's answer, and the scores give both."""
+    r = _result("explained", "residual", 0.001, 0.0003, 0.005)
+    r["dem_confirmation"].update(gap_before=0.65, gap_after=0.49)
+    r["candidates"] = [{"name": "residual", "supported": True, "p_value": 0.3,
+                        "likelihood_ratio": 30.0, "evidence_p": 0.0001,
+                        "params": {"YM": 34.0, "NS": 8.9e8, "NSL": 430.0,
+                                   "residual_fraction": 0.5},
+                        "params_interval": {"residual_fraction": [0.4, 0.5]}}]
+    r["dem_second_look"] = {"rule": "refutation", "candidate": "residual", "overturns": True}
+    r["first_check"] = {"verdict": "unexplained", "best": None}
+    assert blind.at_levels(r, 0.1)["best"] == "residual"
+    r["dem_second_look"]["overturns"] = False
+    assert blind.at_levels(r, 0.1)["verdict"] == "unexplained"
+    spec = {"name": "a", "effect": "residual", "magnitude": 0.5,
+            "params": {"YM": 40, "NS": 1e9, "NSL": 500}}
+    full = {**r, "effects_tried": ["residual"], "gap_after": 0.3,
+            "baseline": {**r["baseline"], "significant_regions": []}}
+    row = blind._row(spec, "full", full)
+    assert (row["verdict"], row["verdict_first_check"]) == ("explained", "unexplained")
+    assert row["second_look"] == "refutation"
+    rows = [row, blind._row({**spec, "name": "b", "effect": "none"}, "full",
+                            {**full, "verdict": "no_gap", "best": None,
+                             "first_check": {"verdict": "no_gap", "best": None}})]
+    sc = blind.score(rows)
+    assert sc["top1_accuracy"] == 1.0 and sc["first_check"]["top1_accuracy"] == 0.0
+    assert sc["first_check"]["no_false_alarm"] == 1.0
+    assert sc["first_check"]["changed_by_second_look"] == [
+        "a:full:residual:unexplained->explained:residual"]
+    # a diagnosis made before the second look: its verdict is its first check's
+    old = {k: v for k, v in full.items() if k not in ("first_check", "dem_second_look")}
+    assert blind._row(spec, "full", old)["verdict_first_check"] == "explained"
+
+
 def test_rescoring_keeps_an_answer_the_dem_arbiter_gave():
     """A grey-band candidate (emulated misfit p 0.034, short of the 0.05 closing level) whose
     DEM runs fit the lab: the diagnosis says "explained", and rescoring at the diagnosis' own

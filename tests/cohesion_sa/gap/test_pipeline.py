@@ -575,6 +575,63 @@ def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, lib
     assert result["verdict"] == "explained" and "dem_refuted" not in result
 
 
+@pytest.mark.parametrize("candidate_runs, overturns", [("scaled", True), ("inert", False)])
+def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, monkeypatch,
+                                                           candidate_runs, overturns):
+    """The emulators name residual cohesion for a lab with a residual tail, and its magnitude
+    is taken as pinned at its range's end (at_range_bound patched), so a first check whose runs
+    miss the lab refutes it. Its stub DEM runs carry 20 % more force than the emulators say
+    ("scaled": an error the recalibration absorbs; the refined runs on packings 18..27 fit, the
+    refutation is overturned and residual stands, with the refinement that decided reported) or
+    no residual tail at all whatever the magnitude ("inert": the refined runs miss too, the
+    refutation stands, the second look recorded with it). The first check's own answer is kept
+    beside the final one."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+        if effect is None or candidate_runs == "inert":
+            f = family(u, k, f_p, soft)
+        else:
+            f = 1.2 * family(u, k, f_p, soft, c=params["c"])
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(pl, "at_range_bound", lambda *a: True)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          out_dir=tmp_path / "out")
+    conf, look = result["dem_confirmation"], result["dem_second_look"]
+    assert conf["p_after"] < pl.GAP_LEVEL  # the first runs refute it
+    assert result["first_check"] == {"verdict": "unexplained", "best": None}
+    assert look["rule"] == "refutation" and look["candidate"] == "residual"
+    assert look["seeds"] == list(range(18, 28)) and look["overturns"] is overturns
+    assert ("residual", tuple(range(18, 28))) in seen
+    if overturns:
+        assert result["verdict"] == "explained" and result["best"] == "residual"
+        assert "dem_refuted" not in result and not pl.second_look_refutes(
+            pl.Refinement(tuple(look["seeds"]), {}, {}, [], [], look["gap_before"],
+                          look["gap_after"], look["p_before"], look["p_after"],
+                          look["extended_at_bound"]))
+        assert result["dem_refined"]["p_after"] == look["p_after"]
+        assert seen.count(("residual", tuple(range(18, 28)))) == 1  # not run twice
+        assert "the first miss was the emulator's error" in result["summary"]
+    else:
+        assert result["verdict"] == "unexplained" and result["dem_refuted"]
+        assert "dem_refined" not in result and look["p_after"] < pl.GAP_LEVEL
+        assert "do not fit it either" in result["summary"]
+    assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
+    plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                         refine_runs=False)
+    assert plain["verdict"] == "unexplained" and "dem_second_look" not in plain
+
+
 def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, library,
                                                                    monkeypatch):
     """The DEM-corrected recalibration (pipeline.refine), wired: the "DEM" is the emulators'
@@ -652,14 +709,18 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     assert plain["verdict"] == "no_gap" and "dem_detection" not in plain
 
 
-@pytest.mark.parametrize("candidate_runs, explains", [("fit", True), ("miss", False)])
+@pytest.mark.parametrize("candidate_runs, explains, overturns",
+                         [("fit", True, None), ("scaled", False, True), ("inert", False, False)])
 def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
-        tmp_path, library, monkeypatch, candidate_runs, explains):
+        tmp_path, library, monkeypatch, candidate_runs, explains, overturns):
     """A DEM-detected gap (the baseline's stub DEM runs carry a tail no parameter makes) with a
     candidate the emulators support at the closed-testing level (its evidence p set to 0.005):
     it is named only if its own DEM runs fit the lab (as the arbiter decides), and the refined
     shrink is then measured on a third block of packings (28..37), not on the runs that decided
-    the gap stands (18..27)."""
+    the gap stands (18..27). Runs that miss at first get a second look on that third block:
+    30 % more force ("scaled") is an emulator-sized error the recalibration absorbs, so the
+    refined runs fit and the candidate stands; a candidate whose DEM runs carry the baseline's
+    tail whatever its magnitude ("inert") misses there too and the gap stays unexplained."""
     import dataclasses
 
     import cohesion_sa.gap.pipeline as pl
@@ -679,7 +740,7 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
         seen.append((effect, tuple(seeds)))
         u = np.linspace(0, 4.0, 200)
         k, f_p, soft = params["k"], params["F_p"], params["soft"]
-        if effect is None:
+        if effect is None or candidate_runs == "inert":
             f = family(u, k, f_p, soft, c=0.3)
         else:
             kw = {"c": params["c"]} if "c" in params else {"a": params["a"]}
@@ -694,14 +755,28 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     top = result["candidates"][0]["name"]
     assert det["detects"] and det["candidate"] == top and det["explains"] is explains
     assert (top, tuple(range(8, 18))) in seen  # the candidate ran on the check's packings
+    look = result.get("dem_second_look")
     if explains:
+        assert look is None and result["first_check"] == {"verdict": "explained", "best": top}
+    else:
+        assert look["rule"] == "detection" and look["candidate"] == top
+        assert look["seeds"] == list(range(28, 38)) and look["overturns"] is overturns
+        assert result["first_check"] == {"verdict": "unexplained", "best": None}
+        assert "second look at " + top in result["summary"]
+    if explains or overturns:
         assert result["verdict"] == "explained" and result["best"] == top
         assert result["dem_refined"]["seeds"] == list(range(28, 38))
         assert (None, tuple(range(28, 38))) in seen and (top, tuple(range(28, 38))) in seen
-        assert f"{top}'s DEM runs fit it" in result["summary"]
-    else:
+        assert f"{top}'s DEM runs " + ("fit it" if explains else "do not fit it") in (
+            result["summary"])
+    if overturns:  # the refinement that decided is the one reported, not run again
+        assert result["dem_refined"]["gap_after"] == look["gap_after"]
+        assert look["p_after"] >= pl.CLOSE_LEVEL and "stands" in result["summary"]
+        assert seen.count((top, tuple(range(28, 38)))) == 1
+    if not (explains or overturns):
         assert result["verdict"] == "unexplained" and "dem_refined" not in result
         assert f"{top}'s DEM runs do not fit it" in result["summary"]
+        assert "do not fit it either" in result["summary"]
 
 
 def test_a_dem_check_on_the_emulators_training_packings_is_refused():
