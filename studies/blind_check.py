@@ -413,7 +413,39 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
     (:func:`emulated_answer`; None: the diagnosis' own), the refutation rule applied last as
     in the diagnosis (:func:`cohesion_sa.gap.pipeline.dem_refutes`; also to diagnoses made
     before it existed): a function of the candidates, the baseline's emulated fit and the DEM
-    gaps and p-values, all in the diagnosis JSON."""
+    gaps and p-values, all in the diagnosis JSON. A second look
+    (:func:`second_look_candidate`) is judged by the current rule from its runs' numbers, and
+    ``first_check`` is the same rescoring without it."""
+
+    if res.get("dem_second_look"):
+        first = at_levels({**res, "dem_second_look": None}, veto_level, close_level, fit_level)
+        return {**_at_levels(res, veto_level, close_level, fit_level),
+                "first_check": {"verdict": first["verdict"], "best": first["best"]}}
+    out = _at_levels(res, veto_level, close_level, fit_level)
+    return {**out, "first_check": {"verdict": out["verdict"], "best": out["best"]}}
+
+
+def second_look_candidate(res: dict) -> str | None:
+    """The candidate whose second look (``dem_second_look``, :func:`cohesion_sa.gap.pipeline.
+    diagnose_lab`) turns a "no" of the first check's runs, by the current rule on its refined
+    runs' numbers (:func:`cohesion_sa.gap.pipeline.second_look_refutes` for a refutation,
+    :func:`cohesion_sa.gap.pipeline.dem_settles` for the arbiter and the detection); None
+    without one, or where they do not."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+    from cohesion_sa.gap.pipeline import dem_settles
+
+    look = res.get("dem_second_look") or {}
+    if not look:
+        return None
+    if look["rule"] == "refutation":
+        ok = bool(look["p_after"] >= GAP_LEVEL)
+    else:
+        ok = dem_settles(look["gap_before"], look["gap_after"], look["p_after"])
+    return look["candidate"] if ok else None
+
+
+def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
+    """:func:`at_levels` with the second look as the record has it."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.pipeline import (
         CONFIRM_LEVEL,
@@ -436,8 +468,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
         ev, eb = res["verdict"], res["best"]
     arbiter = res.get("dem_arbiter")
     look = res.get("dem_second_look") or {}
-    # a candidate whose refined runs overturned a "no" of the first check's (second look)
-    second = look.get("candidate") if look.get("overturns") else None
+    # a candidate whose refined runs overturn a "no" of the first check's (second look)
+    second = second_look_candidate(res)
     if arbiter and (arbiter.get("explains") or second == arbiter["candidate"]) and (
             ev == "unexplained"):
         # the DEM runs of the grey-band candidate decided it (pipeline.dem_settles); they ran
@@ -462,7 +494,8 @@ def at_levels(res: dict, veto_level, close_level=None, fit_level=None) -> dict:
             power=dem_check_power(res["gap_before"], res["replicates"], len(conf["seeds"]),
                                   len(res["baseline"]["features"]), veto_level)):
         ev, eb = "no_gap", None
-    if leaves_gap(ev, conf.get("p_after"), close_level):
+    if leaves_gap(ev, look["p_after"] if eb is not None and eb == second
+                  else conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
     dem = (ev, conf.get("gap_before"), conf.get("gap_after"), conf.get("p_after"))
     # the range is read only where it decides: the runs miss the lab, the gap did not grow
@@ -601,7 +634,7 @@ def rescore(out_dirs) -> dict:
     keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
             "median_shrink_refined",
             "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
-            "detectable_share")
+            "detectable_share", "first_check")
     out, pooled = {}, []
     for d in map(Path, out_dirs):
         specs_file = d / "specs.json"

@@ -85,8 +85,9 @@ def diagnose(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
     no_refine: Annotated[bool, typer.Option(
         "--no-refine", help="Skip the DEM-refined calibrations: the refined gap before and "
-        "after of an explained answer, and the check of a gap only the DEM runs show (which "
-        "can turn a 'no gap' into a gap).")] = False,
+        "after of an explained answer, the check of a gap only the DEM runs show (which "
+        "can turn a 'no gap' into a gap), and the second look before the DEM turns a named "
+        "effect down.")] = False,
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,

@@ -489,17 +489,21 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
 
 
 def second_look_refutes(refinement: Refinement) -> bool:
-    """The refutation rule (:func:`dem_refutes`) on the refined runs of :func:`refine`: the
-    named effect falls only if, recalibrated with its emulator corrected by its check's runs
-    and run on fresh packings, it still misses the lab at the gap level and is further from it
-    than the refined baseline, or is pinned at an end of its range there too
-    (``extended_at_bound``). :func:`diagnose_lab` asks it before a first check's refutation
-    or arbiter's "no" stands (the second look): the first runs judge each model at the point
-    its emulator chose, and where that emulator is off there a right effect misses the lab by
-    the emulator's error (seen in session 15's four blind sets: six right answers lost so,
-    Weibull, compliance and viscosity, each at an emulator-sized miss)."""
-    return dem_refutes("explained", refinement.gap_before, refinement.gap_after,
-                       refinement.p_after, refinement.extended_at_bound)
+    """Whether a refutation by the check's first runs (:func:`dem_refutes`) stands after the
+    second look: the named effect and the baseline recalibrated with their emulators corrected
+    by those runs (:func:`refine`) and run on fresh packings, the effect's runs still miss the
+    lab at the gap level (:data:`cohesion_sa.gap.diagnose.GAP_LEVEL`). To overturn a
+    refutation its refined runs must fit: a lower bar than the arbiter's (:func:`dem_settles`,
+    which also wants them nearer than the baseline's) because the emulators had named it,
+    and a higher one than the first refutation's, which lets an interior candidate whose runs
+    miss stand where it shrinks the gap. :func:`diagnose_lab` asks it, and :func:`dem_settles`
+    on the refined runs for the arbiter's and the detection's "no" (the second look): the first
+    runs judge each model at the point its emulator chose, and where that emulator is off there
+    a right effect misses the lab by the emulator's error (seen in session 15's four blind
+    sets: six right answers lost so, Weibull, compliance and viscosity, each at an
+    emulator-sized miss). ``extended_at_bound`` is reported, not read: a refined magnitude
+    still at its range's end whose runs fit is an answer, not a saturated miss."""
+    return not bool(refinement.p_after >= GAP_LEVEL)
 
 
 DEM_GAP_LEVEL = 0.05
@@ -939,7 +943,7 @@ def summary_text(result: dict) -> str:
                 f"{look['gap_after']:.2f}")
         at = 2 if lines[1].startswith("the emulators") else 1
         lines.insert(at, f"second look at {look['candidate']}: its first DEM runs (at the "
-                     "emulators' calibration) did not fit the lab; with it and the baseline "
+                     "emulators' calibration) turned it down; with it and the baseline "
                      "recalibrated, their emulators corrected by those runs, its runs on "
                      f"{len(look['seeds'])} fresh packings "
                      + (f"fit it ({runs}): the first miss was the emulator's error, and "
@@ -1031,7 +1035,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     their emulators corrected by the DEM check's runs and run again on fresh packings
     (:func:`refine`): the refined gap before and after (``dem_refined``); and an emulated "no
     gap" whose DEM check misses the lab is checked so (:func:`dem_detection`), which can turn
-    it into a gap. False skips both.
+    it into a gap. Before the check's first runs turn a named effect down (the refutation,
+    the arbiter's or the detection's "no"), the same refinement of both models decides
+    (:func:`second_look_refutes`, :func:`dem_settles` on its runs): ``dem_second_look`` in the
+    result, ``first_check`` what the first runs alone decided. False skips all three.
     """
     from .synth import read_lab, read_lab_curves
 
@@ -1101,7 +1108,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         if arbiter["explains"]:
             settled = first = trial
         else:
-            if refine_runs:
+            # no second look where the veto takes the gap away whatever the candidate's runs
+            if refine_runs and not vetoes(trial.verdict, trial.baseline.fits, conf.p_before,
+                                          power=veto_power(trial, conf)):
                 look = ("arbiter", grey.name, refine(trial, conf, library, **refine_kw))
                 if _settles(look[2]):
                     settled, second = trial, look[2]

@@ -273,11 +273,22 @@ def test_a_second_look_that_overturned_a_refutation_is_kept_and_scored_both_ways
                         "params": {"YM": 34.0, "NS": 8.9e8, "NSL": 430.0,
                                    "residual_fraction": 0.5},
                         "params_interval": {"residual_fraction": [0.4, 0.5]}}]
-    r["dem_second_look"] = {"rule": "refutation", "candidate": "residual", "overturns": True}
+    r["dem_second_look"] = {"rule": "refutation", "candidate": "residual", "overturns": True,
+                            "gap_before": 0.7, "gap_after": 0.2, "p_after": 0.3}
     r["first_check"] = {"verdict": "unexplained", "best": None}
-    assert blind.at_levels(r, 0.1)["best"] == "residual"
-    r["dem_second_look"]["overturns"] = False
-    assert blind.at_levels(r, 0.1)["verdict"] == "unexplained"
+    again = blind.at_levels(r, 0.1)
+    assert again["best"] == "residual"
+    assert again["first_check"] == {"verdict": "unexplained", "best": None}  # rescored too
+    # judged by the current rule from the refined runs' numbers: a miss at the gap level
+    # (p 0.004) does not overturn, whatever the record says
+    missed = {**r, "dem_second_look": {**r["dem_second_look"], "p_after": 0.004}}
+    assert blind.second_look_candidate(missed) is None
+    assert blind.at_levels(missed, 0.1)["verdict"] == "unexplained"
+    assert blind.second_look_candidate(r) == "residual"
+    # an arbiter's look is judged as the arbiter judges (fit at 0.05 and nearer)
+    arb = {"rule": "arbiter", "candidate": "weibull", "gap_before": 0.9, "gap_after": 0.4}
+    assert blind.second_look_candidate({"dem_second_look": {**arb, "p_after": 0.2}}) == "weibull"
+    assert blind.second_look_candidate({"dem_second_look": {**arb, "p_after": 0.02}}) is None
     spec = {"name": "a", "effect": "residual", "magnitude": 0.5,
             "params": {"YM": 40, "NS": 1e9, "NSL": 500}}
     full = {**r, "effects_tried": ["residual"], "gap_after": 0.3,

@@ -553,6 +553,62 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
 
 
+@pytest.mark.parametrize("vetoed", [False, True])
+def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
+        tmp_path, library, monkeypatch, vetoed):
+    """A grey-band residual candidate (as above) whose stub DEM runs carry 20 % more force than
+    its emulator says: the arbiter's first runs miss (p_after < 0.05), the refined runs on
+    packings 18..27 fit and are nearer than the refined baseline's, so residual is named, the
+    first check's answer ("unexplained") kept beside it. Where the veto would take the gap
+    away whatever the candidate's runs (``vetoes`` patched), no second look is run."""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    real = pl.diagnose
+
+    def grey(*a, **k):
+        d = real(*a, **k)
+        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=0.03))
+                 if c.name == "residual" else c for c in d.candidates]
+        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+        f = (family(u, k, f_p, soft) if effect is None
+             else 1.2 * family(u, k, f_p, soft, c=params["c"]))
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "diagnose", grey)
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    if vetoed:
+        monkeypatch.setattr(pl, "vetoes", lambda *a, **k: True)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    arb = result["dem_arbiter"]
+    assert arb["candidate"] == "residual" and arb["explains"] is False
+    assert arb["p_after"] < pl.CLOSE_LEVEL  # the first runs miss
+    if vetoed:
+        assert result["verdict"] == "no_gap" and "dem_second_look" not in result
+        assert not any(s == tuple(range(18, 28)) for _, s in seen)  # no refined runs at all
+        assert result["dem_confirmation"]["gap_after"] is None
+        return
+    look = result["dem_second_look"]
+    assert look["rule"] == "arbiter" and look["overturns"] is True
+    assert look["seeds"] == list(range(18, 28)) and look["p_after"] >= pl.CLOSE_LEVEL
+    assert look["gap_after"] < look["gap_before"]
+    assert result["verdict"] == "explained" and result["best"] == "residual"
+    assert result["first_check"] == {"verdict": "unexplained", "best": None}
+    assert result["dem_refined"]["p_after"] == look["p_after"]
+    assert "second look at residual" in result["summary"]
+
+
 def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, library,
                                                                    monkeypatch):
     """The wiring of the saturation part: the named effect's DEM runs shrink the gap but miss the
