@@ -553,6 +553,17 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
 
 
+def stub_dem(seen, force):
+    """A stand-in for ``pipeline._dem_runs``: the curve ``force(effect, params, u)`` on every
+    packing asked for, (effect, packings) of each call appended to ``seen``."""
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        curve = np.column_stack([u, force(effect, params, u)])
+        return [curve] * len(seeds), [float("nan")] * len(seeds)
+    return runs
+
+
 @pytest.mark.parametrize("vetoed", [False, True])
 def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
         tmp_path, library, monkeypatch, vetoed):
@@ -575,18 +586,13 @@ def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
                  if c.name == "residual" else c for c in d.candidates]
         return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
 
+    def force(effect, p, u):
+        return (family(u, p["k"], p["F_p"], p["soft"]) if effect is None
+                else 1.2 * family(u, p["k"], p["F_p"], p["soft"], c=p["c"]))
+
     seen = []
-
-    def runs(config, effect, params, seeds, store=None):
-        seen.append((effect, tuple(seeds)))
-        u = np.linspace(0, 4.0, 200)
-        k, f_p, soft = params["k"], params["F_p"], params["soft"]
-        f = (family(u, k, f_p, soft) if effect is None
-             else 1.2 * family(u, k, f_p, soft, c=params["c"]))
-        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
-
     monkeypatch.setattr(pl, "diagnose", grey)
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
     if vetoed:
         monkeypatch.setattr(pl, "vetoes", lambda *a, **k: True)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
@@ -646,19 +652,13 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
 
     from .test_diagnose import family
 
-    seen = []
-
-    def runs(config, effect, params, seeds, store=None):
-        seen.append((effect, tuple(seeds)))
-        u = np.linspace(0, 4.0, 200)
-        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+    def force(effect, p, u):
         if effect is None or candidate_runs == "inert":
-            f = family(u, k, f_p, soft)
-        else:
-            f = 1.2 * family(u, k, f_p, soft, c=params["c"])
-        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+            return family(u, p["k"], p["F_p"], p["soft"])
+        return 1.2 * family(u, p["k"], p["F_p"], p["soft"], c=p["c"])
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    seen = []
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
     monkeypatch.setattr(pl, "at_range_bound", lambda *a: True)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
@@ -790,21 +790,16 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
         top = dataclasses.replace(d.candidates[0], evidence_p=0.005)
         return dataclasses.replace(d, candidates=[top, *d.candidates[1:]])
 
-    seen = []
-
-    def runs(config, effect, params, seeds, store=None):
-        seen.append((effect, tuple(seeds)))
-        u = np.linspace(0, 4.0, 200)
-        k, f_p, soft = params["k"], params["F_p"], params["soft"]
+    def force(effect, p, u):
         if effect is None or candidate_runs == "inert":
-            f = family(u, k, f_p, soft, c=0.3)
-        else:
-            kw = {"c": params["c"]} if "c" in params else {"a": params["a"]}
-            f = family(u, k, f_p, soft, **kw) * (1.0 if candidate_runs == "fit" else 1.3)
-        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+            return family(u, p["k"], p["F_p"], p["soft"], c=0.3)
+        kw = {"c": p["c"]} if "c" in p else {"a": p["a"]}
+        return family(u, p["k"], p["F_p"], p["soft"], **kw) * (
+            1.0 if candidate_runs == "fit" else 1.3)
 
+    seen = []
     monkeypatch.setattr(pl, "diagnose", diagnose)
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
