@@ -1109,8 +1109,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
             settled = first = trial
         else:
             # no second look where the veto takes the gap away whatever the candidate's runs
-            if refine_runs and not vetoes(trial.verdict, trial.baseline.fits, conf.p_before,
-                                          power=veto_power(trial, conf)):
+            if refine_runs and dem_veto(trial, conf) is trial:
                 look = ("arbiter", grey.name, refine(trial, conf, library, **refine_kw))
                 if _settles(look[2]):
                     settled, second = trial, look[2]
