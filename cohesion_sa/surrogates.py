@@ -33,6 +33,7 @@ the parameter space, so a saved file answers physical queries on its own.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -194,6 +195,29 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
                 self, X, y_response, folds=CV_FOLDS, repeats=CV_REPEATS,
                 random_state=self._cv_seed()).calibration
         return self
+
+    def with_runs(self, X, y) -> GPSurrogate:
+        """A copy conditioned on further runs ``X`` (n, d; design coordinates), ``y`` (n,): the
+        same fitted kernel, noise and scale (no hyperparameter is fitted again), its training
+        set the old one plus these. So the latent posterior is this one's updated by Bayes'
+        rule: near the new runs it moves towards them by its own uncertainty against their
+        noise, and where it is unaffected by them (beyond its length scales) it is unchanged.
+        A conformal interval calibration (``intervals="cv"``) is not carried over: it was
+        measured on the old training set."""
+        check_is_fitted(self, "gp_")
+        X, y = validate_data(self, X, y, reset=False, y_numeric=True, dtype=np.float64)
+        if self.log_y and np.any(y <= 0):
+            raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
+        z = (self.transform_y(y) - self.y_mean_) / self.y_scale_
+        gp = GaussianProcessRegressor(self.kernel_, alpha=1e-10, optimizer=None,
+                                      normalize_y=False)
+        gp.fit(np.vstack([self.X_train_unit_, self._unit(X)]),
+               np.concatenate([self.gp_.y_train_, z]))
+        new = copy.copy(self)
+        new.gp_ = gp
+        new.X_train_unit_ = gp.X_train_
+        new.interval_calibration_ = None
+        return new
 
     def _cv_seed(self) -> int:
         return 0 if self.random_state is None else int(self.random_state)

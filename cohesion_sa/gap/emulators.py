@@ -136,6 +136,22 @@ class GPFeatureEmulator:
             sds.append(np.sqrt(gp.noise_variance_))
         return cls(space, gps, np.array(sds))
 
+    def with_runs(self, X_physical, F) -> GPFeatureEmulator:
+        """This emulator conditioned on further DEM runs: ``X`` (n, d) physical, their features
+        ``F`` (n, p) in :data:`cohesion_sa.gap.features.FEATURES` order (NaN: left out of that
+        feature's GP). Each GP keeps its kernel and noise (:meth:`cohesion_sa.surrogates.
+        GPSurrogate.with_runs`), so ``replicate_sd`` is unchanged."""
+        X = self.space.to_design(self.space.check_matrix(X_physical))
+        F = np.atleast_2d(np.asarray(F, dtype=float))
+        if F.shape != (X.shape[0], len(FEATURES)):
+            raise ValueError(f"F has shape {F.shape}; need ({X.shape[0]}, {len(FEATURES)}): "
+                             "one row of features per run")
+        gps = []
+        for j, gp in enumerate(self.gps):
+            ok = np.isfinite(F[:, j])
+            gps.append(gp if gp is None or not ok.any() else gp.with_runs(X[ok], F[ok, j]))
+        return GPFeatureEmulator(self.space, gps, self.replicate_sd)
+
     def predict_features(self, X_physical) -> tuple[np.ndarray, np.ndarray]:
         """Latent mean (n, p) of each feature and its sd (the emulator's own uncertainty)."""
         X = self.space.to_design(np.atleast_2d(np.asarray(X_physical, dtype=float)))
@@ -161,6 +177,11 @@ class ModelEmulator:
 
     def predict_features(self, X_physical):
         return self.features.predict_features(X_physical)
+
+    def with_runs(self, X_physical, F) -> ModelEmulator:
+        """The feature emulator conditioned on further runs (:meth:`GPFeatureEmulator.
+        with_runs`); the curve emulator, which only draws, as it is."""
+        return ModelEmulator(self.features.with_runs(X_physical, F), self.curves)
 
     def predict_curves(self, X_physical, grid):
         if self.curves is None:

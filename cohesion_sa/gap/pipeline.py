@@ -23,9 +23,9 @@ arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" wh
 supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)) is
 decided by that candidate's DEM runs. Then the DEM corrects the emulators (:func:`refine`,
 :mod:`cohesion_sa.gap.refine`): an "explained" answer's two models are recalibrated with their
-emulators shifted by what the check's runs showed at their calibrated points and run again on
-fresh packings, for the refined gap before and after; and an emulated "no gap" whose DEM check
-misses the lab is a gap only if the refined baseline's fresh runs miss it too
+emulators corrected by the check's runs at their calibrated points (conditioned on them) and
+run again on fresh packings, for the refined gap before and after; and an emulated "no gap"
+whose DEM check misses the lab is a gap only if the refined baseline's fresh runs miss it too
 (:func:`dem_detection`, :func:`dem_detected`).
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
@@ -459,11 +459,11 @@ def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base,
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
            model_sd=None, seed: int = 0, store=None, seeds=None) -> Refinement | None:
     """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
-    with its emulator shifted by the bias its DEM check's runs showed at its calibrated point
-    (:mod:`cohesion_sa.gap.refine`), then run on ``seeds`` (None: :func:`refine_seeds` of the
-    check's packings); None for any other verdict or a check without the candidate's runs.
-    Both models are refined alike, so the shrink compares each at the point its own DEM runs
-    favour."""
+    with its emulator corrected by its DEM check's runs at its calibrated point (conditioned
+    on them, :func:`cohesion_sa.gap.refine.corrected_emulator`), then run on ``seeds`` (None:
+    :func:`refine_seeds` of the check's packings); None for any other verdict or a check
+    without the candidate's runs. Both models are refined alike, so the shrink compares each
+    at the point its own DEM runs favour."""
     best = diagnosis.best_candidate
     if (diagnosis.verdict != "explained" or best is None
             or confirmation.baseline_features is None

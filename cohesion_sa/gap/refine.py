@@ -5,15 +5,25 @@ model at that point. Where the emulator is off there, the runs miss the lab by t
 error as well as by the model's: a right effect calibrated through a biased emulator keeps a
 gap it would not have at its DEM-best point, and the gap "after" overstates what is left.
 
-The DEM runs at the calibrated point x0 measure that error: b = F̄(x0) − μ(x0), the mean of the
-m specimens' features minus the emulated means (per feature). Taking it as constant near x0,
-the model is μ(x) + b, and calibrating that to the lab gives x1, the point the emulator would
-have chosen had it been right at x0 (Bandler's output space mapping, one step; a first-order
-bias correction of the emulator, as in Kennedy & O'Hagan's discrepancy with a constant term).
-b carries the specimens' scatter, sd s/√m per feature, which is added to the emulator's own
-variance wherever the corrected model is judged. New DEM runs at x1, on packings other than
-those b was measured on, then give the gap of the refined calibration without reusing that
-scatter (on the same packings the refined point would have been tuned to their noise).
+The m DEM runs at the calibrated point x0 measure that error, b = F̄(x0) − μ(x0) per feature,
+but b also carries the specimens' scatter (sd s/√m). How much of b is the emulator's error is
+what the emulator itself says: a Gaussian-process emulator (:class:`cohesion_sa.gap.emulators.
+GPFeatureEmulator`) is conditioned on the runs, its kernel and noise kept (``with_runs``), so
+at x0 its mean moves by σ²/(σ² + s²/m) of b (σ its own sd there, s the specimen scatter it
+fitted) and away from x0 by less, as its length scales say; its sd shrinks likewise. The
+updated emulator calibrated to the lab gives x1 (Bandler's output space mapping, one step, with
+the correction weighted as Kennedy & O'Hagan's discrepancy would weight it). An emulator with no
+posterior to update (an analytic stand-in, whose sd is zero) is shifted by the whole of b
+instead (:class:`BiasCorrected`: a constant first-order correction, b's sd added to its
+variance). New DEM runs at x1, on packings other than those b was measured on, then give the gap
+of the refined calibration without reusing that scatter (on the same packings the refined point
+would have been tuned to their noise).
+
+Why not the whole of b for the GP emulators too (the rule of sessions 14 - 16): b's scatter is
+then taken for emulator error, and along a direction the lab barely constrains (YM against NSL)
+the recalibration follows it far: in blind set 2049 two effect-free labs went YM 35.5 → 24.7,
+NSL 653 → 784 (truth 32.6 / 700) and 45.1 → 33.2, 649 → 804 (43.7 / 678), and their refined
+runs missed the lab by more than the first (gap 0.55 → 0.64, 0.47 → 0.52): two false alarms.
 """
 
 from __future__ import annotations
@@ -70,9 +80,28 @@ def measured_bias(cal: Calibration, runs) -> tuple[np.ndarray, np.ndarray]:
     return bias, sd
 
 
+def corrected_emulator(emulator, cal: Calibration, runs):
+    """``emulator`` corrected by the DEM ``runs`` ((m, p) features, m >= 2) made at ``cal``'s
+    point (module docstring): conditioned on them where it has a posterior to update
+    (``with_runs``; the features outside ``cal.mask`` are left out), else shifted by their
+    measured bias (:class:`BiasCorrected`)."""
+    F = np.atleast_2d(np.asarray(runs, float))
+    if F.shape[0] < 2:
+        raise ValueError(f"corrected_emulator needs at least 2 runs at the calibrated point, "
+                         f"got {F.shape[0]}")
+    if F.shape[1] != cal.features.size:
+        raise ValueError(f"runs have {F.shape[1]} features, the calibration "
+                         f"{cal.features.size}")
+    if hasattr(emulator, "with_runs"):
+        F = np.where(cal.mask, F, np.nan)
+        return emulator.with_runs(np.tile(np.asarray(cal.x, float), (F.shape[0], 1)), F)
+    bias, sd = measured_bias(cal, F)
+    return BiasCorrected(emulator, bias, sd)
+
+
 def refined_calibration(emulator, cal: Calibration, runs, lab: LabFeatures, *,
                         seed: int = 0) -> Calibration:
     """The calibration of ``emulator`` to ``lab`` corrected by the DEM ``runs`` made at
-    ``cal`` (its calibration to the same lab; module docstring), judged on ``cal.mask``."""
-    bias, sd = measured_bias(cal, runs)
-    return calibrate(BiasCorrected(emulator, bias, sd), lab, seed=seed, mask=cal.mask)
+    ``cal`` (its calibration to the same lab; :func:`corrected_emulator`), judged on
+    ``cal.mask``."""
+    return calibrate(corrected_emulator(emulator, cal, runs), lab, seed=seed, mask=cal.mask)

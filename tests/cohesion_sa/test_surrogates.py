@@ -56,6 +56,35 @@ def test_latent_posterior_interpolates_and_matches_sklearn():
     np.testing.assert_allclose((hi - lo) / 2, 1.959963984540054 * s, rtol=1e-9)
 
 
+def test_with_runs_is_bayes_rule_for_replicates_at_one_point():
+    """m runs at one point x0 with mean ybar update the latent posterior there exactly as one
+    observation of ybar with noise variance s2/m: mean mu0 + k0 (ybar - mu0) / (k0 + s2/m),
+    variance k0 (s2/m) / (k0 + s2/m) (k0 the latent variance at x0, s2 the fitted noise).
+    Tolerance: 1e-6 relative, the jitter alpha = 1e-10 and the Cholesky round-off."""
+    rng = np.random.default_rng(3)
+    X = rng.random((30, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] + 0.1 * rng.standard_normal(30)
+    gp = GPSurrogate(bounds=[(0, 1), (0, 1)], noise=True, random_state=0).fit(X, y)
+    x0 = np.array([[0.3, 0.7]])
+    mu0, sd0 = gp.latent(x0)
+    m = 8
+    y_new = mu0[0] + 0.4 + 0.1 * rng.standard_normal(m)
+    up = gp.with_runs(np.repeat(x0, m, axis=0), y_new)
+    k0, s2m = sd0[0] ** 2, gp.noise_variance_ / m
+    mu1, sd1 = up.latent(x0)
+    np.testing.assert_allclose(mu1, mu0 + k0 * (y_new.mean() - mu0) / (k0 + s2m), rtol=1e-6)
+    np.testing.assert_allclose(sd1 ** 2, k0 * s2m / (k0 + s2m), rtol=1e-6)
+    # the kernel and the noise are kept; the original is left as it was
+    assert up.kernel_ is gp.kernel_ and up.noise_variance_ == gp.noise_variance_
+    np.testing.assert_array_equal(gp.latent(x0)[0], mu0)
+    assert gp.X_train_unit_.shape[0] == 30 and up.X_train_unit_.shape[0] == 30 + m
+    # the pull falls off with distance (one length scale and more away it is smaller)
+    far = np.array([[0.95, 0.05]])
+    assert abs(up.latent(far)[0][0] - gp.latent(far)[0][0]) < 0.5 * abs(mu1[0] - mu0[0])
+    with pytest.raises(ValueError):
+        gp.with_runs(np.zeros((2, 3)), np.zeros(2))  # a third input the surrogate lacks
+
+
 def test_log_response_intervals_are_exact_lognormal_quantiles():
     model, space, d, _ = _fitted()
     y = np.exp(0.2 * model(d.X))

@@ -75,3 +75,59 @@ def test_one_corrected_step_lands_nearer_the_dem_best_point():
     # (measured 0.99 against 1.05; before the step 20.8)
     noise = int(cal0.mask.sum()) * (1 / 10 + 1 / 20)
     assert np.mean(gap1) < 1.5 * noise < np.mean(gap0)
+
+
+def _gp_emulator(n=30, seed=1):
+    """A Gaussian-process feature emulator of the linear model, one GP per feature fitted on
+    n runs of it (scatter SD), as the DEM library's emulators are fitted on DEM runs."""
+    from cohesion_sa.gap.emulators import GPFeatureEmulator
+    from cohesion_sa.surrogates import GPSurrogate
+
+    rng = np.random.default_rng(seed)
+    space = LinearEmulator().space
+    X = rng.random((n, 2))
+    F = B + X @ A.T + SD * rng.standard_normal((n, P))
+    gps = [GPSurrogate(bounds=space.design_bounds, noise=True, length_scale_bounds=(0.2, 100.0),
+                       n_restarts_optimizer=0, random_state=0).fit(X, F[:, j])
+           for j in range(P)]
+    return GPFeatureEmulator(space, gps, np.array([np.sqrt(g.noise_variance_) for g in gps]))
+
+
+def test_a_gp_emulator_is_corrected_by_its_own_weight_of_the_runs():
+    """The runs' bias b moves a GP emulator at the calibrated point by k0/(k0 + s²/m) of b per
+    judged feature (Bayes' rule; k0 its latent variance there, s² its fitted noise): less than
+    the whole of b where it is sure of itself, which is what keeps the refined calibration from
+    following the runs' scatter along a ridge; a feature not judged is not conditioned; the
+    specimen scatter is kept. An emulator with no posterior is shifted by the whole of b.
+    Tolerance 1e-6 relative: the GP's jitter and round-off."""
+    from cohesion_sa.gap.refine import corrected_emulator
+
+    rng = np.random.default_rng(5)
+    em = _gp_emulator()
+    lab = LabFeatures(dem_runs(rng, THETA, 10), tuple(f"r{i}" for i in range(10)))
+    cal = calibrate(em, lab, seed=0)
+    m = 20
+    runs = dem_runs(rng, cal.x, m)
+    skip = int(np.flatnonzero(cal.mask)[0])
+    mask = cal.mask.copy()
+    mask[skip] = False
+    import dataclasses
+    cal_masked = dataclasses.replace(cal, mask=mask)
+    up = corrected_emulator(em, cal_masked, runs)
+    x0 = cal.x[None]
+    mu0, sd0 = em.predict_features(x0)
+    mu1, _ = up.predict_features(x0)
+    s2 = em.replicate_sd ** 2
+    weight = sd0[0] ** 2 / (sd0[0] ** 2 + s2 / m)
+    b = runs.mean(axis=0) - mu0[0]
+    np.testing.assert_allclose(mu1[0, mask], mu0[0, mask] + weight[mask] * b[mask], rtol=1e-6)
+    assert np.all(weight[mask] < 1.0)
+    assert mu1[0, skip] == mu0[0, skip]  # not judged: not conditioned
+    np.testing.assert_array_equal(up.replicate_sd, em.replicate_sd)
+    lin = corrected_emulator(LinearEmulator(), cal, runs)
+    assert isinstance(lin, BiasCorrected)
+    np.testing.assert_allclose(lin.bias[cal.mask], b[cal.mask])
+    with pytest.raises(ValueError, match="at least 2 runs"):
+        corrected_emulator(em, cal, runs[:1])
+    with pytest.raises(ValueError, match="one row of features per run"):
+        em.with_runs(np.repeat(x0, 3, axis=0), runs[:2])
