@@ -17,7 +17,12 @@ Verlet-list pair), threads, dt, grip_force_N, load_avg (the machine is shared: r
 against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
 A last line "startup" gives the time a fresh process takes to its first step (warm JIT cache).
 
-Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2] [--repeats 3]``
+With ``--host-check`` a line "host_check_N..." per case first: the one-thread case alone and
+then twice at once in two processes pinned to the two cores (two_process_throughput_ratio: what
+the second core gives work that shares nothing; session 17: 1.9x while two threads gave 1.25x).
+
+Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2] [--repeats 3]
+[--host-check]``
 """
 
 from __future__ import annotations
@@ -158,6 +163,34 @@ def startup() -> dict:
             "import_to_first_step_s": float(out.stdout.strip())}
 
 
+def host_check(n_target: int, steps: int, warmup: int, repeats: int) -> dict:
+    """What the second core gives work that shares nothing: the one-thread case run alone,
+    then twice at once in two processes pinned to cores 0 and 1 (``taskset``-like, through
+    ``os.sched_setaffinity``). The two-process rate over the solo one bounds what two threads
+    of one process can reach on this host; far below it, the loss is in the engine's
+    parallel passes, not in the machine."""
+    def cmd(core):
+        here = str(Path(__file__).parent)
+        return [sys.executable, "-c",
+                f"import json, os, sys; sys.path.insert(0, {here!r}); "
+                f"os.sched_setaffinity(0, {{{core}}}); import benchmark_dem as b; "
+                f"print(json.dumps(b.case({n_target}, 1, {steps}, {warmup}, {repeats})))"]
+
+    def rate(proc):
+        out, _ = proc.communicate()
+        if proc.returncode:
+            raise RuntimeError(f"host check: a benchmark process failed (rc {proc.returncode})")
+        return json.loads(out.strip().splitlines()[-1])["particle_steps_per_s"]
+
+    solo = rate(subprocess.Popen(cmd(0), stdout=subprocess.PIPE, text=True))
+    pair = [subprocess.Popen(cmd(c), stdout=subprocess.PIPE, text=True) for c in (0, 1)]
+    rates = [rate(p) for p in pair]
+    return {"case": f"host_check_N{n_target}", "solo_particle_steps_per_s": solo,
+            "pair_particle_steps_per_s": rates,
+            "two_process_throughput_ratio": sum(rates) / solo,
+            "load_avg": os.getloadavg()[0]}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="2000,8000,20000")
@@ -165,8 +198,14 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=0, help="timed steps (0: about 4e6/N)")
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per case (best reported)")
+    ap.add_argument("--host-check", action="store_true",
+                    help="also run each case's one-thread benchmark alone and twice at once "
+                         "in two pinned processes (host_check)")
     args = ap.parse_args(argv)
     for n in (int(v) for v in args.cases.split(",")):
+        if args.host_check:
+            steps = args.steps or max(100, int(4e6 / n))
+            print(json.dumps(host_check(n, steps, args.warmup, args.repeats)), flush=True)
         for th in (int(v) for v in args.threads.split(",")):
             steps = args.steps or max(100, int(4e6 / n))
             print(json.dumps(case(n, th, steps, args.warmup, args.repeats)), flush=True)
