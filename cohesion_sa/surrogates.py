@@ -202,9 +202,12 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         set the old one plus these. So the latent posterior is this one's updated by Bayes'
         rule: near the new runs it moves towards them by its own uncertainty against their
         noise, and where it is unaffected by them (beyond its length scales) it is unchanged.
-        A conformal interval calibration (``intervals="cv"``) is not carried over: it was
-        measured on the old training set."""
+        Refused for ``intervals="cv"``: its conformal calibration was measured on the old
+        training set and would not hold for the new one."""
         check_is_fitted(self, "gp_")
+        if self.intervals == "cv":
+            raise ValueError("with_runs: intervals='cv' was calibrated by cross-validation on "
+                             "the old training set; fit a new surrogate on all the runs")
         X, y = validate_data(self, X, y, reset=False, y_numeric=True, dtype=np.float64)
         if self.log_y and np.any(y <= 0):
             raise ValueError(f"log_y=True needs positive responses; min(y) = {y.min():g}")
@@ -216,7 +219,6 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         new = copy.copy(self)
         new.gp_ = gp
         new.X_train_unit_ = gp.X_train_
-        new.interval_calibration_ = None
         return new
 
     def _cv_seed(self) -> int:

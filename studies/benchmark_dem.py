@@ -18,8 +18,8 @@ against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yad
 A last line "startup" gives the time a fresh process takes to its first step (warm JIT cache).
 
 With ``--host-check`` a line "host_check_N..." per case first: the one-thread case alone and
-then twice at once in two processes pinned to the two cores (two_process_throughput_ratio: what
-the second core gives work that shares nothing; session 17: 1.9x while two threads gave 1.25x).
+then twice at once in two processes pinned to the two cores, timed together
+(two_process_throughput_ratio: what the second core gives work that shares nothing).
 
 Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2] [--repeats 3]
 [--host-check]``
@@ -163,31 +163,66 @@ def startup() -> dict:
             "import_to_first_step_s": float(out.stdout.strip())}
 
 
+HOST_CHILD = """
+import json, os, sys, time
+sys.path.insert(0, {here!r})
+os.sched_setaffinity(0, {{{core}}})
+import benchmark_dem as b
+sim = b.build({n}, 1)
+sim.step({warmup})
+print("ready", flush=True)
+sys.stdin.readline()
+walls = []
+for _ in range({repeats}):
+    t = time.perf_counter()
+    sim.step({steps})
+    walls.append(time.perf_counter() - t)
+print(json.dumps(walls), flush=True)
+"""
+
+
 def host_check(n_target: int, steps: int, warmup: int, repeats: int) -> dict:
-    """What the second core gives work that shares nothing: the one-thread case run alone,
-    then twice at once in two processes pinned to cores 0 and 1 (``taskset``-like, through
-    ``os.sched_setaffinity``). The two-process rate over the solo one bounds what two threads
-    of one process can reach on this host; far below it, the loss is in the engine's
+    """What the second core gives work that shares nothing: the one-thread case (no stage
+    timings) run alone on the first allowed core, then in two processes at once pinned to the
+    first two, their timed runs started together (each waits, built and warmed up, for a go
+    line). Rates from the median run. The two-process rate over the solo one bounds what two
+    threads of one process can reach on this host; far below it, the loss is in the engine's
     parallel passes, not in the machine."""
-    def cmd(core):
-        here = str(Path(__file__).parent)
-        return [sys.executable, "-c",
-                f"import json, os, sys; sys.path.insert(0, {here!r}); "
-                f"os.sched_setaffinity(0, {{{core}}}); import benchmark_dem as b; "
-                f"print(json.dumps(b.case({n_target}, 1, {steps}, {warmup}, {repeats})))"]
+    cores = sorted(os.sched_getaffinity(0))
+    if len(cores) < 2:
+        raise RuntimeError(f"host check: this process may run on cores {cores}; it needs two")
+    here = str(Path(__file__).parent)
+    n = read_packing(PACKS / f"N{n_target}.spheres")[1].size  # particles
 
-    def rate(proc):
-        out, _ = proc.communicate()
-        if proc.returncode:
-            raise RuntimeError(f"host check: a benchmark process failed (rc {proc.returncode})")
-        return json.loads(out.strip().splitlines()[-1])["particle_steps_per_s"]
+    def start(core):
+        code = HOST_CHILD.format(here=here, core=core, n=n_target, warmup=warmup,
+                                 repeats=repeats, steps=steps)
+        return subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                stdout=subprocess.PIPE, text=True)
 
-    solo = rate(subprocess.Popen(cmd(0), stdout=subprocess.PIPE, text=True))
-    pair = [subprocess.Popen(cmd(c), stdout=subprocess.PIPE, text=True) for c in (0, 1)]
-    rates = [rate(p) for p in pair]
-    return {"case": f"host_check_N{n_target}", "solo_particle_steps_per_s": solo,
-            "pair_particle_steps_per_s": rates,
-            "two_process_throughput_ratio": sum(rates) / solo,
+    def run(procs):
+        try:
+            for p in procs:
+                if p.stdout.readline().strip() != "ready":
+                    raise RuntimeError("host check: a benchmark process failed before its "
+                                       f"timed runs (rc {p.wait()})")
+            for p in procs:
+                p.stdin.write("go\n")
+                p.stdin.flush()
+            walls = [json.loads(p.stdout.readline()) for p in procs]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                p.wait()
+        return [n * steps / float(np.median(w)) for w in walls]
+
+    solo = run([start(cores[0])])[0]
+    pair = run([start(c) for c in cores[:2]])
+    return {"case": f"host_check_N{n_target}", "cores": cores[:2], "steps": steps,
+            "repeats": repeats, "solo_particle_steps_per_s": solo,
+            "pair_particle_steps_per_s": pair,
+            "two_process_throughput_ratio": sum(pair) / solo,
             "load_avg": os.getloadavg()[0]}
 
 

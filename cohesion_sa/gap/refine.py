@@ -10,9 +10,13 @@ but b also carries the specimens' scatter (sd s/√m). How much of b is the emul
 what the emulator itself says: a Gaussian-process emulator (:class:`cohesion_sa.gap.emulators.
 GPFeatureEmulator`) is conditioned on the runs, its kernel and noise kept (``with_runs``), so
 at x0 its mean moves by σ²/(σ² + s²/m) of b (σ its own sd there, s the specimen scatter it
-fitted) and away from x0 by less, as its length scales say; its sd shrinks likewise. The
-updated emulator calibrated to the lab gives x1 (Bandler's output space mapping, one step, with
-the correction weighted as Kennedy & O'Hagan's discrepancy would weight it). An emulator with no
+fitted; 0.2 - 0.7 for the quick library's baseline at the centre of its space, m = 10) and
+elsewhere by its posterior covariance with x0 over σ² times that (mostly less, as its length
+scales say; more near a range bound or where its training runs are sparse, up to 2x seen
+within 0.15 of a range there); its sd shrinks near x0 likewise. A feature not defined on some
+runs is conditioned on the others. The updated emulator calibrated to the lab gives x1
+(Bandler's output space mapping, one step, with the correction weighted as Kennedy & O'Hagan's
+discrepancy would weight it). An emulator with no
 posterior to update (an analytic stand-in, whose sd is zero) is shifted by the whole of b
 instead (:class:`BiasCorrected`: a constant first-order correction, b's sd added to its
 variance). New DEM runs at x1, on packings other than those b was measured on, then give the gap
@@ -21,7 +25,8 @@ would have been tuned to their noise).
 
 Why not the whole of b for the GP emulators too (the rule of sessions 14 - 16): b's scatter is
 then taken for emulator error, and along a direction the lab barely constrains (YM against NSL)
-the recalibration follows it far: in blind set 2049 two effect-free labs went YM 35.5 → 24.7,
+the recalibration can follow it far (conditioning damps the shift; it does not know the
+ridge): in blind set 2049 two effect-free labs went YM 35.5 → 24.7,
 NSL 653 → 784 (truth 32.6 / 700) and 45.1 → 33.2, 649 → 804 (43.7 / 678), and their refined
 runs missed the lab by more than the first (gap 0.55 → 0.64, 0.47 → 0.52): two false alarms.
 """

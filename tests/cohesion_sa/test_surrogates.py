@@ -83,6 +83,10 @@ def test_with_runs_is_bayes_rule_for_replicates_at_one_point():
     assert abs(up.latent(far)[0][0] - gp.latent(far)[0][0]) < 0.5 * abs(mu1[0] - mu0[0])
     with pytest.raises(ValueError):
         gp.with_runs(np.zeros((2, 3)), np.zeros(2))  # a third input the surrogate lacks
+    cv = GPSurrogate(bounds=[(0, 1), (0, 1)], noise=True, intervals="cv",
+                     random_state=0).fit(X, y)
+    with pytest.raises(ValueError, match="intervals='cv'"):
+        cv.with_runs(np.repeat(x0, m, axis=0), y_new)
 
 
 def test_log_response_intervals_are_exact_lognormal_quantiles():

@@ -121,3 +121,42 @@ def test_a_no_gap_answer_says_what_it_rules_out(tmp_path):
     np.testing.assert_allclose(seen["scatter"][cal.mask],
                                np.sqrt(np.diag(cal.covariance))[cal.mask])
     assert np.all(np.isinf(seen["scatter"][~cal.mask]))
+
+
+def test_conditioning_on_runs_is_bayes_rule_at_their_physical_point():
+    """ModelEmulator.with_runs on a space like the DEM's (YM 20-60 MPa linear, NS 1e8-1e10
+    log10): at the runs' physical point each feature's latent mean moves by k0/(k0 + s²/m) of
+    the runs' mean offset and its variance becomes k0 (s²/m)/(k0 + s²/m), exactly as Bayes' rule
+    for m replicates at one point (so the runs are placed where they were made: a physical or
+    unit-cube mapping dropped anywhere would put them elsewhere and break the identity). A
+    feature NaN on every run is left as it was; the curve emulator and the specimen scatter are
+    kept. Tolerance 1e-6 relative: the GP's jitter and round-off."""
+    from cohesion_sa.gap.features import FEATURES
+    from cohesion_sa.space import Parameter, ParameterSpace
+    from cohesion_sa.surrogates import GPSurrogate
+
+    space = ParameterSpace((Parameter("YM", 20.0, 60.0), Parameter("NS", 1e8, 1e10,
+                                                                   scale="log10")))
+    rng = np.random.default_rng(11)
+    Xd = space.design_bounds[:, 0] + rng.random((40, 2)) * np.ptp(space.design_bounds, axis=1)
+    p = len(FEATURES)
+    slope = rng.normal(size=(2, p))
+    F = Xd @ (slope / np.array([[40.0], [2.0]])) + 0.05 * rng.standard_normal((40, p))
+    gps = [GPSurrogate(bounds=space.design_bounds, noise=True, n_restarts_optimizer=0,
+                       random_state=0).fit(Xd, F[:, j]) for j in range(p)]
+    fe = GPFeatureEmulator(space, gps, np.array([np.sqrt(g.noise_variance_) for g in gps]))
+    em = ModelEmulator(fe, curves=None)
+    x0 = np.array([[31.0, 3.0e9]])  # physical
+    mu0, sd0 = em.predict_features(x0)
+    m = 6
+    runs = mu0 + 0.3 + 0.05 * rng.standard_normal((m, p))
+    runs[:, 2] = np.nan
+    up = em.with_runs(np.repeat(x0, m, axis=0), runs)
+    mu1, sd1 = up.predict_features(x0)
+    k0, s2m = sd0[0] ** 2, fe.replicate_sd ** 2 / m
+    used = np.arange(p) != 2
+    np.testing.assert_allclose(mu1[0, used], (mu0[0] + k0 * (runs.mean(axis=0) - mu0[0])
+                                              / (k0 + s2m))[used], rtol=1e-6)
+    np.testing.assert_allclose(sd1[0, used] ** 2, (k0 * s2m / (k0 + s2m))[used], rtol=1e-6)
+    assert mu1[0, 2] == mu0[0, 2] and sd1[0, 2] == sd0[0, 2]
+    assert up.curves is None and up.replicate_sd is fe.replicate_sd

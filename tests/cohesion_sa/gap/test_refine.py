@@ -121,7 +121,6 @@ def test_a_gp_emulator_is_corrected_by_its_own_weight_of_the_runs():
     weight = sd0[0] ** 2 / (sd0[0] ** 2 + s2 / m)
     b = runs.mean(axis=0) - mu0[0]
     np.testing.assert_allclose(mu1[0, mask], mu0[0, mask] + weight[mask] * b[mask], rtol=1e-6)
-    assert np.all(weight[mask] < 1.0)
     assert mu1[0, skip] == mu0[0, skip]  # not judged: not conditioned
     np.testing.assert_array_equal(up.replicate_sd, em.replicate_sd)
     lin = corrected_emulator(LinearEmulator(), cal, runs)
