@@ -429,6 +429,9 @@ class Refinement:
     # the refined candidate's magnitude against an end of its range (at_range_bound), what the
     # refutation rule reads when these runs decide (second_look_refutes)
     extended_at_bound: bool = False
+    # how the emulators were corrected by the check's runs (refine.correction_of): "conditioned"
+    # since session 17, "shifted" (the whole bias) before and for emulators without a posterior
+    correction: str = "conditioned"
 
     @property
     def shrink(self) -> float:
@@ -439,7 +442,7 @@ class Refinement:
                 "extended_params": self.extended_params, "gap_before": self.gap_before,
                 "gap_after": self.gap_after, "shrink": self.shrink,
                 "p_before": self.p_before, "p_after": self.p_after,
-                "extended_at_bound": self.extended_at_bound}
+                "extended_at_bound": self.extended_at_bound, "correction": self.correction}
 
 
 def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base, model_sd,
@@ -484,8 +487,10 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
                                                 base, model_sd, seed, store)
     bound = calibration_at_bound(cal_e, library.candidates[best.name].space,
                                  library.baseline.space.names)
+    from .refine import correction_of
+
     return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
-                      p_b, p_e, bool(bound))
+                      p_b, p_e, bool(bound), correction_of(library.baseline))
 
 
 def second_look_refutes(refinement: Refinement) -> bool:
@@ -531,8 +536,10 @@ def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: Emu
     base = diagnosis.baseline.calibration
     cal, _, gap, p = _refined_runs(library, None, base, confirmation.baseline_features,
                                    seeds, diagnosis.lab, base, model_sd, seed, store)
+    from .refine import correction_of
+
     return {"p_before": confirmation.p_before, "seeds": list(seeds),
-            "refined_params": cal.params,
+            "refined_params": cal.params, "correction": correction_of(library.baseline),
             "gap_refined": gap, "p_refined": p, "level": DEM_GAP_LEVEL,
             "detects": bool(p < DEM_GAP_LEVEL)}
 

@@ -85,6 +85,12 @@ def measured_bias(cal: Calibration, runs) -> tuple[np.ndarray, np.ndarray]:
     return bias, sd
 
 
+def correction_of(emulator) -> str:
+    """How :func:`corrected_emulator` corrects ``emulator``: "conditioned" (a posterior updated
+    by the runs) or "shifted" (the whole measured bias added); a diagnosis records it."""
+    return "conditioned" if hasattr(emulator, "with_runs") else "shifted"
+
+
 def corrected_emulator(emulator, cal: Calibration, runs):
     """``emulator`` corrected by the DEM ``runs`` ((m, p) features, m >= 2) made at ``cal``'s
     point (module docstring): conditioned on them where it has a posterior to update
@@ -97,7 +103,7 @@ def corrected_emulator(emulator, cal: Calibration, runs):
     if F.shape[1] != cal.features.size:
         raise ValueError(f"runs have {F.shape[1]} features, the calibration "
                          f"{cal.features.size}")
-    if hasattr(emulator, "with_runs"):
+    if correction_of(emulator) == "conditioned":
         F = np.where(cal.mask, F, np.nan)
         return emulator.with_runs(np.tile(np.asarray(cal.x, float), (F.shape[0], 1)), F)
     bias, sd = measured_bias(cal, F)

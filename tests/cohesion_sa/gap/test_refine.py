@@ -100,7 +100,7 @@ def test_a_gp_emulator_is_corrected_by_its_own_weight_of_the_runs():
     following the runs' scatter along a ridge; a feature not judged is not conditioned; the
     specimen scatter is kept. An emulator with no posterior is shifted by the whole of b.
     Tolerance 1e-6 relative: the GP's jitter and round-off."""
-    from cohesion_sa.gap.refine import corrected_emulator
+    from cohesion_sa.gap.refine import corrected_emulator, correction_of
 
     rng = np.random.default_rng(5)
     em = _gp_emulator()
@@ -125,6 +125,7 @@ def test_a_gp_emulator_is_corrected_by_its_own_weight_of_the_runs():
     np.testing.assert_array_equal(up.replicate_sd, em.replicate_sd)
     lin = corrected_emulator(LinearEmulator(), cal, runs)
     assert isinstance(lin, BiasCorrected)
+    assert correction_of(em) == "conditioned" and correction_of(LinearEmulator()) == "shifted"
     np.testing.assert_allclose(lin.bias[cal.mask], b[cal.mask])
     with pytest.raises(ValueError, match="at least 2 runs"):
         corrected_emulator(em, cal, runs[:1])
