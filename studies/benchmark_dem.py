@@ -238,11 +238,10 @@ def main(argv=None):
                          "in two pinned processes (host_check)")
     args = ap.parse_args(argv)
     for n in (int(v) for v in args.cases.split(",")):
+        steps = args.steps or max(100, int(4e6 / n))
         if args.host_check:
-            steps = args.steps or max(100, int(4e6 / n))
             print(json.dumps(host_check(n, steps, args.warmup, args.repeats)), flush=True)
         for th in (int(v) for v in args.threads.split(",")):
-            steps = args.steps or max(100, int(4e6 / n))
             print(json.dumps(case(n, th, steps, args.warmup, args.repeats)), flush=True)
     print(json.dumps(startup()), flush=True)
 

@@ -16,19 +16,19 @@ scales say; more near a range bound or where its training runs are sparse, up to
 within 0.15 of a range there); its sd shrinks near x0 likewise. A feature not defined on some
 runs is conditioned on the others. The updated emulator calibrated to the lab gives x1
 (Bandler's output space mapping, one step, with the correction weighted as Kennedy & O'Hagan's
-discrepancy would weight it). An emulator with no
-posterior to update (an analytic stand-in, whose sd is zero) is shifted by the whole of b
-instead (:class:`BiasCorrected`: a constant first-order correction, b's sd added to its
-variance). New DEM runs at x1, on packings other than those b was measured on, then give the gap
-of the refined calibration without reusing that scatter (on the same packings the refined point
-would have been tuned to their noise).
+discrepancy would weight it). An emulator with no posterior to update (an analytic stand-in,
+whose sd is zero) is shifted by the whole of b instead (:class:`BiasCorrected`: a constant
+first-order correction, b's sd added to its variance). New DEM runs at x1, on packings other
+than those b was measured on, then give the gap of the refined calibration without reusing that
+scatter (on the same packings the refined point would have been tuned to their noise).
 
 Why not the whole of b for the GP emulators too (the rule of sessions 14 - 16): b's scatter is
 then taken for emulator error, and along a direction the lab barely constrains (YM against NSL)
 the recalibration can follow it far (conditioning damps the shift; it does not know the
-ridge): in blind set 2049 two effect-free labs went YM 35.5 → 24.7,
-NSL 653 → 784 (truth 32.6 / 700) and 45.1 → 33.2, 649 → 804 (43.7 / 678), and their refined
-runs missed the lab by more than the first (gap 0.55 → 0.64, 0.47 → 0.52): two false alarms.
+ridge): in blind set 2049 two effect-free labs went YM 35.5 → 24.7, NSL 653 → 784 (truth
+32.6 / 700) and 45.1 → 33.2, 649 → 804 (43.7 / 678), and their refined runs missed the lab by
+more than the first (gap 0.55 → 0.64, 0.47 → 0.52): two false alarms. Conditioned, the first
+went to 31.8 / 707 and fitted (p 0.49): "no gap" for both (docs/STATUS.md, #6 session 17).
 """
 
 from __future__ import annotations
