@@ -766,14 +766,27 @@ def _recoil_only_below(ax, frac: float) -> bool:
     return deep
 
 
+def baseline_label(confirmation: Confirmation, refined: Refinement | None = None,
+                   detection: dict | None = None) -> str:
+    """The legend of the check's baseline DEM runs: their gap, and the refined baseline's where
+    one was run (``refined``, or a DEM detection's refined runs, which decide its answer)."""
+    if refined is not None:
+        return f"baseline DEM (gap {confirmation.gap_before:.2f}; refined {refined.gap_before:.2f})"
+    if detection is not None:
+        return (f"baseline DEM (gap {confirmation.gap_before:.2f}; refined "
+                f"{detection['gap_refined']:.2f}, p {detection['p_refined']:.2f})")
+    return f"baseline DEM (gap {confirmation.gap_before:.2f})"
+
+
 def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
                  library: EmulatorLibrary | None = None,
                  set_aside: tuple[str, str] | None = None,
-                 refined: Refinement | None = None):
+                 refined: Refinement | None = None, detection: dict | None = None):
     """Lab replicates, baseline and extended model curves; the feature z-scores beside them
     (``set_aside``: (candidate, why) when the DEM check set the emulators' answer aside -- its
     DEM runs are drawn dashed and labelled so; ``refined``: the DEM-refined gaps, given in the
-    legend beside the check's)."""
+    legend beside the check's; ``detection``: a DEM detection's refined baseline, likewise,
+    :func:`baseline_label`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -784,11 +797,9 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
         ax.plot(c[:, 0], c[:, 1], color="0.55", lw=0.9, label="lab replicates" if i == 0 else None)
     best = diagnosis.best_candidate
     if confirmation is not None:
+        label = baseline_label(confirmation, refined, detection)
         for i, c in enumerate(confirmation.baseline_curves):
-            ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8,
-                    label=f"baseline DEM (gap {confirmation.gap_before:.2f}"
-                    + (f"; refined {refined.gap_before:.2f})" if refined else ")")
-                    if i == 0 else None)
+            ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8, label=label if i == 0 else None)
         name, why = ((diagnosis.best, None) if diagnosis.best or set_aside is None
                      else set_aside)
         for i, c in enumerate(confirmation.extended_curves or ()):
@@ -1180,7 +1191,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                      (arbiter["candidate"], "misses the lab") if arbiter is not None
                      and not arbiter["explains"] else None)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
-                                                 set_aside=set_aside, refined=refined))
+                                                 set_aside=set_aside, refined=refined,
+                                                 detection=detection))
         result["report_md"] = str(out / "report.md")
         (out / "report.md").write_text(report_markdown(result, d))
         (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))

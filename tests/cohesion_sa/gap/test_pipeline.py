@@ -842,3 +842,19 @@ def test_a_dem_check_on_the_emulators_training_packings_is_refused():
     with pytest.raises(ValueError, match="refine: seeds"):
         _not_training((0, 20), "refine")
     _not_training(check_seeds(24), "confirm")  # the rule's own packings pass
+
+
+def test_the_overlay_names_the_refined_baseline_that_decided():
+    """The baseline runs' legend carries the refined baseline's gap where one was run: an
+    explained answer's refinement, or a DEM detection's refined runs (which decide its "no
+    gap"; drawn beside the first check's gap, they say why a near miss is not a gap)."""
+    import cohesion_sa.gap.pipeline as pl
+
+    curves = [np.column_stack([np.linspace(0, 2, 5), np.linspace(0, 1, 5)])]
+    conf = pl.Confirmation((8, 9), curves, 0.55, None, None, 0.029, float("nan"))
+    assert pl.baseline_label(conf) == "baseline DEM (gap 0.55)"
+    det = {"gap_refined": 0.0, "p_refined": 0.49}
+    assert pl.baseline_label(conf, detection=det) == (
+        "baseline DEM (gap 0.55; refined 0.00, p 0.49)")
+    ref = pl.Refinement((10, 11), {}, {}, curves, curves, 0.3, 0.1, 0.2, 0.6)
+    assert pl.baseline_label(conf, ref, det) == "baseline DEM (gap 0.55; refined 0.30)"
