@@ -65,6 +65,7 @@ from .diagnose import (
 )
 from .emulators import GPFeatureEmulator, ModelEmulator, SurrogateEmulator
 from .features import CURVE_FEATURES, FEATURES, FRACTURE, run_fracture_offset
+from .refine import correction_of, refined_calibration
 
 CALIBRATED = ("YM", "NS", "NSL")
 """Parameters the diagnosis calibrates; the others are held at Table 1's middle levels."""
@@ -451,7 +452,6 @@ def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base,
     from ``cal`` with its emulator corrected by ``runs`` (its DEM check's features there), run
     on ``seeds``; gap and p on the baseline calibration ``base``'s yardstick."""
     from .calibrate import two_sample_p_value
-    from .refine import refined_calibration
 
     emulator = library.baseline if effect is None else library.candidates[effect]
     new = refined_calibration(emulator, cal, runs, lab, seed=seed)
@@ -487,8 +487,6 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
                                                 base, model_sd, seed, store)
     bound = calibration_at_bound(cal_e, library.candidates[best.name].space,
                                  library.baseline.space.names)
-    from .refine import correction_of
-
     return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
                       p_b, p_e, bool(bound), correction_of(library.baseline))
 
@@ -536,8 +534,6 @@ def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: Emu
     base = diagnosis.baseline.calibration
     cal, _, gap, p = _refined_runs(library, None, base, confirmation.baseline_features,
                                    seeds, diagnosis.lab, base, model_sd, seed, store)
-    from .refine import correction_of
-
     return {"p_before": confirmation.p_before, "seeds": list(seeds),
             "refined_params": cal.params, "correction": correction_of(library.baseline),
             "gap_refined": gap, "p_refined": p, "level": DEM_GAP_LEVEL,
