@@ -83,6 +83,41 @@ def test_same_input_same_numbers_and_threads_agree():
     assert np.array_equal(a.bonds().intact, c.bonds().intact)
 
 
+def test_threads_agree_where_broken_bonds_and_bridges_cross_the_chunks():
+    """Two threads hand the forces of pairs and bonds that cross into the other chunk over in
+    packed rows (reference_dem/arrays.py): bonds that break, and the residual-cohesion bridges
+    they leave, must hand over the same forces (zero once broken, the bridge's while it
+    holds) as one thread adds in place."""
+    a, c = (_bridged(t) for t in (1, 2))
+    crossing = 0
+    for _ in range(6):
+        a.step(100)
+        c.step(100)
+        B = c._B
+        live = (B.intact[B.dbond] == 0) & (B.residual[B.dbond] == 1)
+        crossing = max(crossing, int(live.sum()))
+        assert np.allclose(a.particles.positions, c.particles.positions, rtol=0, atol=1e-12)
+    assert crossing > 0  # bridges across the chunk boundary were exercised
+    assert np.array_equal(a.bonds().intact, c.bonds().intact)
+    assert not a.bonds().intact.all()
+
+
+def _bridged(threads):
+    rng = np.random.default_rng(5)
+    g = np.arange(5) * 2.0 * R * 0.999
+    pos = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
+    pos += rng.normal(0, 0.01 * R, pos.shape)
+    vel = 0.1 * (pos - pos.mean(axis=0)) / (5 * R)  # the cluster flies apart: bonds break
+    p = make_particles(pos, R * rng.uniform(0.95, 1.05, len(pos)), RHO, velocities=vel,
+                       omega=rng.normal(0, 5.0, pos.shape))
+    sim = Simulation(p, contact=ContactParams(E=40e6, restitution=0.5),
+                     bond=BondParams(k_n=1e10, k_t=1e10, sigma_max=3e5, tau_max=3e5,
+                                     residual_stress=1e5, residual_range=0.1),
+                     threads=threads)
+    sim.activate_bonds(0.05)
+    return sim
+
+
 def test_rigid_rotation_gives_no_bond_force():
     """Objectivity: a pre-sheared bonded pair turned rigidly by 90 degrees keeps its bond force
     magnitudes and the force turns with the pair."""
