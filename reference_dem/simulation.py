@@ -208,6 +208,10 @@ class Simulation:
         self._n_particle_bonds = 0
         self._damped = 0
         self._bonded = False
+        # every compiled call of this simulation runs on its own thread count, the neighbour
+        # search included: a threads=1 simulation never starts a second OpenMP thread (which
+        # would then spin for its next region, reference_dem/__init__.py)
+        numba.set_num_threads(self._threads)
         self._C = build_contacts(self._P.pos, r, skin, None, self._nch)
         self._acc = np.zeros(A.N_ACC)
         self._dt_requested = None if dt is None else float(dt)
@@ -492,6 +496,7 @@ class Simulation:
             if not self._W.active[w]:
                 raise ValueError(f"walls contains {w}, which is inactive")
         P = self._P
+        numba.set_num_threads(self._threads)
         bi, bj, bw, rb, l0, npb = find_bonds(P.pos, P.radius, self._W.point, self._W.normal,
                                              walls, f)
         B = make_bonds(P.radius.shape[0], self._bond_params, P.mass, P.radius, bi, bj, bw, rb,

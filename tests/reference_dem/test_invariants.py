@@ -84,10 +84,11 @@ def test_same_input_same_numbers_and_threads_agree():
 
 
 def test_threads_agree_where_broken_bonds_and_bridges_cross_the_chunks():
-    """Two threads hand the forces of pairs and bonds that cross into the other chunk over in
-    packed rows (reference_dem/arrays.py): bonds that break, and the residual-cohesion bridges
-    they leave, must hand over the same forces (zero once broken, the bridge's while it
-    holds) as one thread adds in place."""
+    """Two threads hand the forces of bonds that cross into the other chunk over as deferred
+    shares (reference_dem/arrays.py): bonds that break, and the residual-cohesion bridges they
+    leave, must hand over the same forces (zero once broken, the bridge's while it holds) as
+    one thread adds in place. Agreement to rounding (1e-12 m, as the test above), the same
+    bonds broken."""
     a, c = (_bridged(t) for t in (1, 2))
     crossing = 0
     for _ in range(6):
