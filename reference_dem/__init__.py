@@ -10,15 +10,16 @@ import os
 
 # the OpenMP layer: TBB slowed down over long runs here and workqueue was slower than serial
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
-# GNU OpenMP's waiting between parallel regions (two per step; only a Simulation with
-# threads > 1 has any). Measured at N2000 in alternating processes (docs/STATUS.md, #2 session
-# 18): the active policy, the worker spinning for its next region, gave the second thread
-# 1.64x / 1.57x over one (medians of 14 and 10 pairs) against 1.49x / 1.37x with the passive
-# policy of sessions 9 - 17 (a spin of 10,000 rounds, then sleep), whose long spin alone
-# (1e7 rounds, passive) did not help (1.31x); with a busy loop on the other core 0.41 - 0.54x
-# against 0.27 - 0.38x (two threads there are slower than one either way). A round is ~24 ns
-# here, so 1e7 rounds bound the spin after the last region of a call to ~0.25 s of one core,
-# after which the worker sleeps.
+# GNU OpenMP's waiting between parallel regions (two per step, two per neighbour search; only
+# a Simulation with threads > 1 has any; process-wide, and read only when the OpenMP runtime
+# loads, so it holds for what runs after this import -- README). Measured at N2000 in
+# alternating processes (docs/STATUS.md, #2 session 18): the active policy, the worker
+# spinning for its next region, gave the second thread 1.64x / 1.57x over one (medians of 14
+# and 10 pairs) against 1.49x / 1.37x with the passive policy of sessions 9 - 17 (a spin of
+# 10,000 rounds, then sleep), whose long spin alone (1e7 rounds, passive) did not help
+# (1.31x); with a busy loop on the other core 0.41 - 0.54x against 0.27 - 0.38x (two threads
+# there are slower than one either way). A round is ~24 ns here, so 1e7 rounds bound the spin
+# after the last region of a call to ~0.25 s of one core, after which the worker sleeps.
 os.environ.setdefault("OMP_WAIT_POLICY", "ACTIVE")
 os.environ.setdefault("GOMP_SPINCOUNT", "10000000")
 

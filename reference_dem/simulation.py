@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import NamedTuple
 
 import numba
@@ -95,6 +96,19 @@ def _positive_array(name, value, n):
         k = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{name}[{k}] = {float(a[k])!r}; must be finite and > 0")
     return a
+
+
+@contextmanager
+def numba_threads(n: int):
+    """Run the enclosed compiled calls on ``n`` threads and give the calling thread its own
+    count back afterwards (numba's count is per calling thread; a simulation must not leave its
+    count to whatever parallel code the caller runs next)."""
+    before = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 class Simulation:
@@ -211,8 +225,8 @@ class Simulation:
         # every compiled call of this simulation runs on its own thread count, the neighbour
         # search included: a threads=1 simulation never starts a second OpenMP thread (which
         # would then spin for its next region, reference_dem/__init__.py)
-        numba.set_num_threads(self._threads)
-        self._C = build_contacts(self._P.pos, r, skin, None, self._nch)
+        with numba_threads(self._threads):
+            self._C = build_contacts(self._P.pos, r, skin, None, self._nch)
         self._acc = np.zeros(A.N_ACC)
         self._dt_requested = None if dt is None else float(dt)
         if self._dt_requested is not None and not (
@@ -496,9 +510,9 @@ class Simulation:
             if not self._W.active[w]:
                 raise ValueError(f"walls contains {w}, which is inactive")
         P = self._P
-        numba.set_num_threads(self._threads)
-        bi, bj, bw, rb, l0, npb = find_bonds(P.pos, P.radius, self._W.point, self._W.normal,
-                                             walls, f)
+        with numba_threads(self._threads):
+            bi, bj, bw, rb, l0, npb = find_bonds(P.pos, P.radius, self._W.point,
+                                                 self._W.normal, walls, f)
         B = make_bonds(P.radius.shape[0], self._bond_params, P.mass, P.radius, bi, bj, bw, rb,
                        l0, npb, self._nch)
         old_B, old_n = self._B, self._n_particle_bonds
@@ -620,7 +634,10 @@ class Simulation:
         starts on the loading branch; the work of that jump is not physical work, so the
         dissipation counters are left unchanged by a re-evaluation.
         """
-        numba.set_num_threads(self._threads)
+        with numba_threads(self._threads):
+            self._evaluate_here()
+
+    def _evaluate_here(self):
         P = self._P
         e = P.pos - P.x_ref
         if np.isfinite(e).all() and float((e * e).sum(axis=0).max()) > (0.5 * self._skin) ** 2:
@@ -650,8 +667,10 @@ class Simulation:
             raise ValueError(f"n = {n!r}; must be an integer >= 0")
         if not self._forces_valid:
             self._evaluate()
-        prm = self._params()
-        numba.set_num_threads(self._threads)
+        with numba_threads(self._threads):
+            self._step_here(n, self._params())
+
+    def _step_here(self, n, prm):
         done = 0
         while done < n:
             flag, k = run_steps(self._P, self._C, self._B, self._W, prm, self._acc, n - done,

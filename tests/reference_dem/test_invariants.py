@@ -83,27 +83,62 @@ def test_same_input_same_numbers_and_threads_agree():
     assert np.array_equal(a.bonds().intact, c.bonds().intact)
 
 
-def test_threads_agree_where_broken_bonds_and_bridges_cross_the_chunks():
+BRIDGE_CASES = {
+    "bridges hold": (1e5, 0.1),
+    "bridges expire": (1e5, 0.002),  # a reach of 0.2 % of r_i + r_j: gone within steps
+    "no bridges": (0.0, 0.05),
+}
+
+
+@pytest.mark.parametrize("case", list(BRIDGE_CASES))
+def test_threads_agree_where_broken_bonds_and_bridges_cross_the_chunks(case):
     """Two threads hand the forces of bonds that cross into the other chunk over as deferred
-    shares (reference_dem/arrays.py): bonds that break, and the residual-cohesion bridges they
-    leave, must hand over the same forces (zero once broken, the bridge's while it holds) as
-    one thread adds in place. Agreement to rounding (1e-12 m, as the test above), the same
-    bonds broken."""
-    a, c = (_bridged(t) for t in (1, 2))
-    crossing = 0
+    shares (reference_dem/arrays.py): bonds that break, the residual-cohesion bridges they
+    leave, and bridges stretched past their reach must hand over the same forces (zero once
+    broken without a bridge or past its reach, the bridge's while it holds) as one thread adds
+    in place; the gather reads the shares without looking at the bond's state, so a stale share
+    would show. Agreement to rounding (1e-12 m, as the test above), the same bonds broken; each
+    case checks that its path was taken across the chunk boundary."""
+    stress, reach = BRIDGE_CASES[case]
+    a, c = (_bridged(t, stress, reach) for t in (1, 2))
+    seen = 0
     for _ in range(6):
         a.step(100)
         c.step(100)
         B = c._B
-        live = (B.intact[B.dbond] == 0) & (B.residual[B.dbond] == 1)
-        crossing = max(crossing, int(live.sum()))
+        broken = B.intact[B.dbond] == 0
+        bridged = B.residual[B.dbond] == 1
+        # holding: bridges live across the boundary; expire / none: broken bonds without one
+        now = broken & bridged if case == "bridges hold" else broken & ~bridged
+        seen = max(seen, int(now.sum()))
         assert np.allclose(a.particles.positions, c.particles.positions, rtol=0, atol=1e-12)
-    assert crossing > 0  # bridges across the chunk boundary were exercised
+    assert seen > 0, case  # the path was exercised across the chunk boundary
     assert np.array_equal(a.bonds().intact, c.bonds().intact)
     assert not a.bonds().intact.all()
 
 
-def _bridged(threads):
+def test_a_simulation_gives_the_callers_thread_count_back():
+    """A simulation runs its compiled calls on its own thread count (numba's count belongs to
+    the calling thread) and leaves the caller's as it found it, whichever call ran: the
+    constructor's neighbour search, the bond search, a force evaluation, the steps."""
+    import numba
+
+    before = numba.get_num_threads()
+    for threads in (1, 2):
+        sim = _bridged(threads)  # constructor and activate_bonds
+        assert numba.get_num_threads() == before
+        sim.snapshot()  # a force evaluation
+        sim.step(5)
+        assert numba.get_num_threads() == before
+    numba.set_num_threads(1)
+    try:
+        _bridged(2).step(5)
+        assert numba.get_num_threads() == 1
+    finally:
+        numba.set_num_threads(before)
+
+
+def _bridged(threads, residual_stress=1e5, residual_range=0.1):
     rng = np.random.default_rng(5)
     g = np.arange(5) * 2.0 * R * 0.999
     pos = np.array(np.meshgrid(g, g, g, indexing="ij")).reshape(3, -1).T
@@ -113,7 +148,8 @@ def _bridged(threads):
                        omega=rng.normal(0, 5.0, pos.shape))
     sim = Simulation(p, contact=ContactParams(E=40e6, restitution=0.5),
                      bond=BondParams(k_n=1e10, k_t=1e10, sigma_max=3e5, tau_max=3e5,
-                                     residual_stress=1e5, residual_range=0.1),
+                                     residual_stress=residual_stress,
+                                     residual_range=residual_range),
                      threads=threads)
     sim.activate_bonds(0.05)
     return sim

@@ -32,6 +32,16 @@ def family(grid, k, f_p, soft, c=0.0, a=0.0):
 GRID = np.linspace(0.0, 4.0, 400)
 
 
+def family_curve(k, f_p, soft, **effect):
+    """(u, F) of the family on GRID with its peak point u_p = F_p / k added. The double stands
+    for an emulator, which is smooth in its parameters; on GRID alone a peak between two grid
+    points is cut off by up to slope x spacing (~2 % of F_max here, as large as a five-replicate
+    lab's standard error), so F_max, the energy and the ductility would be sawtooths of the
+    parameters and the calibration's optimum a matter of where the rounding fell."""
+    grid = np.union1d(GRID, [f_p / k])
+    return np.column_stack([grid, family(grid, k, f_p, soft, **effect)])
+
+
 class FamilyEmulator:
     replicate_sd = None
 
@@ -40,21 +50,23 @@ class FamilyEmulator:
         params = BASE + ((EFFECTS[effect],) if effect else ())
         self.space = ParameterSpace(params)
 
+    def _effect(self, row):
+        if self.effect == "residual":
+            return {"c": row[3]}
+        if self.effect == "rounding":
+            return {"a": row[3]}
+        return {}
+
     def predict_features(self, X):
-        curves, _ = self.predict_curves(X, GRID)
-        F = feature_matrix([np.column_stack([GRID, f]) for f in curves])
+        X = np.atleast_2d(X)
+        F = feature_matrix([family_curve(*row[:3], **self._effect(row)) for row in X])
         return F, np.zeros_like(F)
 
     def predict_curves(self, X, grid):
         X = np.atleast_2d(X)
         out = np.empty((X.shape[0], grid.size))
         for i, row in enumerate(X):
-            kw = {}
-            if self.effect == "residual":
-                kw["c"] = row[3]
-            elif self.effect == "rounding":
-                kw["a"] = row[3]
-            out[i] = family(grid, row[0], row[1], row[2], **kw)
+            out[i] = family(grid, row[0], row[1], row[2], **self._effect(row))
         return out, np.zeros_like(out)
 
 
@@ -99,9 +111,14 @@ def test_an_effect_missing_from_the_library_is_unexplained():
     d = diagnose(data, FamilyEmulator(), {"rounding": CANDIDATES["rounding"]}, seed=0)
     assert d.verdict == "unexplained", d.to_dict()
     # A 25 % residual never falls below 0.2 F_max: the record "travels on" past its peak, so
-    # the gap lies in the softening (ductility), not in the loading branch.
+    # the gap lies in the softening (ductility, |z| ~ 25). The baseline's best compromise bends
+    # the other features towards it (its peak and energy, and its stiffness just past the
+    # threshold, |z| 3.7 against 3.3), so the softening is where the gap is largest, not the
+    # only region flagged.
     assert "softening" in d.baseline.significant_regions
-    assert not d.baseline.regions["pre_peak"]
+    z = {name: abs(f.z) for name, f in d.baseline.features.items() if np.isfinite(f.z)}
+    worst = max(z, key=z.get)
+    assert d.baseline.features[worst].region == "softening", z
 
 
 def test_responses_report_lab_and_model_values():

@@ -34,7 +34,7 @@ from cohesion_sa.gap.synth import (
 )
 from cohesion_sa.space import Parameter, ParameterSpace
 
-from .test_diagnose import BASE, GRID, family
+from .test_diagnose import BASE, GRID, family, family_curve
 
 FLAW = Parameter("a", 0.0, 1.0)
 ROUNDING = Parameter("r", 0.0, 1.0)
@@ -59,7 +59,7 @@ class FlawEmulator:
             k, f_p, soft = row[:3]
             a = row[3] if self.effect == "flaw" else 0.0
             bend = row[3] if self.effect == "rounding" else 0.0
-            curve = np.column_stack([GRID, family(GRID, k, f_p * (1 - 0.3 * a), soft, a=bend)])
+            curve = family_curve(k, f_p * (1 - 0.3 * a), soft, a=bend)
             rows.append(curve_features(curve, BASE_OFFSET + FLAW_SHIFT * a))
         F = np.vstack(rows)
         return F, np.zeros_like(F)
