@@ -16,6 +16,10 @@ ns_per_bond_update and ns_per_contact_update (the same bond and contact loops pe
 Verlet-list pair), threads, dt, grip_force_N, load_avg (the machine is shared: read the figures
 against it), yade_particle_steps_per_s (peer table, one core) and speedup_vs_yade.
 A last line "startup" gives the time a fresh process takes to its first step (warm JIT cache).
+A case of more than one thread also carries cpu_round_trip: the round trip of a cache line
+between the first two CPUs, measured just before its timed runs (studies/cpu_round_trip.py; the
+two-thread speed-up on a VM follows it: docs/STATUS.md, #2 session 18; meaningful on an idle
+host only, since under load the spinning probe measures the scheduler).
 
 With ``--host-check`` a line "host_check_N..." per case first: the one-thread case alone and
 then twice at once in two processes pinned to the two cores, timed together
@@ -38,6 +42,9 @@ from pathlib import Path
 import numpy as np
 
 from reference_dem import BondParams, ContactParams, Simulation, make_particles, read_packing
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from cpu_round_trip import cpu_round_trip  # noqa: E402
 
 PACKS = Path(__file__).resolve().parents[1].parent / "shared" / "peers" / "packs"
 YADE_ONE_CORE = {2000: 1.15e6, 8000: 7.80e5, 20000: 6.34e5}  # peers/README.md table
@@ -117,6 +124,7 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
 def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> dict:
     sim = build(n_target, threads)
     sim.step(warmup)
+    trip = cpu_round_trip(rounds=100_000) if threads > 1 else None
     walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -148,6 +156,7 @@ def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> 
                 :, 0].mean())][:, 0].sum()),
         "load_avg": os.getloadavg()[0], "yade_particle_steps_per_s": yade,
         "speedup_vs_yade": rate / yade,
+        **({"cpu_round_trip": trip} if trip is not None else {}),
     }
 
 
