@@ -124,7 +124,13 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
 def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> dict:
     sim = build(n_target, threads)
     sim.step(warmup)
-    trip = cpu_round_trip(rounds=100_000) if threads > 1 else None
+    trip = None
+    if threads > 1:
+        time.sleep(0.5)  # the OpenMP worker's spin after the warm-up (~0.25 s) is over
+        try:
+            trip = cpu_round_trip(rounds=100_000)
+        except ValueError as e:  # fewer than two CPUs allowed
+            trip = {"available": False, "reason": str(e)}
     walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()

@@ -21,6 +21,7 @@ import argparse
 import hashlib
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -36,6 +37,7 @@ SOURCE = r"""
 #include <time.h>
 
 static _Alignas(64) atomic_long line;
+static _Alignas(64) atomic_int ready;
 static long rounds, batches;
 static int cpu_a, cpu_b;
 
@@ -49,6 +51,7 @@ static int pin(int cpu) {
 static void *answer(void *arg) {
     (void)arg;
     if (pin(cpu_b)) { fprintf(stderr, "cannot pin to cpu %d\n", cpu_b); exit(3); }
+    atomic_store_explicit(&ready, 1, memory_order_release);
     for (long i = 0; i < rounds * batches; i++) {
         while (atomic_load_explicit(&line, memory_order_acquire) != 2 * i + 1) {}
         atomic_store_explicit(&line, 2 * i + 2, memory_order_release);
@@ -63,6 +66,8 @@ int main(int argc, char **argv) {
     if (pin(cpu_a)) { fprintf(stderr, "cannot pin to cpu %d\n", cpu_a); return 3; }
     pthread_t t;
     if (pthread_create(&t, NULL, answer, NULL)) { fprintf(stderr, "no thread\n"); return 4; }
+    /* the clock starts once the answering thread sits on its own CPU */
+    while (!atomic_load_explicit(&ready, memory_order_acquire)) {}
     long i = 0;
     for (long b = 0; b < batches; b++) {
         struct timespec t0, t1;
@@ -98,16 +103,21 @@ def probe_binary() -> tuple[Path | None, str]:
     target = _cache_dir() / f"cpu_round_trip_{digest}"
     if target.exists():
         return target, ""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / "probe.c"
-        src.write_text(SOURCE)
-        out = Path(tmp) / "probe"
-        done = subprocess.run([cc, "-O2", "-std=c11", "-pthread", str(src), "-o", str(out)],
-                              capture_output=True, text=True)
-        if done.returncode != 0:
-            return None, f"{cc} failed: {done.stderr.strip()[:300]}"
-        os.replace(out, target)  # atomic: a concurrent compile leaves one whole binary
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        # built beside the target, so that the rename is atomic (one file system): a
+        # concurrent build leaves one whole binary
+        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+            src = Path(tmp) / "probe.c"
+            src.write_text(SOURCE)
+            out = Path(tmp) / "probe"
+            done = subprocess.run([*shlex.split(cc), "-O2", "-std=c11", "-pthread", str(src),
+                                   "-o", str(out)], capture_output=True, text=True)
+            if done.returncode != 0:
+                return None, f"{cc} failed: {done.stderr.strip()[:300]}"
+            os.replace(out, target)
+    except OSError as e:
+        return None, f"cannot build the probe with {cc!r} in {target.parent}: {e}"
     return target, ""
 
 
@@ -136,6 +146,9 @@ def cpu_round_trip(cpus=None, rounds: int = 200_000) -> dict:
     except subprocess.TimeoutExpired:
         return {"available": False, "reason": "probe ran past 120 s (the host starved a "
                 "spinning thread)", "cpus": cpus}
+    except OSError as e:
+        return {"available": False, "reason": f"cannot run the probe {binary}: {e}",
+                "cpus": cpus}
     if done.returncode != 0:
         return {"available": False, "reason": f"probe rc {done.returncode}: "
                 f"{done.stderr.strip()[:300]}", "cpus": cpus}

@@ -53,3 +53,13 @@ def test_bad_arguments_are_refused_by_name():
     if TWO_CPUS:
         with pytest.raises(ValueError, match="rounds = 10; allowed: an integer >= 100"):
             crt.cpu_round_trip(rounds=10)
+
+
+def test_a_compiler_given_with_flags_builds_the_probe(tmp_path, monkeypatch):
+    gcc = crt.shutil.which("gcc")
+    if gcc is None:
+        pytest.skip("no gcc")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("CC", f"{gcc} -O1")
+    binary, why = crt.probe_binary()
+    assert why == "" and binary.is_file()

@@ -33,12 +33,15 @@ GRID = np.linspace(0.0, 4.0, 400)
 
 
 def family_curve(k, f_p, soft, **effect):
-    """(u, F) of the family on GRID with its peak point u_p = F_p / k added. The double stands
-    for an emulator, which is smooth in its parameters; on GRID alone a peak between two grid
-    points is cut off by up to slope x spacing (~2 % of F_max here, as large as a five-replicate
-    lab's standard error), so F_max, the energy and the ductility would be sawtooths of the
-    parameters and the calibration's optimum a matter of where the rounding fell."""
-    grid = np.union1d(GRID, [f_p / k])
+    """(u, F) of the family on GRID with its peak point u_p = F_p / k added (where it lies on
+    GRID's span). The double stands for an emulator, which is smooth in its parameters; on GRID
+    alone a peak between two grid points is cut off (by up to ~0.5 % of F_max at the labs'
+    point, a quarter of a five-replicate lab's standard error), so F_max, the energy and the
+    ductility would be sawtooths of the parameters, whose kinks stop the gradient search at
+    points that depend on rounding (five test_fracture tests failed so on one CPU and passed
+    on others)."""
+    u_p = f_p / k
+    grid = np.union1d(GRID, [u_p]) if u_p < GRID[-1] else GRID
     return np.column_stack([grid, family(grid, k, f_p, soft, **effect)])
 
 

@@ -10,7 +10,7 @@ from cohesion_sa.cli import main
 from cohesion_sa.gap.pipeline import EmulatorLibrary, calibration_space, diagnose_lab
 from reference_dem.tensile.curves import write_curves
 
-from .test_diagnose import EFFECTS, FamilyEmulator, lab
+from .test_diagnose import FamilyEmulator, lab
 
 
 @pytest.fixture
@@ -278,14 +278,15 @@ def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, l
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           out_dir=tmp_path / "out")
     assert result["verdict"] == "unexplained" and result["best"] is None
-    # whether the refuted magnitude sat at its range's end is read off its calibration (here
-    # its 95 % interval: c and soft trade along the one combination the tail's energy fixes)
+    # the refuted magnitude counts as against its range's end: its point is inside (c ~ 0.21)
+    # but its 95 % interval spans the whole range, c and soft trading along the one
+    # combination the tail's energy fixes (magnitude_at_bound's interval rule)
     refuted = next(c for c in result["candidates"] if c["name"] == "residual")
-    pinned = pl.magnitude_at_bound(EFFECTS["residual"], refuted["params"]["c"],
-                                   refuted["params_interval"]["c"])
+    assert 0.05 < refuted["params"]["c"] < 0.35
+    assert refuted["params_interval"]["c"] == pytest.approx([0.0, 0.4])
     assert result["dem_refuted"] == {"emulated_best": "residual", "gap_before": 1.24,
                                      "gap_after": 2.9, "p_after": 0.0002,
-                                     "at_range_bound": pinned}
+                                     "at_range_bound": True}
     assert "the emulators named residual" in result["summary"].splitlines()[1]
     # the candidate lines and the report's table say which emulated "closes gap" the DEM refuted
     named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
