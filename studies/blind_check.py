@@ -274,6 +274,8 @@ def _row(spec, variant, res) -> dict:
         "shrink_dem": conf.get("shrink"), "dem_specimens": len(conf.get("seeds") or ()),
         "gap_before_refined": ref.get("gap_before"), "gap_after_refined": ref.get("gap_after"),
         "p_after_refined": ref.get("p_after"), "shrink_refined": ref.get("shrink"),
+        # the refined baseline's own fit to the lab (what refined_clearance_scores reads)
+        "p_before_refined": ref.get("p_before"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
@@ -333,7 +335,9 @@ def score(rows, first_check: bool = False) -> dict:
         if full else None,
         "by_effect": by_effect,
         **identifiable_scores(rows),
-        **({} if first_check else {"first_check": first_check_scores(rows)}),
+        **({} if first_check else {"first_check": first_check_scores(rows),
+                                   "if_cleared_by_refined_baseline":
+                                       refined_clearance_scores(rows)}),
     }
 
 
@@ -351,6 +355,38 @@ def first_check_scores(rows) -> dict:
         "changed_by_second_look": [f"{r['case']}:{r['variant']}:{r['effect']}:"
                                    f"{r.get('verdict_first_check')}->{r['verdict']}"
                                    + (f":{r['best']}" if r["best"] else "") for r in changed]}
+
+
+def cleared_by_refined_baseline(row) -> bool:
+    """A rule scored here and not used by the diagnosis (#6 session 19's lead): an "explained"
+    answer to an emulated gap that the DEM check confirmed only marginally (GAP_LEVEL <=
+    p_before_dem < CONFIRM_LEVEL) falls to "no gap" when the refined baseline -- recalibrated
+    with its emulator conditioned on those runs, run on fresh packings -- fits the lab
+    (p_before_refined >= CONFIRM_LEVEL): the gap was the emulators' calibration error, as
+    :func:`cohesion_sa.gap.pipeline.dem_detection` already rules for a gap only the DEM saw.
+    Rows without the refined baseline's p (sets before session 19) are never cleared."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+    from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
+
+    def num(key):
+        v = row.get(key)
+        return float(v) if v not in (None, "") else float("nan")
+
+    p_check, p_refined = num("p_before_dem"), num("p_before_refined")
+    return bool(row["verdict"] == "explained" and GAP_LEVEL <= p_check < CONFIRM_LEVEL
+                and p_refined >= CONFIRM_LEVEL)
+
+
+def refined_clearance_scores(rows) -> dict:
+    """Top-1, no false alarm and "unexplained when removed" as they would be under
+    :func:`cleared_by_refined_baseline`, and the answers it would change."""
+    cleared = [r for r in rows if cleared_by_refined_baseline(r)]
+    ids = {id(r) for r in cleared}
+    swapped = [{**r, "verdict": "no_gap", "best": None} if id(r) in ids else r for r in rows]
+    sc = score(swapped, first_check=True)
+    return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")} | {
+        "cleared": [f"{r['case']}:{r['variant']}:{r['effect']}:explained:{r['best']}->no_gap"
+                    for r in cleared]}
 
 
 VETO_LEVELS = (None, 0.1, 0.2)
@@ -634,7 +670,7 @@ def rescore(out_dirs) -> dict:
     keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
             "median_shrink_refined",
             "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
-            "detectable_share", "first_check")
+            "detectable_share", "first_check", "if_cleared_by_refined_baseline")
     out, pooled = {}, []
     for d in map(Path, out_dirs):
         specs_file = d / "specs.json"

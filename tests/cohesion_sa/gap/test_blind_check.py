@@ -389,3 +389,35 @@ def test_a_resumed_check_redoes_a_diagnosis_whose_dem_check_ran_on_other_packing
     assert blind.checked_as_now({"replicates": 5})  # no DEM check: nothing to redo
     assert not blind.checked_as_now({"replicates": 20, "dem_confirmation": {
         "seeds": list(confirm_seeds(5))}})  # the check sized for another lab
+
+
+def test_the_refined_clearance_is_scored_beside_and_changes_nothing_else():
+    """#6 session 19's lead, scored only: an "explained" answer whose DEM check confirmed the
+    gap marginally (0.01 <= p < 0.05) falls to "no gap" where the refined baseline fits
+    (p >= 0.05); a clear DEM gap, a refined baseline that misses, or a row without the refined
+    p keep their answer."""
+    def row(case, variant, effect, best, p_check, p_refined):
+        return {**_row(case, variant, effect, "explained", best, best, 0.8),
+                "p_before_dem": p_check, "p_before_refined": p_refined}
+
+    rows = [
+        row("a", "full", "none", "viscosity", 0.048, 0.22),          # the false alarm: cleared
+        row("b", "full", "none", "viscosity", 0.005, 0.50),          # a clear DEM gap: kept
+        row("c", "full", "weibull", "weibull", 0.02, 0.30),          # a right answer: cleared
+        row("d", "full", "compliance", "compliance", 0.03, 0.02),    # refined misses: kept
+        row("e", "full", "compliance", "compliance", 0.03, None),    # no refined p: kept
+        row("c", "removed", "weibull", "compliance", 0.02, 0.30),    # removed twin: cleared
+        _row("e", "removed", "compliance", "unexplained"),
+    ]
+    s = blind.score(rows)
+    assert s["no_false_alarm"] == 0.0 and s["top1_accuracy"] == pytest.approx(3 / 3)
+    assert s["unexplained_when_removed"] == pytest.approx(1 / 2)
+    alt = s["if_cleared_by_refined_baseline"]
+    assert alt["no_false_alarm"] == pytest.approx(1 / 2)
+    assert alt["top1_accuracy"] == pytest.approx(2 / 3)
+    assert alt["unexplained_when_removed"] == pytest.approx(1 / 2)  # no_gap is not "unexplained"
+    assert alt["cleared"] == ["a:full:none:explained:viscosity->no_gap",
+                              "c:full:weibull:explained:weibull->no_gap",
+                              "c:removed:weibull:explained:compliance->no_gap"]
+    assert blind.cleared_by_refined_baseline({"verdict": "no_gap", "p_before_dem": 0.03,
+                                              "p_before_refined": 0.9}) is False
