@@ -665,9 +665,9 @@ class Simulation:
         instability the positions may be one drift further)."""
         if not (isinstance(n, int | np.integer) and n >= 0):
             raise ValueError(f"n = {n!r}; must be an integer >= 0")
-        if not self._forces_valid:
-            self._evaluate()
         with numba_threads(self._threads):
+            if not self._forces_valid:
+                self._evaluate_here()
             self._step_here(n, self._params())
 
     def _step_here(self, n, prm):

@@ -348,13 +348,19 @@ def first_check_scores(rows) -> dict:
     look changed."""
     swapped = [{**r, "verdict": r.get("verdict_first_check", r["verdict"]),
                 "best": r.get("best_first_check", r["best"])} for r in rows]
-    sc = score(swapped, first_check=True)
     changed = [r for r in rows if (r.get("verdict_first_check", r["verdict"]), r.get(
         "best_first_check", r["best"])) != (r["verdict"], r["best"])]
-    return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")} | {
+    return _headline_scores(swapped) | {
         "changed_by_second_look": [f"{r['case']}:{r['variant']}:{r['effect']}:"
                                    f"{r.get('verdict_first_check')}->{r['verdict']}"
                                    + (f":{r['best']}" if r["best"] else "") for r in changed]}
+
+
+def _headline_scores(rows) -> dict:
+    """Top-1, no false alarm and "unexplained when removed" of ``rows`` (answers swapped in by
+    an alternative rule)."""
+    sc = score(rows, first_check=True)
+    return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")}
 
 
 def cleared_by_refined_baseline(row) -> bool:
@@ -383,8 +389,7 @@ def refined_clearance_scores(rows) -> dict:
     cleared = [r for r in rows if cleared_by_refined_baseline(r)]
     ids = {id(r) for r in cleared}
     swapped = [{**r, "verdict": "no_gap", "best": None} if id(r) in ids else r for r in rows]
-    sc = score(swapped, first_check=True)
-    return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")} | {
+    return _headline_scores(swapped) | {
         "cleared": [f"{r['case']}:{r['variant']}:{r['effect']}:explained:{r['best']}->no_gap"
                     for r in cleared]}
 
