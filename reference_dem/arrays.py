@@ -81,9 +81,9 @@ class BondArrays(NamedTuple):
     mode: np.ndarray  # (B,) int8: 0 intact, 1 tension, 2 shear
     break_time: np.ndarray  # (B,) s, NaN while intact
     break_pos: np.ndarray  # (3, B) m
-    s_t: np.ndarray  # (3, B) m, tangential deformation
-    theta_n: np.ndarray  # (B,) rad, twist
-    theta_t: np.ndarray  # (3, B) rad, bending
+    s_t: np.ndarray  # (3, B) m, tangential deformation (rows H_S_T.. of ``hist``)
+    theta_n: np.ndarray  # (B,) rad, twist (row H_THETA_N of ``hist``)
+    theta_t: np.ndarray  # (3, B) rad, bending (rows H_THETA_T.. of ``hist``)
     out_f: np.ndarray  # (3, B) N, force on i (wall bonds and deferred bonds)
     out_ti: np.ndarray  # (3, B) N m
     out_tj: np.ndarray  # (3, B) N m
@@ -94,6 +94,7 @@ class BondArrays(NamedTuple):
     residual_range: np.ndarray  # (B,) m, the bridge acts while d < d_break + range
     residual_dmax: np.ndarray  # (B,) m, d_break + range (set at breakage)
     consts: np.ndarray  # (NK, B + BOND_BLOCK): rows K_* below; ratio..c_t above are its views
+    hist: np.ndarray  # (NH, B + BOND_BLOCK): rows H_* below; s_t, theta_t, theta_n are its views
     prow: np.ndarray  # (N+1,) int64, particle bonds of i: prow[i]:prow[i+1]
     wrow: np.ndarray  # (N+1,) int64, wall bonds of i: n_particle_bonds + wrow[i]:wrow[i+1]
     dstart: np.ndarray  # (N+1,) int64, CSR by j of the deferred particle bonds
@@ -175,6 +176,12 @@ K_TAU_MAX = 11
 K_C_N = 12
 K_C_T = 13
 NK = 14
+# rows of BondArrays.hist, the bonds' deformation history (read by the blocked bond kernel
+# straight from these rows, as it reads consts)
+H_S_T = 0  # 0-2: s_t
+H_THETA_T = 3  # 3-5: theta_t
+H_THETA_N = 6
+NH = 7
 BOND_BLOCK = 64  # bonds per block of the vectorised bond kernel; consts has this many spare
 
 

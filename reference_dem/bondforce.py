@@ -30,6 +30,9 @@ from numba import njit
 
 from .arrays import (
     BOND_BLOCK,
+    H_S_T,
+    H_THETA_N,
+    H_THETA_T,
     K_AREA,
     K_C_N,
     K_C_T,
@@ -44,6 +47,7 @@ from .arrays import (
     K_RATIO,
     K_SIGMA_MAX,
     K_TAU_MAX,
+    NH,
 )
 from .laws import FASTMATH, rotate_tangential, rotate_tangential_select
 
@@ -475,11 +479,12 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
 # state and the break test into the scratch Q, and a scalar pass scatters the forces, stores
 # the state and handles breakage. Same law and formulas as :func:`bond_chunk`.
 BLK = BOND_BLOCK
-# rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0), 13-15 s_t,
-# 16-18 θ_t, 19 θ_n
-N_S = 20
-# rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-12 s_t,
-# 13-15 θ_t, 16 θ_n, 17 elastic energy, 18 σ, 19 τ
+# rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0); the history
+# (s_t, θ_t, θ_n) is read straight from the rows of BondArrays.hist, as the constants are
+N_S = 13
+# rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-16 the new
+# history (row 10 + r is row r of BondArrays.hist: s_t, θ_t, θ_n), 17 elastic energy, 18 σ,
+# 19 τ
 N_O = 20
 # rows of V (damped runs): the columns of BondArrays.viscous
 N_VISC = 9
@@ -499,11 +504,12 @@ def _lane_geometry(S, K, k, b):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def _bond_block_math(S, Q, K, b0, dt_inc, mom):
+def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
-    ``BondArrays.consts``, read from column b0); returns the viscous work of the unbroken
-    active bonds. ``mom`` is 1.0 with bond moments, 0.0 without. Lanes with S active = 0 give
-    zero forces."""
+    ``BondArrays.consts``, read from column b0; their history from column h0 of ``H``, the rows
+    of ``BondArrays.hist`` or a copy of them); returns the viscous work of the unbroken active
+    bonds. ``mom`` is 1.0 with bond moments, 0.0 without. Lanes with S active = 0 give zero
+    forces."""
     e_v = 0.0
     for k in range(BLK):
         b = np.uintp(b0 + k)
@@ -525,8 +531,9 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
         vtx = vx - vn * nx
         vty = vy - vn * ny
         vtz = vz - vn * nz
-        stx, sty, stz = rotate_tangential_select(S[13 * BLK + k], S[14 * BLK + k],
-                                                 S[15 * BLK + k], nx, ny, nz, spin)
+        h = np.uintp(h0 + k)
+        stx, sty, stz = rotate_tangential_select(H[H_S_T, h], H[H_S_T + 1, h],
+                                                 H[H_S_T + 2, h], nx, ny, nz, spin)
         stx += vtx * dt_inc
         sty += vty * dt_inc
         stz += vtz * dt_inc
@@ -542,9 +549,9 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
         doy = (wiy - wjy) * (dt_inc * mom)
         doz = (wiz - wjz) * (dt_inc * mom)
         don = dox * nx + doy * ny + doz * nz
-        th_n = S[19 * BLK + k] + don
-        thx, thy, thz = rotate_tangential_select(S[16 * BLK + k], S[17 * BLK + k],
-                                                 S[18 * BLK + k], nx, ny, nz, spin)
+        th_n = H[H_THETA_N, h] + don
+        thx, thy, thz = rotate_tangential_select(H[H_THETA_T, h], H[H_THETA_T + 1, h],
+                                                 H[H_THETA_T + 2, h], nx, ny, nz, spin)
         thx += dox - don * nx
         thy += doy - don * ny
         thz += doz - don * nz
@@ -586,19 +593,32 @@ def _bond_block_math(S, Q, K, b0, dt_inc, mom):
         Q[7 * BLK + k] = aj * cy - my if live else 0.0
         Q[8 * BLK + k] = aj * cz - mz if live else 0.0
         Q[9 * BLK + k] = 1.0 if (act & ~ok) else 0.0
-        Q[10 * BLK + k] = stx
-        Q[11 * BLK + k] = sty
-        Q[12 * BLK + k] = stz
-        Q[13 * BLK + k] = thx
-        Q[14 * BLK + k] = thy
-        Q[15 * BLK + k] = thz
-        Q[16 * BLK + k] = th_n
+        # the new history where the bond holds, the old where it is idle or broke
+        Q[10 * BLK + k] = stx if live else H[H_S_T, h]
+        Q[11 * BLK + k] = sty if live else H[H_S_T + 1, h]
+        Q[12 * BLK + k] = stz if live else H[H_S_T + 2, h]
+        Q[13 * BLK + k] = thx if live else H[H_THETA_T, h]
+        Q[14 * BLK + k] = thy if live else H[H_THETA_T + 1, h]
+        Q[15 * BLK + k] = thz if live else H[H_THETA_T + 2, h]
+        Q[16 * BLK + k] = th_n if live else H[H_THETA_N, h]
         Q[17 * BLK + k] = (0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
                            + 0.5 * ktj * th_n * th_n
                            + 0.5 * kni * (thx * thx + thy * thy + thz * thz))
         Q[18 * BLK + k] = f_n * inv_area + math.sqrt(mt2) * r_over_i
         Q[19 * BLK + k] = math.sqrt(ft2) * inv_area + 0.5 * abs(m_n) * r_over_i
     return e_v
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _store_history(Q, H, b0, m):
+    """The history of the block's first ``m`` lanes from Q into ``H`` (the rows of
+    ``BondArrays.hist`` at column b0): a plain copy, since Q holds the old history wherever a
+    bond is idle or broke (see :func:`_bond_block_math`)."""
+    for r in range(NH):
+        hr = H[r, b0:b0 + m]
+        q = Q[(10 + r) * BLK:(10 + r) * BLK + m]
+        for k in range(m):
+            hr[k] = q[k]
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -647,9 +667,7 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     bmode = B.mode
     break_time = B.break_time
     break_pos = B.break_pos
-    s_t = B.s_t
-    theta_n = B.theta_n
-    theta_t = B.theta_t
+    H = B.hist
     out_f = B.out_f
     out_ti = B.out_ti
     out_tj = B.out_tj
@@ -661,6 +679,7 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     damped = prm.damped
     mom = 1.0 if prm.moments else 0.0
     own = np.uintp(own_hi)
+    TS = np.zeros((NH, BLK))
     S = np.zeros(N_S * BLK)
     Q = np.empty(N_O * BLK)
     V = np.empty(N_VISC * BLK)
@@ -690,19 +709,20 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 S[10 * BLK + k] = om[1, j]
                 S[11 * BLK + k] = om[2, j]
                 S[12 * BLK + k] = 1.0
-                S[13 * BLK + k] = s_t[0, b]
-                S[14 * BLK + k] = s_t[1, b]
-                S[15 * BLK + k] = s_t[2, b]
-                S[16 * BLK + k] = theta_t[0, b]
-                S[17 * BLK + k] = theta_t[1, b]
-                S[18 * BLK + k] = theta_t[2, b]
-                S[19 * BLK + k] = theta_n[b]
             else:
                 # an idle lane: a unit separation keeps its (discarded) arithmetic finite
                 for r in range(N_S):
                     S[r * BLK + k] = 0.0
                 S[k] = 1.0
-        e_v += _bond_block_math(S, Q, K, b0, dt_inc, mom)
+        if m == BLK:
+            e_v += _bond_block_math(S, Q, K, b0, H, b0, dt_inc, mom)
+        else:  # the last block of the chunk: its lanes past hi are not this chunk's
+            TS[:] = 0.0
+            for r in range(NH):
+                for k in range(m):
+                    TS[r, k] = H[r, b0 + k]
+            e_v += _bond_block_math(S, Q, K, b0, TS, 0, dt_inc, mom)
+        _store_history(Q, H, b0, m)
         if damped:
             _block_viscous(S, V, K, b0)
         for k_ in range(m):
@@ -745,13 +765,6 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
             if damped:
                 for c in range(N_VISC):
                     visc[b, c] = V[c * BLK + k]
-            s_t[0, b] = Q[10 * BLK + k]
-            s_t[1, b] = Q[11 * BLK + k]
-            s_t[2, b] = Q[12 * BLK + k]
-            theta_t[0, b] = Q[13 * BLK + k]
-            theta_t[1, b] = Q[14 * BLK + k]
-            theta_t[2, b] = Q[15 * BLK + k]
-            theta_n[b] = Q[16 * BLK + k]
             hx = Q[k]
             hy = Q[BLK + k]
             hz = Q[2 * BLK + k]

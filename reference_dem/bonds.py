@@ -136,14 +136,15 @@ def make_bonds(n, params: BondParams, mass, radius, bi, bj, bw, r_b, length0, np
     K[A.K_C_T, :nb] = c_t
     K[A.K_LENGTH0, :nb] = length0
     row = [K[r, :nb] for r in range(A.NK)]
+    H = np.zeros((A.NH, nb + A.BOND_BLOCK))  # the deformation history, as consts
     B = BondArrays(
         bi, bj, bw, k_n, k_t, row[A.K_SIGMA_MAX], row[A.K_TAU_MAX], row[A.K_C_N], row[A.K_C_T],
         np.ascontiguousarray(r_b, dtype=float), row[A.K_LENGTH0], row[A.K_RATIO], row[A.K_KNA],
         row[A.K_KTA], row[A.K_KTJ], row[A.K_KNI], row[A.K_AREA], row[A.K_INV_AREA],
         row[A.K_R_OVER_I], row[A.K_I_OVER_R],
         np.ones(nb, np.uint8), z(nb, np.int8), np.full(nb, np.nan), np.full((3, nb), np.nan),
-        z((3, nb)), z(nb), z((3, nb)), z((3, nb)), z((3, nb)), z((3, nb)), z((nb, 9)),
-        z(nb, np.uint8), res_force, res_range, z(nb), K, e, e, e, z(0, np.int64),
+        *_history_views(H, nb), z((3, nb)), z((3, nb)), z((3, nb)), z((nb, 9)),
+        z(nb, np.uint8), res_force, res_range, z(nb), K, H, e, e, e, z(0, np.int64),
     )
     bond_constants(B, radius)
     return bond_partition(B, n, npb, nch)
@@ -156,15 +157,25 @@ _CONST_FIELDS = {"sigma_max": A.K_SIGMA_MAX, "tau_max": A.K_TAU_MAX, "c_n": A.K_
 """The BondArrays fields that are views of rows of ``consts``."""
 
 
-def rebind_const_views(B: BondArrays) -> BondArrays:
-    """``B`` with its per-bond constants made views of ``B.consts`` again.
+def _history_views(H, nb):
+    """s_t, theta_n and theta_t: views of the rows of the history array ``H``."""
+    return (H[A.H_S_T:A.H_S_T + 3, :nb], H[A.H_THETA_N, :nb],
+            H[A.H_THETA_T:A.H_THETA_T + 3, :nb])
 
-    ``copy.deepcopy`` copies a view into an array of its own, so after a deep copy a write to
-    e.g. ``sigma_max`` would no longer reach the ``consts`` rows the bond kernel reads; the
-    values are the same, only the aliasing is restored.
+
+def rebind_views(B: BondArrays) -> BondArrays:
+    """``B`` with its per-bond constants and deformation history made views of ``B.consts``
+    and ``B.hist`` again.
+
+    ``copy.deepcopy`` and pickling copy a view into an array of its own, so afterwards a write
+    to e.g. ``sigma_max`` would no longer reach the ``consts`` rows the bond kernel reads, and
+    ``s_t`` would no longer show the history the kernel updates in ``hist``; the values are
+    the same, only the aliasing is restored.
     """
     nb = B.i.shape[0]
-    return B._replace(**{name: B.consts[row, :nb] for name, row in _CONST_FIELDS.items()})
+    s_t, theta_n, theta_t = _history_views(B.hist, nb)
+    return B._replace(s_t=s_t, theta_n=theta_n, theta_t=theta_t,
+                      **{name: B.consts[row, :nb] for name, row in _CONST_FIELDS.items()})
 
 
 def empty_bonds(n) -> BondArrays:

@@ -537,17 +537,25 @@ class Simulation:
         return {"particle": int(npb), "wall": int(bi.shape[0] - npb)}
 
     def __deepcopy__(self, memo):
-        """An independent copy (the bond constants stay views of one array, as the kernel needs)."""
+        """An independent copy (the bond constants and history stay views of one array each, as
+        the kernel needs)."""
         import copy
 
-        from .bonds import rebind_const_views
+        from .bonds import rebind_views
 
         new = self.__class__.__new__(self.__class__)
         memo[id(self)] = new
         for k, v in self.__dict__.items():
             setattr(new, k, copy.deepcopy(v, memo))
-        new._B = rebind_const_views(new._B)
+        new._B = rebind_views(new._B)
         return new
+
+    def __setstate__(self, state):
+        """Unpickling: the bond constants and history made views of one array again."""
+        from .bonds import rebind_views
+
+        self.__dict__.update(state)
+        self._B = rebind_views(self._B)
 
     def bond_limits(self, sigma_max=None, tau_max=None):
         """Per-bond stress limits (Pa), arrays of length n_bonds (or scalars), after activation."""
