@@ -41,7 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reference_dem import BondParams, ContactParams, Simulation, make_particles, read_packing
+import reference_dem
+from reference_dem import Simulation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from cpu_round_trip import cpu_round_trip  # noqa: E402
@@ -50,17 +51,20 @@ PACKS = Path(__file__).resolve().parents[1].parent / "shared" / "peers" / "packs
 YADE_ONE_CORE = {2000: 1.15e6, 8000: 7.80e5, 20000: 6.34e5}  # peers/README.md table
 
 
-def build(n_target: int, threads: int) -> Simulation:
-    pos, r, _ = read_packing(PACKS / f"N{n_target}.spheres")
+def build(n_target: int, threads: int, engine=reference_dem) -> Simulation:
+    """The case of ``n_target`` particles, built with ``engine`` (the reference_dem package, or
+    another version of it imported under its own name: studies/engine_ab.py)."""
+    pos, r, _ = engine.read_packing(PACKS / f"N{n_target}.spheres")
     x = pos[:, 0]
     lo, hi = (x - r).min(), (x + r).max()
     length = hi - lo
     left = x < lo + 0.1 * length
     right = x > hi - 0.1 * length
-    p = make_particles(pos, r, 2650.0, fixed=left | right)
-    sim = Simulation(p, contact=ContactParams(E=40e6),
-                     bond=BondParams(k_n=1e9, k_t=1e9, sigma_max=500e3, tau_max=500e3),
-                     threads=threads)
+    p = engine.make_particles(pos, r, 2650.0, fixed=left | right)
+    sim = engine.Simulation(p, contact=engine.ContactParams(E=40e6),
+                            bond=engine.BondParams(k_n=1e9, k_t=1e9, sigma_max=500e3,
+                                                   tau_max=500e3),
+                            threads=threads)
     sim.activate_bonds(0.05)
     sim.set_particle_velocity(np.flatnonzero(right), velocity=(0.05, 0.0, 0.0))
     return sim
@@ -207,7 +211,7 @@ def host_check(n_target: int, steps: int, warmup: int, repeats: int) -> dict:
     if len(cores) < 2:
         raise RuntimeError(f"host check: this process may run on cores {cores}; it needs two")
     here = str(Path(__file__).parent)
-    n = read_packing(PACKS / f"N{n_target}.spheres")[1].size  # particles
+    n = reference_dem.read_packing(PACKS / f"N{n_target}.spheres")[1].size  # particles
 
     def start(core):
         code = HOST_CHILD.format(here=here, core=core, n=n_target, warmup=warmup,
