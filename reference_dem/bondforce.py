@@ -473,11 +473,16 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
 
 
 # The vectorised particle-bond kernel. Bonds are taken in blocks of BLK: a scalar pass gathers
-# each bond's particle data and state into the scratch S, a branch-free pass over the block
-# (which LLVM turns into SIMD code: every array it reads or writes has one base pointer and
-# compile-time row offsets, so no aliasing check defeats the vectoriser) computes forces, new
-# state and the break test into the scratch Q, and a scalar pass scatters the forces, stores
-# the state and handles breakage. Same law and formulas as :func:`bond_chunk`.
+# each bond's particle data into the scratch S, a branch-free pass over the block (which LLVM
+# turns into SIMD code: the arrays it writes have one base pointer and compile-time row
+# offsets, so no aliasing check defeats the vectoriser) reads the bonds' constants and
+# deformation history straight from their rows and computes forces, new history and the break
+# test into the scratch Q, a plain copy puts the history back (one short vector loop a row),
+# and a scalar pass scatters the forces and handles breakage. The history's gather into S and
+# its scatter back, two scalar loads and two stores of seven numbers a bond, cost ~10 % of a
+# step until session 20. The last block of a chunk works on a copy of its history rows, since
+# its lanes past the chunk's end are the next chunk's (another thread's). Same law and
+# formulas as :func:`bond_chunk`.
 BLK = BOND_BLOCK
 # rows of S: 0-2 x_j - x_i, 3-5 v_i - v_j, 6-8 ω_i, 9-11 ω_j, 12 active (1/0); the history
 # (s_t, θ_t, θ_n) is read straight from the rows of BondArrays.hist, as the constants are
