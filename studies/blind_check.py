@@ -337,7 +337,9 @@ def score(rows, first_check: bool = False) -> dict:
         **identifiable_scores(rows),
         **({} if first_check else {"first_check": first_check_scores(rows),
                                    "if_cleared_by_refined_baseline":
-                                       refined_clearance_scores(rows)}),
+                                       refined_clearance_scores(rows),
+                                   "if_cleared_by_refined_baseline_any_p":
+                                       refined_clearance_scores(rows, marginal_only=False)}),
     }
 
 
@@ -363,14 +365,18 @@ def _headline_scores(rows) -> dict:
     return {k: sc[k] for k in ("top1_accuracy", "no_false_alarm", "unexplained_when_removed")}
 
 
-def cleared_by_refined_baseline(row) -> bool:
+def cleared_by_refined_baseline(row, marginal_only: bool = True) -> bool:
     """A rule scored here and not used by the diagnosis (#6 session 19's lead): an "explained"
     answer to an emulated gap that the DEM check confirmed only marginally (GAP_LEVEL <=
     p_before_dem < CONFIRM_LEVEL) falls to "no gap" when the refined baseline -- recalibrated
     with its emulator conditioned on those runs, run on fresh packings -- fits the lab
     (p_before_refined >= CONFIRM_LEVEL): the gap was the emulators' calibration error, as
     :func:`cohesion_sa.gap.pipeline.dem_detection` already rules for a gap only the DEM saw.
-    Rows without the refined baseline's p (sets before session 19) are never cleared."""
+    With ``marginal_only=False`` (#6 session 20's broader lead, from set 2057's two false
+    alarms, whose DEM checks missed the lab at p 0.00025 and whose refined baselines fitted it
+    at p 0.89 and 0.88) the DEM check's p is not asked: a refined baseline that fits clears
+    any "explained" answer. Rows without the refined baseline's p (sets before session 19) are
+    never cleared."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.pipeline import CONFIRM_LEVEL
 
@@ -379,14 +385,15 @@ def cleared_by_refined_baseline(row) -> bool:
         return float(v) if v not in (None, "") else float("nan")
 
     p_check, p_refined = num("p_before_dem"), num("p_before_refined")
-    return bool(row["verdict"] == "explained" and GAP_LEVEL <= p_check < CONFIRM_LEVEL
+    marginal = GAP_LEVEL <= p_check < CONFIRM_LEVEL
+    return bool(row["verdict"] == "explained" and (marginal or not marginal_only)
                 and p_refined >= CONFIRM_LEVEL)
 
 
-def refined_clearance_scores(rows) -> dict:
+def refined_clearance_scores(rows, marginal_only: bool = True) -> dict:
     """Top-1, no false alarm and "unexplained when removed" as they would be under
     :func:`cleared_by_refined_baseline`, and the answers it would change."""
-    cleared = [r for r in rows if cleared_by_refined_baseline(r)]
+    cleared = [r for r in rows if cleared_by_refined_baseline(r, marginal_only)]
     ids = {id(r) for r in cleared}
     swapped = [{**r, "verdict": "no_gap", "best": None} if id(r) in ids else r for r in rows]
     return _headline_scores(swapped) | {
@@ -675,7 +682,8 @@ def rescore(out_dirs) -> dict:
     keys = ("top1_accuracy", "no_false_alarm", "unexplained_when_removed", "median_shrink_dem",
             "median_shrink_refined",
             "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
-            "detectable_share", "first_check", "if_cleared_by_refined_baseline")
+            "detectable_share", "first_check", "if_cleared_by_refined_baseline",
+            "if_cleared_by_refined_baseline_any_p")
     out, pooled = {}, []
     for d in map(Path, out_dirs):
         specs_file = d / "specs.json"

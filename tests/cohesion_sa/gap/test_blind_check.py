@@ -395,7 +395,8 @@ def test_the_refined_clearance_is_scored_beside_and_changes_nothing_else():
     """#6 session 19's lead, scored only: an "explained" answer whose DEM check confirmed the
     gap marginally (0.01 <= p < 0.05) falls to "no gap" where the refined baseline fits
     (p >= 0.05); a clear DEM gap, a refined baseline that misses, or a row without the refined
-    p keep their answer."""
+    p keep their answer. Session 20's broader lead, scored beside it, clears the clear DEM gap
+    too."""
     def row(case, variant, effect, best, p_check, p_refined):
         return {**_row(case, variant, effect, "explained", best, best, 0.8),
                 "p_before_dem": p_check, "p_before_refined": p_refined}
@@ -421,3 +422,10 @@ def test_the_refined_clearance_is_scored_beside_and_changes_nothing_else():
                               "c:removed:weibull:explained:compliance->no_gap"]
     assert blind.cleared_by_refined_baseline({"verdict": "no_gap", "p_before_dem": 0.03,
                                               "p_before_refined": 0.9}) is False
+    # session 20's broader lead: the DEM check's p is not asked, so b is cleared too
+    wide = s["if_cleared_by_refined_baseline_any_p"]
+    assert wide["no_false_alarm"] == 1.0 and wide["top1_accuracy"] == pytest.approx(2 / 3)
+    assert wide["cleared"] == ["a:full:none:explained:viscosity->no_gap",
+                               "b:full:none:explained:viscosity->no_gap",
+                               "c:full:weibull:explained:weibull->no_gap",
+                               "c:removed:weibull:explained:compliance->no_gap"]
