@@ -90,7 +90,8 @@ def old_engine(rev: str | None, directory: Path | None) -> str:
     unpack = cache_dir() / ".unpack"
     shutil.rmtree(unpack, ignore_errors=True)
     with tarfile.open(fileobj=io.BytesIO(blob)) as tar:
-        tar.extractall(unpack, filter="data")
+        # the "data" filter (no links out, no device files) where tarfile has it (3.11.4+)
+        tar.extractall(unpack, **({"filter": "data"} if hasattr(tarfile, "data_filter") else {}))
     name = _install(unpack / "reference_dem")
     shutil.rmtree(unpack, ignore_errors=True)
     return name
