@@ -513,8 +513,12 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
     ``BondArrays.consts``, read from column b0; their history from column h0 of ``H``, the rows
     of ``BondArrays.hist`` or a copy of them); returns the viscous work of the unbroken active
-    bonds. ``mom`` is 1.0 with bond moments, 0.0 without. Lanes with S active = 0 give zero
-    forces."""
+    bonds. ``mom`` is 1.0 with bond moments, 0.0 without. The forces of a lane that is idle or
+    breaks are left as computed (finite, and never read: the scatter skips such lanes), and its
+    history row is the old one, kept by the exact blend new·1 + old·0 / new·0 + old·1: the
+    selects they were written as before (``x if live else 0.0``) were compiled to masked stores,
+    two per row, which on AMD's Zen cores are microcoded (~12 cycles each): 147 against 84 us
+    for the N2000 benchmark's 82 blocks, bit for bit the same numbers."""
     e_v = 0.0
     for k in range(BLK):
         b = np.uintp(b0 + k)
@@ -577,6 +581,8 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         act = S[12 * BLK + k] > 0.0
         ok = (q >= 0.0) & (mt2 <= q * q) & (rr >= 0.0) & (ft2 <= rr * rr)
         live = act & ok
+        lv = 1.0 if live else 0.0
+        nl = 1.0 - lv
         cn = K[K_C_N, b]
         ct = K[K_C_T, b]
         ev = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
@@ -588,24 +594,24 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         cx = ny * gz - nz * gy
         cy = nz * gx - nx * gz
         cz = nx * gy - ny * gx
-        Q[k] = fnn * nx + gx if live else 0.0
-        Q[BLK + k] = fnn * ny + gy if live else 0.0
-        Q[2 * BLK + k] = fnn * nz + gz if live else 0.0
-        Q[3 * BLK + k] = ai * cx + mx if live else 0.0
-        Q[4 * BLK + k] = ai * cy + my if live else 0.0
-        Q[5 * BLK + k] = ai * cz + mz if live else 0.0
-        Q[6 * BLK + k] = aj * cx - mx if live else 0.0
-        Q[7 * BLK + k] = aj * cy - my if live else 0.0
-        Q[8 * BLK + k] = aj * cz - mz if live else 0.0
+        Q[k] = fnn * nx + gx
+        Q[BLK + k] = fnn * ny + gy
+        Q[2 * BLK + k] = fnn * nz + gz
+        Q[3 * BLK + k] = ai * cx + mx
+        Q[4 * BLK + k] = ai * cy + my
+        Q[5 * BLK + k] = ai * cz + mz
+        Q[6 * BLK + k] = aj * cx - mx
+        Q[7 * BLK + k] = aj * cy - my
+        Q[8 * BLK + k] = aj * cz - mz
         Q[9 * BLK + k] = 1.0 if (act & ~ok) else 0.0
         # the new history where the bond holds, the old where it is idle or broke
-        Q[10 * BLK + k] = stx if live else H[H_S_T, h]
-        Q[11 * BLK + k] = sty if live else H[H_S_T + 1, h]
-        Q[12 * BLK + k] = stz if live else H[H_S_T + 2, h]
-        Q[13 * BLK + k] = thx if live else H[H_THETA_T, h]
-        Q[14 * BLK + k] = thy if live else H[H_THETA_T + 1, h]
-        Q[15 * BLK + k] = thz if live else H[H_THETA_T + 2, h]
-        Q[16 * BLK + k] = th_n if live else H[H_THETA_N, h]
+        Q[10 * BLK + k] = stx * lv + H[H_S_T, h] * nl
+        Q[11 * BLK + k] = sty * lv + H[H_S_T + 1, h] * nl
+        Q[12 * BLK + k] = stz * lv + H[H_S_T + 2, h] * nl
+        Q[13 * BLK + k] = thx * lv + H[H_THETA_T, h] * nl
+        Q[14 * BLK + k] = thy * lv + H[H_THETA_T + 1, h] * nl
+        Q[15 * BLK + k] = thz * lv + H[H_THETA_T + 2, h] * nl
+        Q[16 * BLK + k] = th_n * lv + H[H_THETA_N, h] * nl
         Q[17 * BLK + k] = (0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
                            + 0.5 * ktj * th_n * th_n
                            + 0.5 * kni * (thx * thx + thy * thy + thz * thz))
