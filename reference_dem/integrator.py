@@ -46,6 +46,7 @@ from .arrays import (
     A_WORK_WALLS,
 )
 from .bondforce import bond_block_chunk, bond_chunk, viscous_kick_work, viscous_rates
+from .contact_block import contact_block_chunk
 from .contacts import contact_chunk
 from .laws import FASTMATH, coulomb, rotate_tangential, series, walton_braun
 
@@ -141,7 +142,8 @@ def drift_chunk(lo, hi, slot, P, prm, ch_acc):
 def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
     """Pass A for particles lo <= p < hi: gravity, then the contact pairs and the bonds whose
     first particle is in the chunk (forces on partners in later chunks are deferred); the
-    particle bonds by the vectorised kernel, the wall bonds by the scalar one."""
+    contact pairs and the particle bonds by the vectorised kernels (the pairs by the scalar one
+    where rolling resistance is on), the wall bonds by the scalar one."""
     force = P.force
     torque = P.torque
     mass = P.mass
@@ -159,7 +161,10 @@ def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
     # call costs microseconds (the wall bonds' kernel 5.6 us, and the two threads contend for
     # the same reference counts). Skipping it is bit for bit: an empty range adds nothing.
     if C.start[hi] > C.start[lo]:
-        contact_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
+        if prm.mu_r > 0.0:  # rolling resistance: the scalar loop has it
+            contact_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
+        else:
+            contact_block_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
     if B.prow[hi] > B.prow[lo]:
         bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, prm, dt_inc, time, ch_acc)
     if B.wrow[hi] > B.wrow[lo]:

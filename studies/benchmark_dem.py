@@ -79,7 +79,7 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
     199 us; N20000: 2,480 of 2,403); calls with a zero increment, as timed before session 9,
     did not at N20000 (contacts 648 against 949 us)."""
     from reference_dem.bondforce import bond_block_chunk
-    from reference_dem.contacts import contact_chunk
+    from reference_dem.contact_block import contact_block_chunk
     from reference_dem.integrator import N_CH_ACC, finish_chunk
 
     P, C, B, W = sim._P, sim._C, sim._B, sim._W
@@ -108,7 +108,7 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
 
     out, dispatch = {}, {}
     for name, fn in (
-        ("contacts", lambda m: contact_chunk(0, m, n, 0, P, C, prm, dt, acc)),
+        ("contacts", lambda m: contact_block_chunk(0, m, n, 0, P, C, prm, dt, acc)),
         ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, prm, dt, sim.time,
                                              acc)),
         ("particle_pass", lambda m: finish_chunk(0, m, 0, P, C, B, W, prm, dt, True, True, acc,

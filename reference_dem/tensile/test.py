@@ -42,8 +42,10 @@ from .preparation import (
 )
 from .responses import curve_responses
 
-TENSILE_VERSION = "4"
-"""Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's)."""
+TENSILE_VERSION = "5"
+"""Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's). 5: the
+contact pairs are evaluated by the vectorised kernel (reference_dem/contact_block.py), the same
+laws rounded differently, so every curve moves as with another rounding (session 21)."""
 
 PULL_RETRIES = 2
 """Times a pull that goes numerically unstable is started again from the prepared sample with the

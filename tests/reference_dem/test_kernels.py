@@ -1,14 +1,22 @@
-"""The vectorised bond kernel against the scalar one, and the branch-free tangential rotation
-against the branching one (same laws, so they must agree to rounding)."""
+"""The vectorised bond and contact kernels against the scalar ones, and the branch-free
+tangential rotation against the branching one (same laws, so they must agree to rounding)."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 from dem_helpers import RHO, R
 
-from reference_dem import BondParams, ContactParams, Simulation, make_particles
+from reference_dem import BondParams, ContactParams, Simulation, make_particles, read_packing
 from reference_dem.bondforce import BLK, bond_block_chunk, bond_chunk
+from reference_dem.contact_block import BLK as CONTACT_BLK
+from reference_dem.contact_block import contact_block_chunk
+from reference_dem.contacts import contact_chunk
 from reference_dem.integrator import N_CH_ACC
 from reference_dem.laws import rotate_tangential, rotate_tangential_select
+
+PACKING = (Path(__file__).resolve().parents[2] / "data" / "packings"
+           / "prism50x20x20_r1.8_p20kPa_seed0_ce38ef271d.txt")
 
 
 def _sheared_block(moments, damping, n_side=5):
@@ -68,6 +76,13 @@ def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
     scalar, block = out
     names = ("force", "torque", "s_t", "theta_t", "theta_n", "intact", "mode", "break_pos",
              "out_f", "out_tj", "residual_dmax", "acc")
+    _assert_same_to_rounding(names, scalar, block)
+    intact = block[5][:npb]
+    assert int((intact == 0).sum()) > broken_before  # the weakened bonds broke here
+    assert np.abs(block[8][:, :npb]).max() > 0  # some bonds were deferred
+
+
+def _assert_same_to_rounding(names, scalar, block):
     for name, a, b in zip(names, scalar, block, strict=True):
         if a.dtype.kind in "iu":
             assert np.array_equal(a, b), name
@@ -77,9 +92,54 @@ def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
             # same formulas, differently contracted/vectorised: rounding of the largest entry
             scale = max(np.abs(a[fin]).max(), 1e-300) if fin.any() else 1.0
             assert np.allclose(a[fin], b[fin], rtol=0, atol=1e-12 * scale), name
-    intact = block[5][:npb]
-    assert int((intact == 0).sum()) > broken_before  # the weakened bonds broke here
-    assert np.abs(block[8][:, :npb]).max() > 0  # some bonds were deferred
+
+
+def test_block_contact_kernel_equals_scalar_kernel():
+    """Every branch of the contact laws in one evaluation: pairs that touch and pairs that came
+    apart (their history reset), fresh contacts (zero history), sticking and sliding ones, a
+    large turn of the normal, unloading onto the λ floor; several full blocks and a partial one;
+    pairs deferred to a later chunk."""
+    rng = np.random.default_rng(5)
+    pos, r, _ = read_packing(PACKING)  # a compacted sample: ~2 contacts a particle
+    p = make_particles(pos, r, RHO, velocities=rng.normal(0, 0.02, pos.shape),
+                       omega=rng.normal(0, 20.0, pos.shape))
+    sim = Simulation(p, contact=ContactParams(E=40e6, mu_s=0.3, mu_d=0.2))
+    sim.step(10)
+    P, C = sim._P, sim._C
+    prm = sim._params()
+    n = P.radius.shape[0]
+    touching = C.touch.astype(bool)
+    assert touching.sum() > 2 * CONTACT_BLK
+    assert C.slide[touching].any() and not C.slide[touching].all()
+    k = np.flatnonzero(touching)
+    C.ft[:, k[::9]] = 0.0  # fresh contacts
+    C.ft[:, k[4::17]] *= 50.0  # far past the Coulomb limit: these slide
+    C.sn[k[1::13]] *= 3.0  # overlaps that shrank a lot: unloading onto the λ floor
+    turned = k[2::23]  # histories out of the tangent plane: the large-turn branch
+    C.ft[:, turned] = rng.normal(0.0, 1e-3, (3, turned.size))
+    pairs_apart = (~touching).sum()
+    C.touch[np.flatnonzero(~touching)[::3]] = 1  # stale contacts that have come apart
+    C.fn[np.flatnonzero(~touching)[::3]] = 1e-3
+    assert pairs_apart > 0
+    own = n // 2
+    arrays = (P.force, P.torque, C.touch, C.fn, C.sn, C.ft, C.slide, C.out_f, C.out_tj)
+    saved = [a.copy() for a in arrays]
+    out = []
+    for kernel in (contact_chunk, contact_block_chunk):
+        for a, v in zip(arrays, saved, strict=True):
+            a[...] = v
+        acc = np.zeros((1, N_CH_ACC))
+        kernel(0, n, own, 0, P, C, prm, prm.dt, acc)
+        out.append([a.copy() for a in arrays] + [acc.copy()])
+    for a, v in zip(arrays, saved, strict=True):
+        a[...] = v
+    scalar, block = out
+    _assert_same_to_rounding(("force", "torque", "touch", "fn", "sn", "ft", "slide", "out_f",
+                              "out_tj", "acc"), scalar, block)
+    # the pushed ones slide (but those whose history was zero, or that came apart now)
+    assert block[6][k[4::17]].mean() > 0.8
+    assert np.abs(block[7]).max() > 0  # some pairs were deferred
+    assert block[9][0, 0] != 0.0 and block[9][0, 1] != 0.0  # hysteresis and friction booked
 
 
 def test_branch_free_rotation_matches():
