@@ -963,6 +963,14 @@ def summary_text(result: dict) -> str:
                      + (f"fit it ({runs}): the first miss was the emulator's error, and "
                         f"{look['candidate']} stands" if look["overturns"] else
                         f"do not fit it either ({runs})"))
+    clear = result.get("dem_refined_clearance")
+    if clear:  # right under the verdict: the lines below still show the gap and the effect
+        lines.insert(1, f"the emulators named {clear['emulated_best']} for a gap the DEM check "
+                     "confirmed, but the baseline recalibrated with its emulator corrected by "
+                     "those runs fits the lab on fresh packings (p = "
+                     f"{clear['p_before_refined']:.3g} >= {clear['level']:g}, gap "
+                     f"{clear['gap_before_refined']:.2f}): the emulators' calibration error, "
+                     "not a gap")
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -1012,6 +1020,30 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
         "null p-value; the interval is the Laplace approximation at the best point, nan where "
         "the misfit is flat there)", "", *cands,
         "", "![overlay](overlay.png)", ""])
+
+
+def refined_clearance(diagnosis: Diagnosis, refinement: Refinement | None,
+                      detection: dict | None = None) -> dict | None:
+    """An "explained" answer to a gap the emulators saw falls to "no gap" when the refined
+    baseline -- recalibrated with its emulator conditioned on the DEM check's runs and run on
+    fresh packings (:func:`refine`) -- fits the lab at :data:`CONFIRM_LEVEL`: corrected for the
+    emulators' calibration error, the baseline leaves no gap for an effect to explain (as
+    :func:`dem_detection` rules for a gap only the DEM saw; its own refined runs decided that
+    gap, so it is left alone here). Returns what the report shows (None where the rule does
+    not apply).
+
+    Seen on the blind checks that keep the refined baseline's p (sets 2055 - 2057, 24
+    effect-free and 48 in-library labs, and their removed twins, before the rule; docs/STATUS.md
+    #6 session 20): it would have cleared the three false alarms of those sets -- viscosity
+    named for an effect-free lab whose DEM check missed it at p 0.048, 0.00025 and 0.00025 and
+    whose refined baseline then fitted at p 0.22, 0.89 and 0.88, while the named effect's DEM
+    runs shrank the gap by 0.01 - 0.08 -- and no right answer; fresh set 2058 was its test."""
+    if (diagnosis.verdict != "explained" or refinement is None
+            or (detection is not None and detection.get("detects"))
+            or not bool(refinement.p_before >= CONFIRM_LEVEL)):
+        return None
+    return {"emulated_best": diagnosis.best, "gap_before_refined": float(refinement.gap_before),
+            "p_before_refined": float(refinement.p_before), "level": CONFIRM_LEVEL}
 
 
 def _settles(refinement: Refinement | None) -> bool:
@@ -1146,6 +1178,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     refined = (second if second is not None else
                refine(d, conf, library, seeds=refined_seeds, **refine_kw)
                if conf is not None and refine_runs else None)
+    refuted = d is not vetoed
+    cleared = refined_clearance(d, refined, detection)
+    if cleared is not None:
+        d = dataclasses.replace(d, verdict="no_gap", best=None)
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
@@ -1160,7 +1196,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
                               "p_before": conf.p_before, "level": CONFIRM_LEVEL,
                               "power": power}
-    if d is not vetoed:
+    if cleared is not None:
+        result["dem_refined_clearance"] = cleared
+    if refuted:
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,
                                  "at_range_bound": bool(saturated)}
@@ -1180,7 +1218,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        set_aside = ((result["dem_refuted"]["emulated_best"], "refuted")
+        set_aside = ((cleared["emulated_best"], "no gap by the refined DEM")
+                     if cleared is not None else
+                     (result["dem_refuted"]["emulated_best"], "refuted")
                      if "dem_refuted" in result else
                      (emulated.best, "no gap by the DEM") if "dem_veto" in result
                      and emulated.best else

@@ -735,6 +735,53 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
                                                         ("residual", tuple(range(8, 18)))}
 
 
+def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path, library,
+                                                                         monkeypatch):
+    """pipeline.refined_clearance, wired: the lab carries a residual tail, the emulators name
+    residual and the DEM check's baseline runs (packings 8..17) miss the lab, but the
+    baseline's runs on the refinement's fresh packings (18..27) fit it (the stub gives them the
+    lab's own curve): the gap was the first runs' error, so the answer is "no gap", with the
+    clearance in the report and the detection limits of a "no gap". Where the refined
+    baseline misses too, the answer stands (test_diagnose_lab_refines_an_explained_answer_on_
+    fresh_packings)."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    def runs(config, effect, params, seeds, store=None):
+        u = np.linspace(0, 4.0, 200)
+        if effect is None and min(seeds) >= 18:  # the refined baseline: the lab's own curve
+            f = family(u, 10.0, 15.0, 0.4, c=0.25)
+        else:
+            f = family(u, params["k"], params["F_p"], params["soft"], c=params.get("c", 0.0))
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          out_dir=tmp_path / "out")
+    assert result["first_check"] == {"verdict": "explained", "best": "residual"}
+    assert result["dem_confirmation"]["p_before"] < pl.CONFIRM_LEVEL  # the check saw the gap
+    clear = result["dem_refined_clearance"]
+    assert clear["emulated_best"] == "residual" and clear["p_before_refined"] >= pl.CONFIRM_LEVEL
+    assert result["dem_refined"]["p_before"] == clear["p_before_refined"]
+    assert result["verdict"] == "no_gap" and result["best"] is None
+    assert "detection_limits" in result and "dem_refuted" not in result
+    line = result["summary"].splitlines()[1]
+    assert line.startswith("the emulators named residual") and "not a gap" in line
+    assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
+    # the rule itself: only an "explained" answer, only a refined baseline that fits, and not
+    # a gap the DEM alone found (its own refined runs decided it)
+    d = type("D", (), {"verdict": "explained", "best": "residual"})()
+    r = type("R", (), {"p_before": 0.2, "gap_before": 0.1})()
+    assert pl.refined_clearance(d, r) is not None
+    assert pl.refined_clearance(d, r, {"detects": True}) is None
+    assert pl.refined_clearance(d, type("R", (), {"p_before": 0.01, "gap_before": 1.0})()) is None
+    assert pl.refined_clearance(d, None) is None
+    d.verdict = "unexplained"
+    assert pl.refined_clearance(d, r) is None
+
+
 @pytest.mark.parametrize("dem, detects", [("scaled", False), ("tail", True)])
 def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, library,
                                                                      monkeypatch, dem, detects):
