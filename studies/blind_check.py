@@ -366,7 +366,9 @@ def _headline_scores(rows) -> dict:
 
 
 def cleared_by_refined_baseline(row, marginal_only: bool = True) -> bool:
-    """A rule scored here and not used by the diagnosis (#6 session 19's lead): an "explained"
+    """A rule scored here (#6 session 19's lead; its broader form, ``marginal_only=False``, is
+    the diagnosis's own since session 21, :func:`cohesion_sa.gap.pipeline.refined_clearance`,
+    so on later sets it clears nothing and scores older sets as they would now be): an "explained"
     answer to an emulated gap that the DEM check confirmed only marginally (GAP_LEVEL <=
     p_before_dem < CONFIRM_LEVEL) falls to "no gap" when the refined baseline -- recalibrated
     with its emulator conditioned on those runs, run on fresh packings -- fits the lab

@@ -1037,7 +1037,10 @@ def refined_clearance(diagnosis: Diagnosis, refinement: Refinement | None,
     #6 session 20): it would have cleared the three false alarms of those sets -- viscosity
     named for an effect-free lab whose DEM check missed it at p 0.048, 0.00025 and 0.00025 and
     whose refined baseline then fitted at p 0.22, 0.89 and 0.88, while the named effect's DEM
-    runs shrank the gap by 0.01 - 0.08 -- and no right answer; fresh set 2058 was its test."""
+    runs shrank the gap by 0.01 - 0.08 -- and no right answer. Fresh set 2058 (session 21) gave
+    it nothing to clear: no false alarm, and its right answers' refined baselines missed the lab
+    at p <= 0.01 (2057's at <= 0.004), two orders below the level the false alarms passed by
+    (0.88 - 0.89). Adopted in session 21."""
     if (diagnosis.verdict != "explained" or refinement is None
             or (detection is not None and detection.get("detects"))
             or not bool(refinement.p_before >= CONFIRM_LEVEL)):
