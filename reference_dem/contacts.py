@@ -4,6 +4,10 @@ Race-free: the loop over pairs (a chunk of rows i of the Verlet list) adds the f
 whose two particles lie in its chunk in place, and stores the share of a partner in a later chunk
 per pair, for :mod:`reference_dem.integrator` to gather. Particle–wall contacts (same laws,
 boundary modulus) are evaluated in the gather.
+
+The step evaluates the pairs with the vectorised :mod:`reference_dem.contact_block` (same laws)
+unless rolling resistance is on; this loop is then its reference (tests/reference_dem/
+test_kernels.py) and the rolling-resistance path.
 """
 
 from __future__ import annotations
