@@ -515,7 +515,9 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     of ``BondArrays.hist`` or a copy of them); returns the viscous work of the unbroken active
     bonds. ``mom`` is 1.0 with bond moments, 0.0 without. The forces of a lane that is idle or
     breaks are left as computed (finite, and never read: the scatter skips such lanes), and its
-    history row is the old one, kept by the exact blend new·1 + old·0 / new·0 + old·1: the
+    history row is the old one, kept by the exact blend new·1 + old·0 / new·0 + old·1 (exact
+    for finite values; a bond whose new state is not finite -- coincident particles, NaN data --
+    breaks, and its row then holds NaN, which nothing reads again): the
     selects they were written as before (``x if live else 0.0``) were compiled to masked stores,
     two per row, which on AMD's Zen cores are microcoded (~12 cycles each): 147 against 84 us
     for the N2000 benchmark's 82 blocks, bit for bit the same numbers."""

@@ -103,7 +103,7 @@ def test_block_contact_kernel_equals_scalar_kernel():
     pos, r, _ = read_packing(PACKING)  # a compacted sample: ~2 contacts a particle
     p = make_particles(pos, r, RHO, velocities=rng.normal(0, 0.02, pos.shape),
                        omega=rng.normal(0, 20.0, pos.shape))
-    sim = Simulation(p, contact=ContactParams(E=40e6, mu_s=0.3, mu_d=0.2))
+    sim = Simulation(p, contact=ContactParams(E=40e6, mu_s=0.3, mu_d=0.2, tension_floor=0.3))
     sim.step(10)
     P, C = sim._P, sim._C
     prm = sim._params()
@@ -118,8 +118,12 @@ def test_block_contact_kernel_equals_scalar_kernel():
     turned = k[2::23]  # histories out of the tangent plane: the large-turn branch
     C.ft[:, turned] = rng.normal(0.0, 1e-3, (3, turned.size))
     pairs_apart = (~touching).sum()
-    C.touch[np.flatnonzero(~touching)[::3]] = 1  # stale contacts that have come apart
-    C.fn[np.flatnonzero(~touching)[::3]] = 1e-3
+    stale = np.flatnonzero(~touching)[::3]  # contacts that have come apart: history reset
+    C.touch[stale] = 1
+    C.fn[stale] = 1e-3
+    C.sn[stale] = 1e-6
+    C.ft[:, stale] = 1e-4
+    C.slide[stale] = 1
     assert pairs_apart > 0
     own = n // 2
     arrays = (P.force, P.torque, C.touch, C.fn, C.sn, C.ft, C.slide, C.out_f, C.out_tj)
@@ -130,16 +134,24 @@ def test_block_contact_kernel_equals_scalar_kernel():
             a[...] = v
         acc = np.zeros((1, N_CH_ACC))
         kernel(0, n, own, 0, P, C, prm, prm.dt, acc)
-        out.append([a.copy() for a in arrays] + [acc.copy()])
+        out.append([a.copy() for a in arrays] + [acc[:, 0].copy(), acc[:, 1].copy()])
     for a, v in zip(arrays, saved, strict=True):
         a[...] = v
     scalar, block = out
     _assert_same_to_rounding(("force", "torque", "touch", "fn", "sn", "ft", "slide", "out_f",
-                              "out_tj", "acc"), scalar, block)
+                              "out_tj", "hysteresis", "friction"), scalar, block)
+    assert block[2].sum() % CONTACT_BLK != 0  # a partial last block
+    assert not block[2][stale].any() and not block[6][stale].any()
+    assert not np.any(block[4][stale]) and not np.any(block[5][:, stale])
+    # unloading onto the λ floor where the overlaps shrank: F_n = λ K_nl s (λ = 0.3)
+    shrunk = k[1::13][block[2][k[1::13]] == 1]
+    assert shrunk.size > 5
+    k_nl = 1.0 / (P.inv_k_particle[C.pi[shrunk]] + P.inv_k_particle[C.pj[shrunk]])
+    assert np.allclose(block[3][shrunk], 0.3 * k_nl * block[4][shrunk], rtol=1e-12, atol=0)
     # the pushed ones slide (but those whose history was zero, or that came apart now)
     assert block[6][k[4::17]].mean() > 0.8
     assert np.abs(block[7]).max() > 0  # some pairs were deferred
-    assert block[9][0, 0] != 0.0 and block[9][0, 1] != 0.0  # hysteresis and friction booked
+    assert block[9][0] != 0.0 and block[10][0] != 0.0  # hysteresis and friction booked
 
 
 def test_branch_free_rotation_matches():
