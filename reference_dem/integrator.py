@@ -529,6 +529,104 @@ def _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc):
 
 
 @njit(**KERNEL)
+def _kick_row(v, f, inv_m, fixed, h):
+    """v += a twice (the second half kick, then the next step's first), a = h f / m for a free
+    particle and 0.0 for a fixed one (``fixed``: its velocity is kept exactly, for finite
+    forces), on one row of particles: one array written, so LLVM's runtime alias checks stay
+    few and the loop is vectorised. A multiplication, not a select, which LLVM would turn into
+    masked stores."""
+    for k in range(v.shape[0]):
+        a = h * f[k] * inv_m[k] * (1.0 if fixed[k] == 0 else 0.0)
+        v[k] = (v[k] + a) + a
+
+
+@njit(**KERNEL)
+def _drift_row(x, v, dt):
+    for k in range(x.shape[0]):
+        x[k] = x[k] + dt * v[k]
+
+
+@njit(**KERNEL)
+def _kick_kick_drift(lo, hi, slot, P, prm, dt_inc, ch_acc):
+    """:func:`_kick_drift_undamped` for the ordinary step (kick and drift) in vectorised passes:
+    the books from the state before the kicks (reads only), the kicks row by row
+    (:func:`_kick_row`; exact for finite forces — a non-finite one is counted as NaN and the
+    run stops there), the drift
+    row by row, then the domain and Verlet-skin checks (reads only). The branching pass, with
+    stores to three arrays in one loop, needed more runtime alias checks than LLVM makes, so it
+    stayed scalar (N2000: 26 -> 13 us). The same arithmetic, but the branching pass's kicks
+    were fused (h f / m + v in one rounding) and these are not: velocities and spins differ in
+    the last bit (TENSILE_VERSION 5 covers it); fixed particles keep theirs exactly."""
+    pos = P.pos
+    vel = P.vel
+    om = P.omega
+    force = P.force
+    torque = P.torque
+    mass = P.mass
+    fixed = P.fixed
+    x_ref = P.x_ref
+    dt = prm.dt
+    h = 0.5 * dt
+    gx = prm.gx
+    gy = prm.gy
+    gz = prm.gz
+    w_g = 0.0
+    w_dr = 0.0
+    nan = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        fx = force[0, p]
+        fy = force[1, p]
+        fz = force[2, p]
+        tx = torque[0, p]
+        ty = torque[1, p]
+        tz = torque[2, p]
+        vx = vel[0, p]
+        vy = vel[1, p]
+        vz = vel[2, p]
+        nan += 0.0 if abs(fx + fy + fz + tx + ty + tz + vx + vy + vz) < math.inf else 1.0
+        free = fixed[p] == 0
+        # selects, not products with 0/1: a NaN elsewhere must not reach the other book
+        w_g += mass[p] * (gx * vx + gy * vy + gz * vz) * dt_inc if free else 0.0
+        w_dr -= 0.0 if free else ((fx * vx + fy * vy + fz * vz + tx * om[0, p] + ty * om[1, p]
+                                   + tz * om[2, p]) * dt_inc)
+    fx_ = fixed[lo:hi]
+    im = P.inv_mass[lo:hi]
+    ii = P.inv_inertia[lo:hi]
+    for c in range(3):
+        _kick_row(vel[c, lo:hi], force[c, lo:hi], im, fx_, h)
+        _kick_row(om[c, lo:hi], torque[c, lo:hi], ii, fx_, h)
+        _drift_row(pos[c, lo:hi], vel[c, lo:hi], dt)
+    lo_x = prm.lo_x
+    hi_x = prm.hi_x
+    lo_y = prm.lo_y
+    hi_y = prm.hi_y
+    lo_z = prm.lo_z
+    hi_z = prm.hi_z
+    disp = 0.0
+    lost = 0.0
+    for p_ in range(lo, hi):
+        p = np.uintp(p_)
+        x = pos[0, p]
+        y = pos[1, p]
+        z = pos[2, p]
+        inside = ((lo_x <= x) & (x <= hi_x) & (lo_y <= y) & (y <= hi_y) & (lo_z <= z)
+                  & (z <= hi_z))
+        lost += 0.0 if inside else 1.0
+        ex = x - x_ref[0, p]
+        ey = y - x_ref[1, p]
+        ez = z - x_ref[2, p]
+        e2 = ex * ex + ey * ey + ez * ez
+        disp = e2 if e2 > disp else disp
+    ch_acc[slot, 7] += w_g
+    ch_acc[slot, 8] += w_dr
+    if disp > ch_acc[slot, 9]:
+        ch_acc[slot, 9] = disp
+    ch_acc[slot, 10] += nan
+    ch_acc[slot, 11] += lost
+
+
+@njit(**KERNEL)
 def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wall_ch):
     """Pass B for particles lo <= p < hi: :func:`gather_chunk` (skipped when the chunk has
     nothing to gather: no walls, no deferred pairs or bonds, no wall bonds), then
@@ -537,7 +635,10 @@ def finish_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, kick, drift, ch_acc, wal
             or B.wrow[hi] > B.wrow[lo]):
         gather_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, ch_acc, wall_ch)
     if prm.local_damping == 0.0:
-        _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc)
+        if kick and drift:
+            _kick_kick_drift(lo, hi, slot, P, prm, dt_inc, ch_acc)
+        else:
+            _kick_drift_undamped(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc)
     else:
         kick_drift_chunk(lo, hi, slot, P, prm, dt_inc, kick, drift, ch_acc)
 

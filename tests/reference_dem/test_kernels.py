@@ -224,3 +224,38 @@ def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
     assert books[10] == 1.0  # the NaN particle
     assert (books[11] > 0.0) == drift  # the particles beyond hi_x, after a drift
     assert np.isfinite(books[7:9]).all() and (books[7:9] != 0.0).all()  # gravity, driven
+
+
+def test_vectorised_step_pass_equals_the_branching_one():
+    """The ordinary step's particle pass (second half kick, the next first one, drift) in
+    vectorised row passes does the branching pass's arithmetic, fused differently: velocities,
+    spins and positions to the last bits (1e-14 relative), fixed particles' velocities and spins
+    exactly kept, the books to rounding, the NaN and lost counts equal."""
+    from reference_dem.integrator import _kick_drift_undamped, _kick_kick_drift
+
+    sim = _sheared_block(moments=True, damping=0.0)
+    P = sim._P
+    P.fixed[::7] = 1
+    P.fixed[3] = 0
+    P.torque[:, 3] = np.nan  # one corrupted free particle: both passes must count it
+    n = P.radius.shape[0]
+    prm = sim._params()._replace(gz=-9.81, local_damping=0.0, hi_x=float(np.median(P.pos[0])))
+    saved = [a.copy() for a in (P.pos, P.vel, P.omega)]
+    out = []
+    for run in (lambda acc: _kick_drift_undamped(0, n, 0, P, prm, sim.dt, True, True, acc),
+                lambda acc: _kick_kick_drift(0, n, 0, P, prm, sim.dt, acc)):
+        for a, s in zip((P.pos, P.vel, P.omega), saved, strict=True):
+            a[:] = s
+        acc = np.zeros((1, N_CH_ACC))
+        run(acc)
+        out.append([P.pos.copy(), P.vel.copy(), P.omega.copy(), acc])
+    for branching, vectorised in zip(out[0][:3], out[1][:3], strict=True):
+        np.testing.assert_allclose(vectorised, branching, rtol=1e-14, atol=0.0, equal_nan=True)
+    fixed = P.fixed == 1
+    assert np.array_equal(out[1][1][:, fixed], saved[1][:, fixed])
+    assert np.array_equal(out[1][2][:, fixed], saved[2][:, fixed])
+    assert (out[1][1][:, ~fixed] != saved[1][:, ~fixed]).any()
+    cols = [7, 8, 9, 10, 11]
+    np.testing.assert_allclose(out[1][3][:, cols], out[0][3][:, cols], rtol=1e-10, atol=0.0)
+    books = out[1][3][0]
+    assert books[10] == 1.0 and books[11] > 0.0
