@@ -184,6 +184,20 @@ def test_branch_free_rotation_matches():
             assert np.linalg.norm(a) == pytest.approx(np.linalg.norm(t), rel=1e-12)
 
 
+def _particle_pass_case():
+    """A stepped block for the particle-pass tests: some driven particles among the free ones,
+    one corrupted free particle (both passes must count it as NaN), and a domain that ends at
+    the median x (both must count the same particles as lost). Returns the simulation, its
+    particles, their count, the parameters and a copy of positions, velocities and spins."""
+    sim = _sheared_block(moments=True, damping=0.0)
+    P = sim._P
+    P.fixed[::7] = 1
+    P.fixed[3] = 0
+    P.torque[:, 3] = np.nan
+    prm = sim._params()._replace(gz=-9.81, local_damping=0.0, hi_x=float(np.median(P.pos[0])))
+    return sim, P, P.radius.shape[0], prm, [a.copy() for a in (P.pos, P.vel, P.omega)]
+
+
 @pytest.mark.parametrize("kick, drift", [(True, True), (True, False), (False, False)])
 def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
     """The particle pass without local damping (the fast path every undamped step takes) does
@@ -193,15 +207,7 @@ def test_undamped_kick_drift_equals_the_general_pass(kick, drift):
     velocity."""
     from reference_dem.integrator import _kick_drift_undamped, kick_drift_chunk
 
-    sim = _sheared_block(moments=True, damping=0.0)
-    P = sim._P
-    P.fixed[::7] = 1  # some driven particles among the free ones
-    P.fixed[3] = 0
-    P.torque[:, 3] = np.nan  # one corrupted free particle: both passes must count it
-    n = P.radius.shape[0]
-    # a domain that ends at the median x: both passes must count the same particles as lost
-    prm = sim._params()._replace(gz=-9.81, local_damping=0.0, hi_x=float(np.median(P.pos[0])))
-    saved = [a.copy() for a in (P.pos, P.vel, P.omega)]
+    sim, P, n, prm, saved = _particle_pass_case()
     out = []
     for fn in (kick_drift_chunk, _kick_drift_undamped):
         for a, s in zip((P.pos, P.vel, P.omega), saved, strict=True):
@@ -233,14 +239,7 @@ def test_vectorised_step_pass_equals_the_branching_one():
     exactly kept, the books to rounding, the NaN and lost counts equal."""
     from reference_dem.integrator import _kick_drift_undamped, _kick_kick_drift
 
-    sim = _sheared_block(moments=True, damping=0.0)
-    P = sim._P
-    P.fixed[::7] = 1
-    P.fixed[3] = 0
-    P.torque[:, 3] = np.nan  # one corrupted free particle: both passes must count it
-    n = P.radius.shape[0]
-    prm = sim._params()._replace(gz=-9.81, local_damping=0.0, hi_x=float(np.median(P.pos[0])))
-    saved = [a.copy() for a in (P.pos, P.vel, P.omega)]
+    sim, P, n, prm, saved = _particle_pass_case()
     out = []
     for run in (lambda acc: _kick_drift_undamped(0, n, 0, P, prm, sim.dt, True, True, acc),
                 lambda acc: _kick_kick_drift(0, n, 0, P, prm, sim.dt, acc)):
