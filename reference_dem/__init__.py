@@ -7,6 +7,7 @@ Public API::
 """
 
 import os
+from pathlib import Path
 
 # the OpenMP layer: TBB slowed down over long runs here and workqueue was slower than serial
 os.environ.setdefault("NUMBA_THREADING_LAYER", "omp")
@@ -24,37 +25,47 @@ os.environ.setdefault("OMP_WAIT_POLICY", "ACTIVE")
 os.environ.setdefault("GOMP_SPINCOUNT", "10000000")
 
 
-_KERNEL_MODULES = ("arrays.py", "laws.py", "contacts.py", "bondforce.py", "integrator.py",
-                   "neighbours.py", "verlet.py")
+def _kernel_sources(package: Path) -> list[Path]:
+    """What the on-disk cache was compiled from, in a fixed order: every module of the package,
+    since a kernel also freezes the constants it reads from other modules (arrays.py's rows,
+    say) into its code."""
+    return sorted(f for f in package.rglob("*.py") if "__pycache__" not in f.parts)
 
 
-def _invalidate_stale_numba_cache() -> None:
-    """Drop numba's on-disk cache when any module of this package changed.
+def _invalidate_stale_numba_cache(package: Path | None = None) -> bool:
+    """Drop numba's on-disk cache of this package when any of its modules changed; returns
+    whether it did.
 
-    numba keys a cached function on its own file only, so a kernel that calls a changed function
-    in another module would silently run the old code. A hash of all sources guards against it.
+    numba keys a cached function on its own file only, and a kernel carries the compiled code
+    of the kernels it calls from other modules, so after an edit of one module the others'
+    cached kernels would silently run the old code (session 22 measured a stale integrator
+    running a contact kernel 2.7x slower than its source). A hash of every module,
+    kept beside the cache in ``__pycache__``, guards against it: when it differs, every
+    ``*.nbi``/``*.nbc`` under the package goes and the next call compiles afresh (~3 min).
+    A read-only install (numba then caches in the user's directory) is left alone: pip
+    rewrites all of a package's files, so every index is renewed by its file's time stamp.
     """
     import hashlib
-    from pathlib import Path
 
-    here = Path(__file__).parent
+    here = Path(__file__).parent if package is None else Path(package)
     digest = hashlib.sha256()
-    for f in sorted(here / m for m in _KERNEL_MODULES):
-        digest.update(f.name.encode())
+    for f in _kernel_sources(here):
+        digest.update(f.relative_to(here).as_posix().encode())
         digest.update(f.read_bytes())
-    stamp_dir = here / "__pycache__"
-    stamp = stamp_dir / "numba_sources.sha256"
+    stamp = here / "__pycache__" / "numba_sources.sha256"
     new = digest.hexdigest()
     try:
         if stamp.exists() and stamp.read_text() == new:
-            return
-        stamp_dir.mkdir(exist_ok=True)
+            return False
+        stamp.parent.mkdir(exist_ok=True)
         for pattern in ("*.nbi", "*.nbc"):
-            for f in stamp_dir.glob(pattern):
-                f.unlink(missing_ok=True)
+            for f in here.rglob(pattern):
+                if f.parent.name == "__pycache__":
+                    f.unlink(missing_ok=True)
         stamp.write_text(new)
     except OSError:  # read-only install: nothing to invalidate
-        pass
+        return False
+    return True
 
 
 _invalidate_stale_numba_cache()

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .laws import FASTMATH, forget_contact
+from .laws import FASTMATH
 
 BLK = 64
 """Touching pairs per block."""
@@ -248,7 +248,17 @@ def contact_block_chunk(lo, hi, own_hi, slot, P, C, prm, dt_inc, ch_acc):
             rs = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
             if d2 >= rs * rs:
-                forget_contact(k, touch, fn_a, sn_a, ft, slide)
+                # the pair came apart: forget its contact history (written out here and in
+                # contacts.contact_chunk: through an inline="always" helper this kernel ran
+                # 2.7x slower, 74 -> 197 us at N2000, session 22)
+                if touch[k]:
+                    touch[k] = 0
+                    fn_a[k] = 0.0
+                    sn_a[k] = 0.0
+                    ft[0, k] = 0.0
+                    ft[1, k] = 0.0
+                    ft[2, k] = 0.0
+                    slide[k] = 0
                 continue
             q = np.uintp(m)
             pi_l[q] = i_

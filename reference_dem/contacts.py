@@ -20,7 +20,6 @@ from numba import njit
 from .laws import (
     FASTMATH,
     coulomb,
-    forget_contact,
     rolling_resistance,
     rotate_tangential,
     walton_braun,
@@ -94,7 +93,14 @@ def contact_chunk(lo, hi, own_hi, slot, P, C, prm, dt_inc, ch_acc):
             rs = ri + rj
             d2 = dx * dx + dy * dy + dz * dz
             if d2 >= rs * rs:
-                forget_contact(k, touch, fn_a, sn_a, ft, slide)
+                if touch[k]:  # the pair came apart: forget its contact history
+                    touch[k] = 0
+                    fn_a[k] = 0.0
+                    sn_a[k] = 0.0
+                    ft[0, k] = 0.0
+                    ft[1, k] = 0.0
+                    ft[2, k] = 0.0
+                    slide[k] = 0
                 continue
             d = math.sqrt(d2)
             inv = 1.0 / d

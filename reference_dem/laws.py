@@ -157,15 +157,3 @@ def rolling_resistance(wx, wy, wz, nx, ny, nz, fn, mu_r, r_eff, i_red, dt):
     f = -m / w
     return rx * f, ry * f, rz * f, m * w
 
-
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def forget_contact(k, touch, fn, sn, ft, slide):
-    """Pair k came apart: clear its contact history (if it had one)."""
-    if touch[k]:
-        touch[k] = 0
-        fn[k] = 0.0
-        sn[k] = 0.0
-        ft[0, k] = 0.0
-        ft[1, k] = 0.0
-        ft[2, k] = 0.0
-        slide[k] = 0
