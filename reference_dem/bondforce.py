@@ -396,6 +396,14 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             intact[b] = 0
             bmode[b] = mode
             break_time[b] = time
+            # a broken bond keeps the state it broke in (as the block kernel's history rows)
+            s_t[0, b] = stx
+            s_t[1, b] = sty
+            s_t[2, b] = stz
+            theta_n[b] = th_n
+            theta_t[0, b] = thx
+            theta_t[1, b] = thy
+            theta_t[2, b] = thz
             break_pos[0, b] = pos[0, i] + ai * nx
             break_pos[1, b] = pos[1, i] + ai * ny
             break_pos[2, b] = pos[2, i] + ai * nz
@@ -488,9 +496,10 @@ BLK = BOND_BLOCK
 # (s_t, θ_t, θ_n) is read straight from the rows of BondArrays.hist, as the constants are
 N_S = 13
 # rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-16 the new
-# history (row 10 + r is row r of BondArrays.hist: s_t, θ_t, θ_n), 17 elastic energy, 18 σ,
-# 19 τ
-N_O = 20
+# history (row 10 + r is row r of BondArrays.hist: s_t, θ_t, θ_n). A breaking bond's σ, τ and
+# elastic energy are computed from its new history by the scalar pass (:func:`_break_state`):
+# rare, so their two square roots a lane are no longer taken for every bond (session 22)
+N_O = 17
 # rows of V (damped runs): the columns of BondArrays.viscous
 N_VISC = 9
 
@@ -514,10 +523,12 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     ``BondArrays.consts``, read from column b0; their history from column h0 of ``H``, the rows
     of ``BondArrays.hist`` or a copy of them); returns the viscous work of the unbroken active
     bonds. ``mom`` is 1.0 with bond moments, 0.0 without. The forces of a lane that is idle or
-    breaks are left as computed (finite, and never read: the scatter skips such lanes), and its
-    history row is the old one, kept by the exact blend new·1 + old·0 / new·0 + old·1 (exact
-    for finite values; a bond whose new state is not finite -- coincident particles, NaN data --
-    breaks, and its row then holds NaN, which nothing reads again): the
+    breaks are left as computed (finite, and never read: the scatter skips such lanes); the
+    history row of an active lane (one that holds or breaks now) is its new state -- a broken
+    bond keeps the state it broke in --, that of an idle lane the old one, kept by the exact
+    blend new·1 + old·0 / new·0 + old·1 (exact for finite values; a bond whose new state is not
+    finite -- coincident particles, NaN data -- breaks, and its row then holds NaN, which
+    nothing reads again): the
     selects they were written as before (``x if live else 0.0``) were compiled to masked stores,
     two per row, which on AMD's Zen cores are microcoded (~12 cycles each): 147 against 84 us
     for the N2000 benchmark's 82 blocks, bit for bit the same numbers."""
@@ -583,7 +594,7 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         act = S[12 * BLK + k] > 0.0
         ok = (q >= 0.0) & (mt2 <= q * q) & (rr >= 0.0) & (ft2 <= rr * rr)
         live = act & ok
-        lv = 1.0 if live else 0.0
+        lv = 1.0 if act else 0.0
         nl = 1.0 - lv
         cn = K[K_C_N, b]
         ct = K[K_C_T, b]
@@ -606,7 +617,7 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         Q[7 * BLK + k] = aj * cy - my
         Q[8 * BLK + k] = aj * cz - mz
         Q[9 * BLK + k] = 1.0 if (act & ~ok) else 0.0
-        # the new history where the bond holds, the old where it is idle or broke
+        # the new history where the bond is active (holds or breaks now), the old where idle
         Q[10 * BLK + k] = stx * lv + H[H_S_T, h] * nl
         Q[11 * BLK + k] = sty * lv + H[H_S_T + 1, h] * nl
         Q[12 * BLK + k] = stz * lv + H[H_S_T + 2, h] * nl
@@ -614,12 +625,28 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         Q[14 * BLK + k] = thy * lv + H[H_THETA_T + 1, h] * nl
         Q[15 * BLK + k] = thz * lv + H[H_THETA_T + 2, h] * nl
         Q[16 * BLK + k] = th_n * lv + H[H_THETA_N, h] * nl
-        Q[17 * BLK + k] = (0.5 * kna * sn * sn + 0.5 * kta * (stx * stx + sty * sty + stz * stz)
-                           + 0.5 * ktj * th_n * th_n
-                           + 0.5 * kni * (thx * thx + thy * thy + thz * thz))
-        Q[18 * BLK + k] = f_n * inv_area + math.sqrt(mt2) * r_over_i
-        Q[19 * BLK + k] = math.sqrt(ft2) * inv_area + 0.5 * abs(m_n) * r_over_i
     return e_v
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
+def _break_state(Q, K, k, b, d, mom):
+    """σ, τ and the elastic energy of lane k (bond b, centre distance d) of a block, from the
+    new history that :func:`_bond_block_math` left in Q: the same formulas as there and as
+    :func:`bond_chunk`, for a bond that breaks (the scalar pass, rare)."""
+    kna = K[K_KNA, b]
+    kta = K[K_KTA, b]
+    ktj = K[K_KTJ, b] * mom
+    kni = K[K_KNI, b] * mom
+    sn = d - K[K_LENGTH0, b]
+    st2 = Q[10 * BLK + k] ** 2 + Q[11 * BLK + k] ** 2 + Q[12 * BLK + k] ** 2
+    th2 = Q[13 * BLK + k] ** 2 + Q[14 * BLK + k] ** 2 + Q[15 * BLK + k] ** 2
+    th_n = Q[16 * BLK + k]
+    inv_area = K[K_INV_AREA, b]
+    r_over_i = K[K_R_OVER_I, b]
+    sigma = kna * sn * inv_area + kni * math.sqrt(th2) * r_over_i
+    tau = kta * math.sqrt(st2) * inv_area + 0.5 * abs(ktj * th_n) * r_over_i
+    e_el = 0.5 * (kna * sn * sn + kta * st2 + ktj * th_n * th_n + kni * th2)
+    return sigma, tau, e_el
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
@@ -751,8 +778,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
             if Q[9 * BLK + k] > 0.0:
                 smax = K[K_SIGMA_MAX, b]
                 tmax = K[K_TAU_MAX, b]
-                sigma = Q[18 * BLK + k]
-                tau = Q[19 * BLK + k]
+                d = math.sqrt(S[k] ** 2 + S[BLK + k] ** 2 + S[2 * BLK + k] ** 2)
+                sigma, tau, e_el = _break_state(Q, K, k, b, d, mom)
                 mode = 1 if sigma * tmax >= tau * smax else 2  # the larger of sigma/NSL, tau/TSL
                 intact[b] = 0
                 bmode[b] = mode
@@ -765,11 +792,10 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                     out_f[c, b] = 0.0
                     out_ti[c, b] = 0.0
                     out_tj[c, b] = 0.0
-                e_r += Q[17 * BLK + k]
+                e_r += e_el
                 if res_force[b] > 0.0:
                     residual[b] = 1
-                    res_dmax[b] = math.sqrt(S[k] ** 2 + S[BLK + k] ** 2
-                                            + S[2 * BLK + k] ** 2) + res_range[b]
+                    res_dmax[b] = d + res_range[b]
                 if mode == 1:
                     n_t += 1.0
                 else:
