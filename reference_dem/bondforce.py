@@ -49,7 +49,7 @@ from .arrays import (
     K_TAU_MAX,
     NH,
 )
-from .laws import FASTMATH, rotate_tangential, rotate_tangential_select
+from .laws import FASTMATH, rotate_tangential, rotate_tangential_series
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
@@ -496,10 +496,17 @@ BLK = BOND_BLOCK
 # (s_t, θ_t, θ_n) is read straight from the rows of BondArrays.hist, as the constants are
 N_S = 13
 # rows of Q: 0-2 force on i, 3-5 torque on i, 6-8 torque on j, 9 broken (1/0), 10-16 the new
-# history (row 10 + r is row r of BondArrays.hist: s_t, θ_t, θ_n). A breaking bond's σ, τ and
-# elastic energy are computed from its new history by the scalar pass (:func:`_break_state`):
-# rare, so their two square roots a lane are no longer taken for every bond (session 22)
-N_O = 17
+# history (row 10 + r is row r of BondArrays.hist: s_t, θ_t, θ_n), 17 the turn's size |x_s| +
+# |x_θ| (laws.rotate_tangential_series), 18 the viscous work. A breaking bond's σ, τ and
+# elastic energy are computed from its new history by the scalar pass (:func:`_break_state`),
+# and a bond whose history turns by more than the series covers (row 17 >= LARGE_TURN, a block
+# with one is flagged by the math's count) is evaluated by :func:`bond_chunk` after the blocks:
+# both rare, so the square roots and divisions they need are no longer taken for every bond
+# (session 22)
+N_O = 19
+LARGE_TURN = 1e-6
+"""The series factor of the tangential turn is exact (error < 4e-19) below this |x|
+(laws.rotate_tangential): a lane at or above it is evaluated by the branching law."""
 # rows of V (damped runs): the columns of BondArrays.viscous
 N_VISC = 9
 
@@ -521,8 +528,10 @@ def _lane_geometry(S, K, k, b):
 def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
     ``BondArrays.consts``, read from column b0; their history from column h0 of ``H``, the rows
-    of ``BondArrays.hist`` or a copy of them); returns the viscous work of the unbroken active
-    bonds. ``mom`` is 1.0 with bond moments, 0.0 without. The forces of a lane that is idle or
+    of ``BondArrays.hist`` or a copy of them); returns the number of active lanes whose turn
+    the series does not cover (Q row 17 >= LARGE_TURN; their values in Q are then
+    wrong, and the caller has them evaluated otherwise). ``mom`` is 1.0 with bond moments, 0.0
+    without. The forces of a lane that is idle or
     breaks are left as computed (finite, and never read: the scatter skips such lanes); the
     history row of an active lane (one that holds or breaks now) is its new state -- a broken
     bond keeps the state it broke in --, that of an idle lane the old one, kept by the exact
@@ -532,7 +541,7 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     selects they were written as before (``x if live else 0.0``) were compiled to masked stores,
     two per row, which on AMD's Zen cores are microcoded (~12 cycles each): 147 against 84 us
     for the N2000 benchmark's 82 blocks, bit for bit the same numbers."""
-    e_v = 0.0
+    n_large = 0.0
     for k in range(BLK):
         b = np.uintp(b0 + k)
         d, nx, ny, nz, ai, aj = _lane_geometry(S, K, k, b)
@@ -554,8 +563,8 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         vty = vy - vn * ny
         vtz = vz - vn * nz
         h = np.uintp(h0 + k)
-        stx, sty, stz = rotate_tangential_select(H[H_S_T, h], H[H_S_T + 1, h],
-                                                 H[H_S_T + 2, h], nx, ny, nz, spin)
+        stx, sty, stz, x_s = rotate_tangential_series(H[H_S_T, h], H[H_S_T + 1, h],
+                                                          H[H_S_T + 2, h], nx, ny, nz, spin)
         stx += vtx * dt_inc
         sty += vty * dt_inc
         stz += vtz * dt_inc
@@ -572,8 +581,9 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         doz = (wiz - wjz) * (dt_inc * mom)
         don = dox * nx + doy * ny + doz * nz
         th_n = H[H_THETA_N, h] + don
-        thx, thy, thz = rotate_tangential_select(H[H_THETA_T, h], H[H_THETA_T + 1, h],
-                                                 H[H_THETA_T + 2, h], nx, ny, nz, spin)
+        thx, thy, thz, x_th = rotate_tangential_series(H[H_THETA_T, h],
+                                                           H[H_THETA_T + 1, h],
+                                                           H[H_THETA_T + 2, h], nx, ny, nz, spin)
         thx += dox - don * nx
         thy += doy - don * ny
         thz += doz - don * nz
@@ -593,13 +603,14 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         rr = (K[K_TAU_MAX, b] - 0.5 * abs(m_n) * r_over_i) * K[K_AREA, b]
         act = S[12 * BLK + k] > 0.0
         ok = (q >= 0.0) & (mt2 <= q * q) & (rr >= 0.0) & (ft2 <= rr * rr)
-        live = act & ok
         lv = 1.0 if act else 0.0
         nl = 1.0 - lv
+        turn = (abs(x_s) + abs(x_th)) * lv  # active lanes only
+        n_large += 1.0 if turn >= LARGE_TURN else 0.0
         cn = K[K_C_N, b]
         ct = K[K_C_T, b]
-        ev = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
-        e_v += ev if live else 0.0
+        Q[18 * BLK + k] = (cn * vn * vn + ct * (vtx * vtx + vty * vty + vtz * vtz)) * dt_inc
+        Q[17 * BLK + k] = turn
         gx = ftx - ct * vtx
         gy = fty - ct * vty
         gz = ftz - ct * vtz
@@ -625,7 +636,7 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
         Q[14 * BLK + k] = thy * lv + H[H_THETA_T + 1, h] * nl
         Q[15 * BLK + k] = thz * lv + H[H_THETA_T + 2, h] * nl
         Q[16 * BLK + k] = th_n * lv + H[H_THETA_N, h] * nl
-    return e_v
+    return n_large
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
@@ -691,10 +702,12 @@ def _block_viscous(S, V, K, b0):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
-def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
+def bond_block_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
     """Particle bonds lo <= b < hi, vectorised in blocks (see above): the same contract as
     :func:`bond_chunk` (forces into ``P.force``/``P.torque`` of i, and of j when j <
-    ``own_hi``; otherwise j's share per bond; energies and break counts into ``ch_acc[slot]``)."""
+    ``own_hi``; otherwise j's share per bond; energies and break counts into ``ch_acc[slot]``);
+    a bond whose history turns by a large angle in the step is evaluated by :func:`bond_chunk`
+    itself, after the blocks (its history row keeps the old state until then)."""
     pos = P.pos
     vel = P.vel
     om = P.omega
@@ -723,6 +736,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
     S = np.zeros(N_S * BLK)
     Q = np.empty(N_O * BLK)
     V = np.empty(N_VISC * BLK)
+    turned = np.empty(max(hi - lo, 0), dtype=np.int64)  # bonds of large turns, for bond_chunk
+    n_turned = 0
     e_v = 0.0
     e_r = 0.0
     n_t = 0.0
@@ -755,13 +770,19 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                     S[r * BLK + k] = 0.0
                 S[k] = 1.0
         if m == BLK:
-            e_v += _bond_block_math(S, Q, K, b0, H, b0, dt_inc, mom)
+            n_large = _bond_block_math(S, Q, K, b0, H, b0, dt_inc, mom)
         else:  # the last block of the chunk: its lanes past hi are not this chunk's
             TS[:] = 0.0
             for r in range(NH):
                 for k in range(m):
                     TS[r, k] = H[r, b0 + k]
-            e_v += _bond_block_math(S, Q, K, b0, TS, 0, dt_inc, mom)
+            n_large = _bond_block_math(S, Q, K, b0, TS, 0, dt_inc, mom)
+        if n_large > 0.0:
+            # the lanes the series does not cover keep their old history for bond_chunk
+            for k in range(m):
+                if Q[17 * BLK + k] >= LARGE_TURN:
+                    for r in range(NH):
+                        Q[(10 + r) * BLK + k] = H[r, b0 + k]
         _store_history(Q, H, b0, m)
         if damped:
             _block_viscous(S, V, K, b0)
@@ -774,6 +795,10 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 if residual[b]:
                     w_res += _residual_bridge(b, i, j, own, pos, vel, residual, res_force,
                                               res_dmax, force, out_f, out_tj, dt_inc)
+                continue
+            if n_large > 0.0 and Q[17 * BLK + k] >= LARGE_TURN:
+                turned[n_turned] = b
+                n_turned += 1
                 continue
             if Q[9 * BLK + k] > 0.0:
                 smax = K[K_SIGMA_MAX, b]
@@ -801,6 +826,7 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 else:
                     n_s += 1.0
                 continue
+            e_v += Q[18 * BLK + k]
             if damped:
                 for c in range(N_VISC):
                     visc[b, c] = V[c * BLK + k]
@@ -827,6 +853,8 @@ def bond_block_chunk(lo, hi, own_hi, slot, P, B, prm, dt_inc, time, ch_acc):
                 out_tj[0, b] = Q[6 * BLK + k]
                 out_tj[1, b] = Q[7 * BLK + k]
                 out_tj[2, b] = Q[8 * BLK + k]
+    for t in range(n_turned):  # the large turns: the branching law (one bond at a time)
+        bond_chunk(turned[t], turned[t] + 1, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc)
     ch_acc[slot, 2] += e_v
     ch_acc[slot, 3] += e_r
     ch_acc[slot, 4] += n_t

@@ -166,7 +166,8 @@ def force_chunk(lo, hi, slot, P, C, B, W, prm, dt_inc, time, ch_acc):
         else:
             contact_block_chunk(lo, hi, hi, slot, P, C, prm, dt_inc, ch_acc)
     if B.prow[hi] > B.prow[lo]:
-        bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, prm, dt_inc, time, ch_acc)
+        bond_block_chunk(B.prow[lo], B.prow[hi], hi, slot, P, B, W, prm, dt_inc, time,
+                         ch_acc)
     if B.wrow[hi] > B.wrow[lo]:
         npb = prm.n_particle_bonds
         bond_chunk(npb + B.wrow[lo], npb + B.wrow[hi], hi, slot, P, B, W, prm, dt_inc, time,

@@ -93,10 +93,14 @@ def rotate_tangential(tx, ty, tz, nx, ny, nz, spin):
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")
-def rotate_tangential_select(tx, ty, tz, nx, ny, nz, spin):
-    """:func:`rotate_tangential` without branches, for vectorised loops: both factors are
-    computed and one is selected (the large-turn factor uses the closed-form |u'|²), and a
-    zero vector (or one along n) gives zero."""
+def rotate_tangential_series(tx, ty, tz, nx, ny, nz, spin):
+    """:func:`rotate_tangential` without branches or roots, for vectorised loops: the turn
+    with the series factor 1 + x/2 + 3x²/8, and x. The series is the factor
+    :func:`rotate_tangential` takes where |x| < 1e-6 (every ordinary step; a zero vector gives
+    zero); elsewhere (a large turn in one step, or a vector along n) the returned vector is
+    finite and wrong, and the caller evaluates the law with :func:`rotate_tangential` instead
+    (the bond kernel does: the root and the second division the large turn needs cost ~6 % of
+    a step when taken for every bond, session 22)."""
     t2 = tx * tx + ty * ty + tz * tz
     dot = tx * nx + ty * ny + tz * nz
     ux = tx - dot * nx
@@ -107,11 +111,8 @@ def rotate_tangential_select(tx, ty, tz, nx, ny, nz, spin):
     vz = uz + spin * (nx * uy - ny * ux)
     p2 = dot * dot
     x = (p2 - spin * spin * (t2 - p2)) / (t2 if t2 > 0.0 else 1.0)
-    u2 = (t2 - p2) * (1.0 + spin * spin)
-    f_root = math.sqrt(t2 / (u2 if u2 > 0.0 else 1.0))
-    f = 1.0 + x * (0.5 + 0.375 * x) if abs(x) < 1e-6 else f_root
-    f = f if u2 > 0.0 else 0.0
-    return vx * f, vy * f, vz * f
+    f = 1.0 + x * (0.5 + 0.375 * x)
+    return vx * f, vy * f, vz * f, x
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", inline="always")

@@ -109,8 +109,8 @@ def stage_us(sim: Simulation, reps: int = 20) -> dict:
     out, dispatch = {}, {}
     for name, fn in (
         ("contacts", lambda m: contact_block_chunk(0, m, n, 0, P, C, prm, dt, acc)),
-        ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, prm, dt, sim.time,
-                                             acc)),
+        ("bonds", lambda m: bond_block_chunk(0, npb if m else 0, n, 0, P, B, W, prm, dt,
+                                             sim.time, acc)),
         ("particle_pass", lambda m: finish_chunk(0, m, 0, P, C, B, W, prm, dt, True, True, acc,
                                                  wall_ch)),
     ):

@@ -42,10 +42,12 @@ from .preparation import (
 )
 from .responses import curve_responses
 
-TENSILE_VERSION = "5"
+TENSILE_VERSION = "6"
 """Bumped whenever the test's numbers can change (with PACKING_VERSION and the engine's). 5: the
 contact pairs are evaluated by the vectorised kernel (reference_dem/contact_block.py), the same
-laws rounded differently, so every curve moves as with another rounding (session 21)."""
+laws rounded differently, so every curve moves as with another rounding (session 21). 6: a bond
+whose history turns by a large angle in one step is evaluated by the scalar bond law instead of
+the vectorised one (the same law rounded differently, where it happens; session 22)."""
 
 PULL_RETRIES = 2
 """Times a pull that goes numerically unstable is started again from the prepared sample with the

@@ -8,12 +8,12 @@ import pytest
 from dem_helpers import RHO, R
 
 from reference_dem import BondParams, ContactParams, Simulation, make_particles, read_packing
-from reference_dem.bondforce import BLK, bond_block_chunk, bond_chunk
+from reference_dem.bondforce import BLK, LARGE_TURN, bond_block_chunk, bond_chunk
 from reference_dem.contact_block import BLK as CONTACT_BLK
 from reference_dem.contact_block import contact_block_chunk
 from reference_dem.contacts import contact_chunk
 from reference_dem.integrator import N_CH_ACC
-from reference_dem.laws import rotate_tangential, rotate_tangential_select
+from reference_dem.laws import rotate_tangential, rotate_tangential_series
 
 PACKING = (Path(__file__).resolve().parents[2] / "data" / "packings"
            / "prism50x20x20_r1.8_p20kPa_seed0_ce38ef271d.txt")
@@ -49,8 +49,23 @@ def _restore(sim, saved):
         a[...] = s
 
 
-@pytest.mark.parametrize(("moments", "damping"), [(True, 0.0), (False, 0.3)])
-def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
+def _large_turns(sim, npb, dt):
+    """Bonds whose history turns by more than the series covers in one step of ``dt`` (the
+    block kernel hands them to the scalar one): the mean spin about the axis, 1e-3 rad or
+    more, with a history already there."""
+    B, P = sim._B, sim._P
+    i, j = B.i[:npb], B.j[:npb]
+    d = P.pos[:, j] - P.pos[:, i]
+    n = d / np.linalg.norm(d, axis=0)
+    spin = 0.5 * dt * ((P.omega[:, i] + P.omega[:, j]) * n).sum(axis=0)
+    has = (B.s_t[:, :npb] ** 2).sum(axis=0) > 0
+    return int(((np.abs(spin) > 1e-3) & has & (B.intact[:npb] == 1)).sum())
+
+
+@pytest.mark.parametrize(("moments", "damping", "spun"),
+                         [(True, 0.0, False), (False, 0.3, False), (True, 0.0, True),
+                          (False, 0.3, True)])
+def test_block_bond_kernel_equals_scalar_kernel(moments, damping, spun):
     sim = _sheared_block(moments, damping)
     B, P, W = sim._B, sim._P, sim._W
     npb = sim._n_particle_bonds
@@ -58,6 +73,11 @@ def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
     assert (B.intact[:npb] == 1).mean() > 0.5
     broken_before = int((B.intact[:npb] == 0).sum())
     prm = sim._params()
+    if spun:
+        # a few particles spun hard: their bonds' history turns by large angles in the step
+        # (the block kernel's series does not cover them; the scalar law evaluates them)
+        P.omega[:, ::5] *= 0.2 / (30.0 * prm.dt)
+        assert _large_turns(sim, npb, prm.dt) > 5
     # weaken some bonds so that this evaluation breaks them in both kernels
     B.sigma_max[: npb // 3 : 7] = 1.0
     n = P.radius.shape[0]
@@ -70,7 +90,7 @@ def test_block_bond_kernel_equals_scalar_kernel(moments, damping):
         if kernel == "scalar":
             bond_chunk(0, npb, own, 0, P, B, W, prm, prm.dt, 1.0, acc)
         else:
-            bond_block_chunk(0, npb, own, 0, P, B, prm, prm.dt, 1.0, acc)
+            bond_block_chunk(0, npb, own, 0, P, B, W, prm, prm.dt, 1.0, acc)
         out.append(_state(sim) + [acc.copy()])
     _restore(sim, saved)
     scalar, block = out
@@ -156,6 +176,7 @@ def test_block_contact_kernel_equals_scalar_kernel():
 
 def test_branch_free_rotation_matches():
     rng = np.random.default_rng(2)
+    seen = {True: 0, False: 0}
     for _ in range(2000):
         t = rng.normal(size=3) * 10.0 ** rng.uniform(-9, 0)
         n = rng.normal(size=3)
@@ -170,18 +191,28 @@ def test_branch_free_rotation_matches():
             t = 3.0 * n  # along n: nothing left in the plane
         spin = rng.choice([0.0, 1e-6, 1e-3, 0.5]) * rng.choice([-1, 1])
         a = np.array(rotate_tangential(*t, *n, spin))
-        b = np.array(rotate_tangential_select(*t, *n, spin))
+        *b, x_series = rotate_tangential_series(*t, *n, spin)
+        b = np.array(b)
+        assert np.all(np.isfinite(b))
+        # x as the branching law computes it, where it takes the series (|x| < 1e-6)
+        t2 = t @ t
+        x = ((t @ n) ** 2 - spin**2 * (t2 - (t @ n) ** 2)) / t2 if t2 > 0 else 0.0
+        assert x_series == pytest.approx(x, rel=1e-9, abs=1e-300), (t, n, spin)
+        small = abs(x_series) < LARGE_TURN
+        seen[small] += 1
         tol = 1e-12 * max(np.linalg.norm(t), 1e-300)
+        if small:
+            assert np.allclose(a, b, rtol=0, atol=tol), (t, n, spin, a, b)
         if kind == 2:
             # degenerate (a normal turned by 90 degrees in one step): only rounding noise is
-            # left in the plane; both stay finite and no longer than the history
-            for c in (a, b):
-                assert np.all(np.isfinite(c)) and np.linalg.norm(c) <= 3.0 * (1 + 1e-12)
+            # left in the plane; finite and no longer than the history
+            assert not small
+            assert np.all(np.isfinite(a)) and np.linalg.norm(a) <= 3.0 * (1 + 1e-12)
             continue
-        assert np.allclose(a, b, rtol=0, atol=tol), (t, n, spin, a, b)
         if np.linalg.norm(a) > 0:
             # the length is restored (objectivity)
             assert np.linalg.norm(a) == pytest.approx(np.linalg.norm(t), rel=1e-12)
+    assert min(seen.values()) > 300  # both the series and the large turns are exercised
 
 
 def _particle_pass_case():
