@@ -379,6 +379,15 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             mx = m_n * nx + mtx
             my = m_n * ny + mty
             mz = m_n * nz + mtz
+        # the new state, kept whether the bond holds or breaks now (a broken bond keeps the
+        # state it broke in, as the block kernel's history rows)
+        s_t[0, b] = stx
+        s_t[1, b] = sty
+        s_t[2, b] = stz
+        theta_n[b] = th_n
+        theta_t[0, b] = thx
+        theta_t[1, b] = thy
+        theta_t[2, b] = thz
         # sigma = F_n/A + |M_t| r_b/I > sigma_max, tau = |F_t|/A + |M_n| r_b/J > tau_max
         # (r_b/J = r_b/2I), compared on squares
         smax = sig_max[b]
@@ -396,14 +405,6 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             intact[b] = 0
             bmode[b] = mode
             break_time[b] = time
-            # a broken bond keeps the state it broke in (as the block kernel's history rows)
-            s_t[0, b] = stx
-            s_t[1, b] = sty
-            s_t[2, b] = stz
-            theta_n[b] = th_n
-            theta_t[0, b] = thx
-            theta_t[1, b] = thy
-            theta_t[2, b] = thz
             break_pos[0, b] = pos[0, i] + ai * nx
             break_pos[1, b] = pos[1, i] + ai * ny
             break_pos[2, b] = pos[2, i] + ai * nz
@@ -420,13 +421,6 @@ def bond_chunk(lo, hi, own_hi, slot, P, B, W, prm, dt_inc, time, ch_acc):
             else:
                 n_s += 1.0
             continue
-        s_t[0, b] = stx
-        s_t[1, b] = sty
-        s_t[2, b] = stz
-        theta_n[b] = th_n
-        theta_t[0, b] = thx
-        theta_t[1, b] = thy
-        theta_t[2, b] = thz
         # force on i: elastic normal (along n in tension) + tangential (+ viscous)
         gx = ftx
         gy = fty
