@@ -249,6 +249,24 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
     return result
 
 
+def _fracture_z(res):
+    """z of the lab's mean fracture position against the calibrated baseline (None where the
+    diagnosis had no fracture positions)."""
+    feat = (res["baseline"].get("features") or {}).get("fracture_offset") or {}
+    return feat.get("z")
+
+
+def _extra_params(res):
+    """The top-ranked candidate's calibrated parameters beyond the baseline's, as
+    ``name=value`` joined by commas (None without candidates)."""
+    cands = res.get("candidates") or []
+    if not cands:
+        return None
+    base = res["baseline"].get("params") or {}
+    extra = {k: v for k, v in (cands[0].get("params") or {}).items() if k not in base}
+    return ",".join(f"{k}={float(v):.6g}" for k, v in extra.items())
+
+
 def _row(spec, variant, res) -> dict:
     conf = res.get("dem_confirmation") or {}
     ref = res.get("dem_refined") or {}
@@ -276,6 +294,12 @@ def _row(spec, variant, res) -> dict:
         "p_after_refined": ref.get("p_after"), "shrink_refined": ref.get("shrink"),
         # the refined baseline's own fit to the lab (what refined_clearance_scores reads)
         "p_before_refined": ref.get("p_before"),
+        # what the offline analysis of session 22 missed (docs/results/gap_analysis_s22): the
+        # lab's fracture position against the calibrated baseline (z), the top-ranked
+        # candidate's own calibrated parameter, and the DEM detection's refined p
+        "fracture_z": _fracture_z(res),
+        "top_extra_params": _extra_params(res),
+        "p_refined_detection": (res.get("dem_detection") or {}).get("p_refined"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),

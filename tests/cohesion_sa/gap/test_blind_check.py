@@ -293,8 +293,15 @@ def test_a_second_look_that_overturned_a_refutation_is_kept_and_scored_both_ways
             "params": {"YM": 40, "NS": 1e9, "NSL": 500}}
     full = {**r, "effects_tried": ["residual"], "gap_after": 0.3,
             "baseline": {**r["baseline"], "significant_regions": []}}
+    full["baseline"]["params"] = {"YM": 33.0, "NS": 9e8, "NSL": 420.0}
+    full["baseline"]["features"] = {**FEATS, "fracture_offset": {"z": -2.5}}
+    full["dem_detection"] = {"p_refined": 0.03}
     row = blind._row(spec, "full", full)
     assert (row["verdict"], row["verdict_first_check"]) == ("explained", "unexplained")
+    # the fields the offline analysis of session 22 asked for
+    assert row["fracture_z"] == -2.5
+    assert row["top_extra_params"] == "residual_fraction=0.5"
+    assert row["p_refined_detection"] == 0.03
     assert row["second_look"] == "refutation"
     rows = [row, blind._row({**spec, "name": "b", "effect": "none"}, "full",
                             {**full, "verdict": "no_gap", "best": None,
