@@ -523,16 +523,15 @@ def _bond_block_math(S, Q, K, b0, H, h0, dt_inc, mom):
     """Forces, state and break test of the bonds b0..b0+BLK-1 from S into Q (``K`` =
     ``BondArrays.consts``, read from column b0; their history from column h0 of ``H``, the rows
     of ``BondArrays.hist`` or a copy of them); returns the number of active lanes whose turn
-    the series does not cover (Q row 17 >= LARGE_TURN; their values in Q are then
-    wrong, and the caller has them evaluated otherwise). ``mom`` is 1.0 with bond moments, 0.0
-    without. The forces of a lane that is idle or
-    breaks are left as computed (finite, and never read: the scatter skips such lanes); the
-    history row of an active lane (one that holds or breaks now) is its new state -- a broken
-    bond keeps the state it broke in --, that of an idle lane the old one, kept by the exact
-    blend new·1 + old·0 / new·0 + old·1 (exact for finite values; a bond whose new state is not
-    finite -- coincident particles, NaN data -- breaks, and its row then holds NaN, which
-    nothing reads again): the
-    selects they were written as before (``x if live else 0.0``) were compiled to masked stores,
+    the series does not cover (Q row 17 >= LARGE_TURN: their values in Q are wrong, and the
+    caller has them evaluated by the scalar law). ``mom`` is 1.0 with bond moments, 0.0
+    without. The forces of a lane that is idle or breaks are left as computed (finite, and
+    never read: the scatter skips such lanes); the history row of an active lane (one that
+    holds or breaks now) is its new state -- a broken bond keeps the state it broke in --, that
+    of an idle lane the old one, kept by the exact blend new·1 + old·0 / new·0 + old·1 (exact
+    for finite values; a bond whose new state is not finite -- coincident particles, NaN data
+    -- breaks, and its row then holds NaN, which nothing reads again): the selects they were
+    written as before (``x if live else 0.0``) were compiled to masked stores,
     two per row, which on AMD's Zen cores are microcoded (~12 cycles each): 147 against 84 us
     for the N2000 benchmark's 82 blocks, bit for bit the same numbers."""
     n_large = 0.0

@@ -252,7 +252,9 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
 def _fracture_z(res):
     """z of the lab's mean fracture position against the calibrated baseline (None where the
     diagnosis had no fracture positions)."""
-    feat = (res["baseline"].get("features") or {}).get("fracture_offset") or {}
+    from cohesion_sa.gap.features import FRACTURE
+
+    feat = (res["baseline"].get("features") or {}).get(FRACTURE) or {}
     return feat.get("z")
 
 
