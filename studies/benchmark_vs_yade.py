@@ -69,10 +69,16 @@ the engine against YADE; the "own" curve is the comparison of the two models.
 
 Speed: the throughput runs use our own model (with moments, more work per bond than YADE's)
 and YADE's bench mode (``STEPS`` timed after ``WARMUP``; its figure excludes start-up and
-Python recording). Ours is timed the same way around ``Simulation.step``.
+Python recording). Ours is timed the same way around ``Simulation.step``. Each case takes
+``--rounds`` rounds (default 3), YADE's run then ours, alternating; the line lists every round and
+gives the medians of both codes' rates and of the rounds' own ratios (``ratio_ours_over_yade``),
+the spread of those ratios and the ratio of the two bests. One round alone is not enough on this
+shared host: in session 22 YADE ran 0.81 M particle-steps/s in one run and 1.07-1.21 M in the
+next three, and the ratio moved 6.5-9.95x within minutes.
 
-Run: ``python studies/benchmark_vs_yade.py [--cases 2000,8000] [--steps 2000] [--curve both]
-[--out out/benchmark_vs_yade]``; the machine is shared, read every speed against ``load_avg``.
+Run: ``python studies/benchmark_vs_yade.py [--cases 2000,8000] [--steps 2000] [--rounds 3]
+[--curve both] [--out out/benchmark_vs_yade]``; the machine is shared, read every speed against
+``load_avg``.
 """
 
 from __future__ import annotations
@@ -346,33 +352,52 @@ def resolve_dt(choice, pack: Path) -> float:
     return float(choice)
 
 
+def paired_rounds(rounds: list[dict]) -> dict:
+    """Headline figures of alternating timed rounds (each {"yade": rate, "ours": rate}): the
+    median of each code's rates, the median of the rounds' own ratios (a round's two runs are
+    minutes apart at most, so a drift of the shared host moves both), the best of each and the
+    spread of the ratios."""
+    y = np.array([r["yade"] for r in rounds], dtype=float)
+    o = np.array([r["ours"] for r in rounds], dtype=float)
+    ratios = o / y
+    return {"ours_particle_steps_per_s": float(np.median(o)),
+            "yade_particle_steps_per_s": float(np.median(y)),
+            "ratio_ours_over_yade": float(np.median(ratios)),
+            "ratio_min": float(ratios.min()), "ratio_max": float(ratios.max()),
+            "ours_best_particle_steps_per_s": float(o.max()),
+            "yade_best_particle_steps_per_s": float(y.max()),
+            "ratio_of_bests": float(o.max() / y.max())}
+
+
 def speed_case(n: int, args, yade: str | None, table: dict | None) -> dict:
+    """``args.rounds`` rounds of YADE's timed run then ours, alternating, on packing N<n>
+    (without YADE, ours against the peer table's one-thread row); the headline figures are
+    medians (:func:`paired_rounds`), every round is listed."""
     pack = args.peers / "packs" / f"N{n}.spheres"
     dt = resolve_dt(args.dt, pack)
     load0 = os.getloadavg()
-    if yade:
-        y = run_yade(yade, args.peers / "yade_tensile.py", args.core, args.timeout, N=n,
-                     PACK=pack, STEPS=args.steps, WARMUP=args.warmup, DT=repr(dt))
-        y_rate, y_src = y["particle_steps_per_s"], "run"
-        y_extra = {"yade_wall_s": y["wall_s"], "yade_bonds": y["n_bonds_initial"],
-                   "yade_particles": y["n_particles"], "yade_version": y["yade_version"],
-                   "yade_grip_force_N": y["grip_force_N"]}
-    load1 = os.getloadavg()
-    o = bench_ours(pack, args.steps, args.warmup, dt)
-    if not yade:
-        if o["particles"] not in table:
-            raise ValueError(f"peer table has no one-thread YADE row for {o['particles']} "
-                             f"particles (rows: {sorted(table)})")
-        y_rate, y_src = table[o["particles"]], "peer README table (dt 3.26e-6 s)"
-        y_extra = {}
+    rounds, y_extra = [], {}
+    for _ in range(args.rounds):
+        if yade:
+            y = run_yade(yade, args.peers / "yade_tensile.py", args.core, args.timeout, N=n,
+                         PACK=pack, STEPS=args.steps, WARMUP=args.warmup, DT=repr(dt))
+            y_rate, y_src = y["particle_steps_per_s"], "run"
+            y_extra = {"yade_bonds": y["n_bonds_initial"], "yade_particles": y["n_particles"],
+                       "yade_version": y["yade_version"], "yade_grip_force_N": y["grip_force_N"]}
+        o = bench_ours(pack, args.steps, args.warmup, dt)
+        if not yade:
+            if o["particles"] not in table:
+                raise ValueError(f"peer table has no one-thread YADE row for {o['particles']} "
+                                 f"particles (rows: {sorted(table)})")
+            y_rate, y_src = table[o["particles"]], "peer README table (dt 3.26e-6 s)"
+        rounds.append({"yade": y_rate, "ours": o["particle_steps_per_s"],
+                       "ratio": o["particle_steps_per_s"] / y_rate,
+                       "load_avg": os.getloadavg()[0]})
     return {"case": f"N{n}", "particles": o["particles"], "bonds": o["bonds"],
             "steps": args.steps, "warmup": args.warmup, "dt": o["dt"], "core": args.core,
-            "ours_particle_steps_per_s": o["particle_steps_per_s"], "ours_wall_s": o["wall_s"],
-            "ours_cpu_s": o["cpu_s"], "ours_grip_force_N": o["grip_force_N"],
-            "yade_particle_steps_per_s": y_rate, "yade_source": y_src, **y_extra,
-            "ratio_ours_over_yade": o["particle_steps_per_s"] / y_rate,
-            "load_avg_before": load0[0], "load_avg_yade_done": load1[0],
-            "load_avg_after": os.getloadavg()[0]}
+            **paired_rounds(rounds), "rounds": rounds, "ours_grip_force_N": o["grip_force_N"],
+            "yade_source": y_src, **y_extra,
+            "load_avg_before": load0[0], "load_avg_after": os.getloadavg()[0]}
 
 
 def curve_case(args, yade: str | None) -> list[dict]:
@@ -428,6 +453,8 @@ def main(argv=None):
     ap.add_argument("--cases", default="2000", help="packings N<case>.spheres, comma-separated")
     ap.add_argument("--steps", type=int, default=2000, help="timed steps per speed case")
     ap.add_argument("--warmup", type=int, default=300, help="untimed steps before timing")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="timed rounds per case, YADE and ours alternating (medians reported)")
     ap.add_argument("--dt", type=parse_dt, default="yade", help="yade | ours | seconds")
     ap.add_argument("--curve", default="both", choices=("none", *VARIANTS, "both"),
                     help="full pull of N2000 with our model variant(s), 'none' to skip")
@@ -450,6 +477,8 @@ def main(argv=None):
     if args.steps < 1 or args.warmup < 1:
         ap.error(f"--steps {args.steps} / --warmup {args.warmup}; both must be >= 1 "
                  "(YADE's O.run(0) would never return)")
+    if args.rounds < 1:
+        ap.error(f"--rounds {args.rounds}; must be >= 1")
     if args.core >= 0:
         if args.core not in os.sched_getaffinity(0):
             ap.error(f"--core {args.core}; allowed: -1 or one of {sorted(os.sched_getaffinity(0))}")

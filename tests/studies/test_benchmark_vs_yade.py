@@ -116,6 +116,30 @@ def test_without_yade_falls_back_to_the_peer_table(peers, monkeypatch, capsys):
     assert line["yade_particle_steps_per_s"] == 1.25e6 and line["particles"] == 10
     assert line["ratio_ours_over_yade"] == pytest.approx(
         line["ours_particle_steps_per_s"] / 1.25e6)
+    # three rounds by default, each listed; the headline is their median
+    assert len(line["rounds"]) == 3
+    ours = sorted(r["ours"] for r in line["rounds"])
+    assert line["ours_particle_steps_per_s"] == pytest.approx(ours[1])
+    assert line["ours_best_particle_steps_per_s"] == pytest.approx(ours[2])
+
+
+def test_paired_rounds_take_medians_of_rates_and_of_the_rounds_ratios():
+    rounds = [{"yade": 1.0e6, "ours": 8.0e6}, {"yade": 0.8e6, "ours": 8.0e6},
+              {"yade": 1.2e6, "ours": 6.0e6}]
+    h = bvy.paired_rounds(rounds)
+    assert h["yade_particle_steps_per_s"] == pytest.approx(1.0e6)
+    assert h["ours_particle_steps_per_s"] == pytest.approx(8.0e6)
+    # the rounds' ratios are 8, 10 and 5: their median, not the ratio of the medians (8)
+    assert h["ratio_ours_over_yade"] == pytest.approx(8.0)
+    assert (h["ratio_min"], h["ratio_max"]) == pytest.approx((5.0, 10.0))
+    assert h["ratio_of_bests"] == pytest.approx(8.0e6 / 1.2e6)
+    rounds[2]["ours"] = 12.0e6  # ratio 10: now the median ratio is 10 while the medians give 8
+    assert bvy.paired_rounds(rounds)["ratio_ours_over_yade"] == pytest.approx(10.0)
+
+
+def test_zero_rounds_are_refused():
+    with pytest.raises(SystemExit):
+        bvy.main(["--rounds", "0"])
 
 
 def test_bad_dt_is_refused():
