@@ -302,6 +302,14 @@ def _row(spec, variant, res) -> dict:
         "fracture_z": _fracture_z(res),
         "top_extra_params": _extra_params(res),
         "p_refined_detection": (res.get("dem_detection") or {}).get("p_refined"),
+        # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
+        # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
+        # p_after_dem, so its level could not be judged on the older sets' rows)
+        "arbiter_candidate": (res.get("dem_arbiter") or {}).get("candidate"),
+        "arbiter_p_after": (res.get("dem_arbiter") or {}).get("p_after"),
+        "arbiter_gap_before": (res.get("dem_arbiter") or {}).get("gap_before"),
+        "arbiter_gap_after": (res.get("dem_arbiter") or {}).get("gap_after"),
+        "second_look_p_after": (res.get("dem_second_look") or {}).get("p_after"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),

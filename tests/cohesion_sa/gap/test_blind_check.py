@@ -303,6 +303,12 @@ def test_a_second_look_that_overturned_a_refutation_is_kept_and_scored_both_ways
     assert row["top_extra_params"] == "residual_fraction=0.5"
     assert row["p_refined_detection"] == 0.03
     assert row["second_look"] == "refutation"
+    assert row["second_look_p_after"] == 0.3
+    assert row["arbiter_candidate"] is None and row["arbiter_p_after"] is None  # no arbiter
+    judged = blind._row(spec, "full", {**full, "dem_arbiter": {
+        "candidate": "weibull", "gap_before": 2.58, "gap_after": 0.61, "p_after": 0.032}})
+    assert (judged["arbiter_candidate"], judged["arbiter_p_after"]) == ("weibull", 0.032)
+    assert (judged["arbiter_gap_before"], judged["arbiter_gap_after"]) == (2.58, 0.61)
     rows = [row, blind._row({**spec, "name": "b", "effect": "none"}, "full",
                             {**full, "verdict": "no_gap", "best": None,
                              "first_check": {"verdict": "no_gap", "best": None}})]
