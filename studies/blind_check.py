@@ -272,6 +272,8 @@ def _extra_params(res):
 def _row(spec, variant, res) -> dict:
     conf = res.get("dem_confirmation") or {}
     ref = res.get("dem_refined") or {}
+    arb = res.get("dem_arbiter") or {}
+    look = res.get("dem_second_look") or {}
     ranked = [c["name"] for c in res.get("candidates", [])]
     return {
         "case": spec["name"], "variant": variant, "effect": spec["effect"],
@@ -281,8 +283,8 @@ def _row(spec, variant, res) -> dict:
         # diagnoses without one: the verdict)
         "verdict_first_check": (res.get("first_check") or res)["verdict"],
         "best_first_check": (res.get("first_check") or res)["best"],
-        "second_look": (res.get("dem_second_look") or {}).get("rule"),
-        "second_look_overturns": (res.get("dem_second_look") or {}).get("overturns"),
+        "second_look": look.get("rule"),
+        "second_look_overturns": look.get("overturns"),
         "top_ranked": ranked[0] if ranked else None,
         "likelihood_ratio_top": res["candidates"][0]["likelihood_ratio"] if ranked else None,
         "evidence_p_top": res["candidates"][0]["evidence_p"] if ranked else None,
@@ -305,11 +307,11 @@ def _row(spec, variant, res) -> dict:
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)
-        "arbiter_candidate": (res.get("dem_arbiter") or {}).get("candidate"),
-        "arbiter_p_after": (res.get("dem_arbiter") or {}).get("p_after"),
-        "arbiter_gap_before": (res.get("dem_arbiter") or {}).get("gap_before"),
-        "arbiter_gap_after": (res.get("dem_arbiter") or {}).get("gap_after"),
-        "second_look_p_after": (res.get("dem_second_look") or {}).get("p_after"),
+        "arbiter_candidate": arb.get("candidate"),
+        "arbiter_p_after": arb.get("p_after"),
+        "arbiter_gap_before": arb.get("gap_before"),
+        "arbiter_gap_after": arb.get("gap_after"),
+        "second_look_p_after": look.get("p_after"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
