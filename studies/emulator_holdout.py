@@ -6,7 +6,7 @@ the blind check draws its in-library cases (the calibration parameters in the ce
 their ranges, :data:`blind_check.CENTRAL`; the effect's magnitude in
 :data:`blind_check.MAGNITUDES`), runs the DEM at each on ``--packings`` fresh packings (never
 the emulators' training packings), and compares the mean features of those runs with what each
-library's emulator predicts there.
+library's emulator predicts there (each point on its own packings, :func:`holdout_seeds`).
 
 Per library, effect and feature it prints (one JSON line per library and effect):
 
@@ -42,10 +42,21 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from blind_check import CENTRAL, MAGNITUDES  # noqa: E402
 
-HOLDOUT_SEED_BASE = 56
-"""Packings of the held-out runs are numbered from here (56 .. 56 + m − 1): never the
-emulators' training packings (0–7), and among the quick preset's stored packings
-(data/packings, 0–67), so no run waits for a compaction."""
+HOLDOUT_PACKINGS = tuple(range(8, 68))
+"""Packings of the held-out runs: never the emulators' training packings (0–7), and among the
+quick preset's stored packings (data/packings, 0–67), so no run waits for a compaction. Point i
+of an effect runs on m consecutive ones of them from 8 + m i (cyclically): points share few
+packings, so a packing's own stiffness or strength does not pass for an emulator's bias (with
+every point on the same four packings, session 24's first run, log stiffness came out biased
+alike for all five effects and both libraries)."""
+
+
+def holdout_seeds(point: int, m: int) -> list[int]:
+    """The ``m`` packings of held-out point ``point`` (:data:`HOLDOUT_PACKINGS`)."""
+    if m < 1 or m > len(HOLDOUT_PACKINGS):
+        raise ValueError(f"packings = {m}; allowed 1..{len(HOLDOUT_PACKINGS)}")
+    n = len(HOLDOUT_PACKINGS)
+    return [HOLDOUT_PACKINGS[(m * point + r) % n] for r in range(m)]
 
 
 def draw_points(effect: str, n: int, seed: int) -> list[dict]:
@@ -103,16 +114,14 @@ def main(argv=None) -> int:
     ap.add_argument("--store", default="runs/gap_library",
                     help="run store of the DEM runs (reused and kept)")
     args = ap.parse_args(argv)
-    if args.packings < 1:
-        raise SystemExit(f"--packings = {args.packings}; need at least 1")
     from cohesion_sa.gap.features import FEATURES
     from cohesion_sa.gap.pipeline import EmulatorLibrary
 
     libs = {p: EmulatorLibrary.load(p) for p in args.libraries}
-    seeds = list(range(HOLDOUT_SEED_BASE, HOLDOUT_SEED_BASE + args.packings))
     effects = [e for e in args.effects.split(",") if e]
     points = {e: draw_points(e, args.points, args.seed) for e in effects}
-    jobs = [(e, p, seeds, Path(args.store)) for e in effects for p in points[e]]
+    jobs = [(e, p, holdout_seeds(i, args.packings), Path(args.store))
+            for e in effects for i, p in enumerate(points[e])]
     with ProcessPoolExecutor(args.workers) as pool:
         feats = list(pool.map(_features, jobs))
     k = 0

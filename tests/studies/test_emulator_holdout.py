@@ -63,3 +63,16 @@ def test_bad_input_named():
         eh.draw_points("rolling", 5, 0)
     with pytest.raises(ValueError, match="points = 1"):
         eh.draw_points("weibull", 1, 0)
+
+
+def test_holdout_packings_never_training_and_rotate():
+    from cohesion_sa.gap.pipeline import TRAINING_SEEDS
+
+    seen = [eh.holdout_seeds(i, 4) for i in range(20)]
+    flat = [s for p in seen for s in p]
+    assert not set(flat) & set(TRAINING_SEEDS)
+    assert all(8 <= s <= 67 for s in flat)
+    assert len(set(flat[:60])) == 60  # the first 15 points share no packing
+    assert seen[0] == [8, 9, 10, 11] and seen[15] == [8, 9, 10, 11]  # then cyclic
+    with pytest.raises(ValueError, match="packings = 0"):
+        eh.holdout_seeds(0, 0)
