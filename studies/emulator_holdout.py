@@ -10,13 +10,17 @@ library's emulator predicts there (each point on its own packings, :func:`holdou
 
 Per library, effect and feature it prints (one JSON line per library and effect):
 
-- ``rms_z``: root mean square of (emulated − DEM mean) / replicate sd over the points;
+- ``rms_z``: root mean square of (emulated − DEM mean) / replicate sd over the points, the
+  replicate sd measured on the held-out runs themselves (their within-point scatter pooled over
+  the points, :func:`measured_sd`; an emulator's own noise fit can collapse towards zero);
 - ``excess``: the emulator's own error in replicate sd, sqrt(max(mean z² − 1/m, 0)) with m
   packings a point (the DEM mean's own scatter taken out);
 - ``bias``: the mean of z (a systematic offset);
 - ``cover``: the share of points where |emulated − DEM mean| is within two standard errors of
   the emulator and of the DEM mean together (sqrt(gp sd² + replicate sd²/m)): about 0.95 if the
-  emulator's stated uncertainty is honest.
+  emulator's stated uncertainty is honest;
+- ``sd_ratio``: the emulator's replicate sd (its GP's fitted noise, what the diagnosis pools
+  with a lab's scatter) over the measured one: about 1 when the noise fit is right.
 
 A lab mean of K replicates has a standard error of 1/sqrt(K) replicate sd: an ``excess`` near
 that (0.32 at K = 10) is as large as the scatter the diagnosis judges gaps against.
@@ -91,6 +95,15 @@ def _features(job):
     return feature_matrix(curves, fractures)
 
 
+def measured_sd(blocks) -> np.ndarray:
+    """The DEM's own replicate sd of each feature: the within-point variances of the held-out
+    runs (ddof 1) pooled over the points (``blocks``: one (m, p) array a point)."""
+    var = [np.nanvar(b, axis=0, ddof=1) for b in blocks if b.shape[0] > 1]
+    if not var:
+        raise ValueError("the replicate sd needs at least 2 packings a point")
+    return np.sqrt(np.nanmean(np.array(var), axis=0))
+
+
 def score(pred_mean, pred_sd, dem_mean, rep_sd, m: int) -> dict:
     """The figures of the module docstring for one feature: arrays over the points."""
     z = (pred_mean - dem_mean) / rep_sd
@@ -108,7 +121,7 @@ def main(argv=None) -> int:
     ap.add_argument("--libraries", nargs="+", required=True)
     ap.add_argument("--effects", default=",".join(MAGNITUDES))
     ap.add_argument("--points", type=int, default=20)
-    ap.add_argument("--packings", type=int, default=4)
+    ap.add_argument("--packings", type=int, default=4, help="runs a point (>= 2)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--store", default="runs/gap_library",
@@ -125,9 +138,11 @@ def main(argv=None) -> int:
     with ProcessPoolExecutor(args.workers) as pool:
         feats = list(pool.map(_features, jobs))
     k = 0
-    dem = {}
+    dem, dem_sd = {}, {}
     for e in effects:
-        dem[e] = np.array([np.nanmean(f, axis=0) for f in feats[k:k + len(points[e])]])
+        block = feats[k:k + len(points[e])]
+        dem[e] = np.array([np.nanmean(f, axis=0) for f in block])
+        dem_sd[e] = measured_sd(block)
         k += len(points[e])
     for path, lib in libs.items():
         for e in effects:
@@ -135,7 +150,7 @@ def main(argv=None) -> int:
             names = em.space.names
             X = np.array([[p[n] for n in names] for p in points[e]])
             mean, sd = em.predict_features(X)
-            rep = np.asarray(em.replicate_sd)
+            rep = dem_sd[e]
             line = {"library": str(path), "effect": e,
                     "runs": lib.meta.get("runs", {}).get(e, {}).get("runs"),
                     "points": len(points[e]), "packings": args.packings, "seed": args.seed}
@@ -143,6 +158,8 @@ def main(argv=None) -> int:
                 line[name] = {kk: round(v, 3) if isinstance(v, float) else v
                               for kk, v in score(mean[:, f], sd[:, f], dem[e][:, f], rep[f],
                                                  args.packings).items()}
+                # the emulator's own replicate sd (its GP's noise) against the measured one
+                line[name]["sd_ratio"] = round(float(em.replicate_sd[f] / rep[f]), 3)
             print(json.dumps(line), flush=True)
     return 0
 

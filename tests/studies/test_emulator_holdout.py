@@ -76,3 +76,11 @@ def test_holdout_packings_never_training_and_rotate():
     assert seen[0] == [8, 9, 10, 11] and seen[15] == [8, 9, 10, 11]  # then cyclic
     with pytest.raises(ValueError, match="packings = 0"):
         eh.holdout_seeds(0, 0)
+
+
+def test_measured_sd_pools_within_point_scatter():
+    blocks = [np.array([[0.0, 1.0], [2.0, 1.0]]), np.array([[5.0, 0.0], [5.0, 2.0]])]
+    # within-point variances: point 1 (2, 0), point 2 (0, 2): pooled 1 and 1
+    assert eh.measured_sd(blocks) == pytest.approx(np.array([1.0, 1.0]))
+    with pytest.raises(ValueError, match="at least 2 packings"):
+        eh.measured_sd([np.zeros((1, 2))])
