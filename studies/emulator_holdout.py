@@ -90,8 +90,8 @@ def _features(job):
     from cohesion_sa.gap.features import feature_matrix
     from cohesion_sa.gap.pipeline import _dem_runs
 
-    effect, params, seeds, store = job
-    curves, fractures = _dem_runs("quick", effect, params, seeds, store)
+    config, effect, params, seeds, store = job
+    curves, fractures = _dem_runs(config, effect, params, seeds, store)
     return feature_matrix(curves, fractures)
 
 
@@ -124,6 +124,7 @@ def main(argv=None) -> int:
     ap.add_argument("--packings", type=int, default=4, help="runs a point (>= 2)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--config", default="quick", help="the libraries' DEM preset")
     ap.add_argument("--store", default="runs/gap_library",
                     help="run store of the DEM runs (reused and kept)")
     args = ap.parse_args(argv)
@@ -131,9 +132,13 @@ def main(argv=None) -> int:
     from cohesion_sa.gap.pipeline import EmulatorLibrary
 
     libs = {p: EmulatorLibrary.load(p) for p in args.libraries}
+    other = {p: lib.config for p, lib in libs.items() if lib.config != args.config}
+    if other:
+        raise SystemExit(f"--config = {args.config!r}, but libraries {other} were trained on "
+                         "another preset")
     effects = [e for e in args.effects.split(",") if e]
     points = {e: draw_points(e, args.points, args.seed) for e in effects}
-    jobs = [(e, p, holdout_seeds(i, args.packings), Path(args.store))
+    jobs = [(args.config, e, p, holdout_seeds(i, args.packings), Path(args.store))
             for e in effects for i, p in enumerate(points[e])]
     with ProcessPoolExecutor(args.workers) as pool:
         feats = list(pool.map(_features, jobs))

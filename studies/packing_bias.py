@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     ap.add_argument("--effect", default="none", help="an effect of the library, or none")
     ap.add_argument("-p", "--param", action="append", default=[],
                     help="NAME=VALUE (default: YM=40 NS=1e9 NSL=500 TS=1e9 TSL=500)")
+    ap.add_argument("--config", default="quick", help="DEM preset")
     ap.add_argument("--store", default="runs/gap_library")
     args = ap.parse_args(argv)
     from cohesion_sa.gap.features import FEATURES, feature_matrix
@@ -68,12 +69,12 @@ def main(argv=None) -> int:
     seeds = seed_range(args.packings)
     group = set(seed_range(args.group))
     effect = None if args.effect == "none" else args.effect
-    curves, fractures = _dem_runs("quick", effect, params, seeds, Path(args.store))
+    curves, fractures = _dem_runs(args.config, effect, params, seeds, Path(args.store))
     F = feature_matrix(curves, fractures)
     res = group_offsets(F, np.array([s in group for s in seeds]))
     for f, name in enumerate(FEATURES):
         print(json.dumps({"feature": name, "effect": args.effect, "params": params,
-                          "group": args.group, "packings": args.packings,
+                          "config": args.config, "group": args.group, "packings": args.packings,
                           "offset_sd": round(float(res["offset_sd"][f]), 3),
                           "chance_sd": round(float(res["chance_sd"]), 3),
                           "sd": float(res["sd"][f])}))
