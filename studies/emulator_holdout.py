@@ -66,6 +66,7 @@ def holdout_seeds(point: int, m: int) -> list[int]:
 def draw_points(effect: str, n: int, seed: int) -> list[dict]:
     """``n`` parameter points of ``effect``'s model drawn as the blind check draws a case."""
     from cohesion_sa.gap.pipeline import calibration_space
+    from reference_dem.effects.model import effect_space
 
     if effect not in MAGNITUDES:
         raise ValueError(f"effect = {effect!r}; allowed: {', '.join(MAGNITUDES)}")
@@ -73,8 +74,6 @@ def draw_points(effect: str, n: int, seed: int) -> list[dict]:
         raise ValueError(f"points = {n}; need at least 2")
     space = calibration_space()
     rng = np.random.default_rng([0x40D, int(seed), sorted(MAGNITUDES).index(effect)])
-    from reference_dem.effects.model import effect_space
-
     name = effect_space(space, [effect]).names[-1]
     out = []
     for _ in range(n):
@@ -137,6 +136,10 @@ def main(argv=None) -> int:
         raise SystemExit(f"--config = {args.config!r}, but libraries {other} were trained on "
                          "another preset")
     effects = [e for e in args.effects.split(",") if e]
+    lacking = {p: [e for e in effects if e not in lib.candidates] for p, lib in libs.items()}
+    lacking = {p: v for p, v in lacking.items() if v}
+    if lacking:
+        raise SystemExit(f"--effects: libraries lack candidates {lacking}")
     points = {e: draw_points(e, args.points, args.seed) for e in effects}
     jobs = [(args.config, e, p, holdout_seeds(i, args.packings), Path(args.store))
             for e in effects for i, p in enumerate(points[e])]
