@@ -59,13 +59,12 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default="quick", help="DEM preset")
     ap.add_argument("--store", default="runs/gap_library")
     args = ap.parse_args(argv)
+    from cohesion_sa.cli.analysis import _pairs
     from cohesion_sa.gap.features import FEATURES, feature_matrix
     from cohesion_sa.gap.pipeline import _dem_runs
 
-    params = {"YM": 40.0, "NS": 1e9, "NSL": 500.0, "TS": 1e9, "TSL": 500.0}
-    for item in args.param:
-        name, _, value = item.partition("=")
-        params[name] = float(value)
+    params = {"YM": 40.0, "NS": 1e9, "NSL": 500.0, "TS": 1e9, "TSL": 500.0,
+              **_pairs(args.param, "--param")}
     seeds = seed_range(args.packings)
     group = set(seed_range(args.group))
     effect = None if args.effect == "none" else args.effect
