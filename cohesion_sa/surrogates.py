@@ -178,7 +178,10 @@ class GPSurrogate(RegressorMixin, BaseEstimator):
         self.y_scale_ = float(y.std()) if y.std() > 0 else 1.0
         kernel = self._signal_kernel(d)
         if self.noise:
-            kernel = kernel + WhiteKernel(1e-4, noise_level_bounds=self.noise_bounds)
+            lo, hi = self.noise_bounds
+            # the optimiser starts inside the bounds (a floor above 1e-4: a feature emulator's)
+            kernel = kernel + WhiteKernel(min(max(1e-4, lo), hi),
+                                          noise_level_bounds=self.noise_bounds)
         gp = GaussianProcessRegressor(kernel, alpha=1e-10, normalize_y=False,
                                       n_restarts_optimizer=int(self.n_restarts_optimizer),
                                       random_state=self.random_state)

@@ -24,7 +24,7 @@ import numpy as np
 from ..curve_surrogate import CurveSurrogate
 from ..space import ParameterSpace
 from ..surrogates import GPSurrogate
-from .features import FEATURES, FRACTURE, feature_matrix
+from .features import FEATURES, FRACTURE, SD_FLOOR, feature_matrix
 
 BROKEN_FRACTION = 0.1
 """A predicted curve whose last force is below this fraction of its peak ended broken: beyond
@@ -84,6 +84,27 @@ single-specimen runs fit specimen scatter as signal (seen on the drop count: zer
 wiggly mean) and so lose the model's own scatter, which the diagnosis needs."""
 
 
+NOISE_UPPER = 1.0
+"""Upper bound of a feature GP's noise variance, in units of the training values' variance."""
+
+
+def noise_bounds(values, floor: float) -> tuple[float, float]:
+    """Bounds of a feature GP's white-noise variance (the GP works on values scaled to unit
+    variance): from ``floor``² -- the feature's :data:`cohesion_sa.gap.features.SD_FLOOR`, the
+    smallest replicate scatter a diagnosis admits -- to :data:`NOISE_UPPER`.
+
+    Without the floor a GP can fit the model's specimen scatter as signal and its noise
+    collapse to zero (session 24: the compliance emulator's nonlinearity, sd 0 from 128 runs
+    where 256 runs give 0.013), and a diagnosis would then pool a zero model scatter with the
+    lab's. Training values that vary less than the floor (all runs alike) get the floor as the
+    whole range, so the bounds stay ordered.
+    """
+    scale = float(np.std(values))
+    scale = scale if scale > 0 else 1.0
+    low = (float(floor) / scale) ** 2
+    return low, max(NOISE_UPPER, 2.0 * low)
+
+
 @dataclass
 class GPFeatureEmulator:
     """One GP per feature over ``space`` (design coordinates), with a fitted noise term.
@@ -129,6 +150,7 @@ class GPFeatureEmulator:
                 raise ValueError(f"feature {name!r} is defined on {int(ok.sum())} of "
                                  f"{F.shape[0]} training runs; need at least {2 * space.dim}")
             gp = GPSurrogate(bounds=space.design_bounds, noise=True,
+                             noise_bounds=noise_bounds(F[ok, j], SD_FLOOR[j]),
                              length_scale_bounds=FEATURE_LENGTH_SCALES,
                              n_restarts_optimizer=n_restarts_optimizer,
                              random_state=random_state).fit(X[ok], F[ok, j])

@@ -61,6 +61,28 @@ def test_feature_emulator_learns_the_mean_and_the_specimen_scatter():
     assert np.sqrt(np.mean(err**2)) < F_SCATTER / 3
 
 
+def test_a_feature_emulator_never_fits_less_scatter_than_the_floor():
+    """Runs without specimen scatter: every GP could fit them exactly (noise 0, the collapse
+    session 24 found in a DEM-trained emulator); the fitted noise stops at SD_FLOOR."""
+    from cohesion_sa.gap.emulators import noise_bounds
+    from cohesion_sa.gap.features import SD_FLOOR
+
+    exact = FamilyEmulator(None)
+    X = designs.lhs(exact.space, 40, seed=3).X
+    mean, _ = exact.predict_curves(X, GRID)
+    emu = GPFeatureEmulator.fit(exact.space, X, [np.column_stack([GRID, f]) for f in mean],
+                                n_restarts_optimizer=0)
+    emulated = np.isfinite(emu.replicate_sd)
+    assert emulated[: len(FEATURES) - 1].all()
+    # the optimiser ends at the bound, to its tolerance
+    assert np.all(emu.replicate_sd[emulated] >= SD_FLOOR[emulated] * (1 - 1e-6))
+    # bounds in units of the training values' variance; values spread less than the floor
+    # keep ordered bounds
+    assert noise_bounds([0.0, 0.2], 0.01) == pytest.approx((0.01, 1.0))
+    lo, hi = noise_bounds([1.0, 1.0], 0.25)
+    assert lo == pytest.approx(0.0625) and hi >= lo
+
+
 @pytest.mark.slow  # about 60 s (three feature-emulator fits, the diagnosis)
 def test_diagnosis_through_emulators_finds_the_residual_effect():
     def model(effect, n):
