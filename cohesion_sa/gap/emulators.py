@@ -84,14 +84,20 @@ single-specimen runs fit specimen scatter as signal (seen on the drop count: zer
 wiggly mean) and so lose the model's own scatter, which the diagnosis needs."""
 
 
+NOISE_FLOOR = 0.5 * SD_FLOOR
+"""Smallest specimen scatter a feature GP may fit (FEATURES order): half the smallest replicate
+scatter a diagnosis admits (:data:`cohesion_sa.gap.features.SD_FLOOR`), which it pools the
+model's with. Enough to keep a fit from collapsing to zero (:func:`noise_bounds`), low enough
+not to smooth a feature the model holds tighter than a lab can read it (the weak plane's crack
+position, 0.7 mm against the 1 mm floor, session 24)."""
+
 NOISE_UPPER = 1.0
 """Upper bound of a feature GP's noise variance, in units of the training values' variance."""
 
 
 def noise_bounds(values, floor: float) -> tuple[float, float]:
     """Bounds of a feature GP's white-noise variance (the GP works on values scaled to unit
-    variance): from ``floor``² -- the feature's :data:`cohesion_sa.gap.features.SD_FLOOR`, the
-    smallest replicate scatter a diagnosis admits -- to :data:`NOISE_UPPER`.
+    variance): from ``floor``² (the feature's :data:`NOISE_FLOOR`) to :data:`NOISE_UPPER`.
 
     Without the floor a GP can fit the model's specimen scatter as signal and its noise
     collapse to zero (session 24: the compliance emulator's nonlinearity, sd 0 from 128 runs
@@ -150,7 +156,7 @@ class GPFeatureEmulator:
                 raise ValueError(f"feature {name!r} is defined on {int(ok.sum())} of "
                                  f"{F.shape[0]} training runs; need at least {2 * space.dim}")
             gp = GPSurrogate(bounds=space.design_bounds, noise=True,
-                             noise_bounds=noise_bounds(F[ok, j], SD_FLOOR[j]),
+                             noise_bounds=noise_bounds(F[ok, j], NOISE_FLOOR[j]),
                              length_scale_bounds=FEATURE_LENGTH_SCALES,
                              n_restarts_optimizer=n_restarts_optimizer,
                              random_state=random_state).fit(X[ok], F[ok, j])

@@ -63,9 +63,8 @@ def test_feature_emulator_learns_the_mean_and_the_specimen_scatter():
 
 def test_a_feature_emulator_never_fits_less_scatter_than_the_floor():
     """Runs without specimen scatter: every GP could fit them exactly (noise 0, the collapse
-    session 24 found in a DEM-trained emulator); the fitted noise stops at SD_FLOOR."""
-    from cohesion_sa.gap.emulators import noise_bounds
-    from cohesion_sa.gap.features import SD_FLOOR
+    session 24 found in a DEM-trained emulator); the fitted noise stops at NOISE_FLOOR."""
+    from cohesion_sa.gap.emulators import NOISE_FLOOR, noise_bounds
 
     exact = FamilyEmulator(None)
     X = designs.lhs(exact.space, 40, seed=3).X
@@ -75,7 +74,7 @@ def test_a_feature_emulator_never_fits_less_scatter_than_the_floor():
     emulated = np.isfinite(emu.replicate_sd)
     assert emulated[: len(FEATURES) - 1].all()
     # the optimiser ends at the bound, to its tolerance
-    assert np.all(emu.replicate_sd[emulated] >= SD_FLOOR[emulated] * (1 - 1e-6))
+    assert np.all(emu.replicate_sd[emulated] >= NOISE_FLOOR[emulated] * (1 - 1e-6))
     # bounds in units of the training values' variance; values spread less than the floor
     # keep ordered bounds
     assert noise_bounds([0.0, 0.2], 0.01) == pytest.approx((0.01, 1.0))
