@@ -1,9 +1,17 @@
 """The 128-run library's feature GPs refitted with another optimiser seed (same runs, same
-floor): how far the blind answers move with the GP fit alone."""
-import dataclasses, sys, time
+floor): how far the blind answers move with the GP fit alone (session 25).
+
+    python docs/results/blind_check_s25/refit_rs.py SEED
+
+writes runs/gap_library/library_quick_rsSEED.joblib.
+"""
+import dataclasses
+import sys
+import time
 from pathlib import Path
+
 from cohesion_sa.gap.emulators import GPFeatureEmulator
-from cohesion_sa.gap.pipeline import EmulatorLibrary, run_training, N_BASELINE, N_TRAINING
+from cohesion_sa.gap.pipeline import N_BASELINE, N_TRAINING, EmulatorLibrary, run_training
 
 if __name__ == "__main__":
     rs = int(sys.argv[1])
