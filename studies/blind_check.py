@@ -312,6 +312,9 @@ def _row(spec, variant, res) -> dict:
         "arbiter_gap_before": arb.get("gap_before"),
         "arbiter_gap_after": arb.get("gap_after"),
         "second_look_p_after": look.get("p_after"),
+        # the DEM runoff between near-tied closing candidates (pipeline.dem_runoff, session 26)
+        "runoff_emulated_best": (res.get("dem_runoff") or {}).get("emulated_best"),
+        "runoff_winner": (res.get("dem_runoff") or {}).get("winner"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),

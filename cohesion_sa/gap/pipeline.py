@@ -21,7 +21,10 @@ DEM runs miss the lab at the gap level and either are further from it than the b
 its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
 arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
 supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)) is
-decided by that candidate's DEM runs. Then the DEM corrects the emulators (:func:`refine`,
+decided by that candidate's DEM runs; and a **runoff** (:func:`dem_runoff`): an "explained"
+whose named effect the emulators cannot tell from other closing candidates (likelihood ratios
+within :data:`cohesion_sa.gap.diagnose.AMBIGUITY`) runs them too, and the one whose runs come
+nearest the lab is named. Then the DEM corrects the emulators (:func:`refine`,
 :mod:`cohesion_sa.gap.refine`): an "explained" answer's two models are recalibrated with their
 emulators corrected by the check's runs at their calibrated points (conditioned on them) and
 run again on fresh packings, for the refined gap before and after; and an emulated "no gap"
@@ -54,6 +57,7 @@ from ..execution import run_design
 from ..space import PAPER_MIDDLE, ParameterSpace, paper_space
 from ..store import open_store
 from .diagnose import (
+    AMBIGUITY,
     CLOSE_LEVEL,
     EXPLAIN_LEVEL,
     GAP_LEVEL,
@@ -398,6 +402,69 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
         p_after = two_sample_p_value(lab, F_ext, base, model_sd, seed=seed)
     return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after,
                         F, F_ext)
+
+
+def runoff_rivals(diagnosis: Diagnosis) -> list[CandidateResult]:
+    """The candidates an emulated "explained" answer cannot be told from, whose DEM runs go with
+    the named one's (:func:`dem_runoff`): every other candidate that, recalibrated, closes the
+    gap too (misfit p >= CLOSE_LEVEL) with a likelihood ratio within :data:`AMBIGUITY` of the
+    named one's, in the emulators' order. Support is not asked of them: each adds one
+    parameter, so a ratio within e^2 of a supported one's is about as much evidence, and the
+    evidence p-values just above :data:`EXPLAIN_LEVEL` that leave one unsupported rest on a few
+    null draws (blind set 2063, case020: a weak plane at LR 8.5, p 0.012, behind a viscosity
+    at LR 9.2, p 0.0095)."""
+    best = diagnosis.best_candidate
+    if diagnosis.verdict != "explained" or best is None:
+        return []
+    return [c for c in diagnosis.candidates if c is not best
+            and c.fit.p_value >= CLOSE_LEVEL
+            and c.likelihood_ratio >= best.likelihood_ratio - AMBIGUITY]
+
+
+def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
+               model_sd=None, seed: int = 0, store=None):
+    """Where the emulators cannot tell the named effect from others (:func:`runoff_rivals`),
+    their DEM runs decide: each rival runs at its own calibrated point on the check's packings
+    (the named one's and the baseline's runs are the check's), and the candidate whose runs
+    come nearest the lab (the smallest DEM gap after, the larger ``p_after`` on a tie) is the
+    answer. The likelihood ratios of near-tied candidates differ by what the emulators' error
+    moves (an excess error of ~0.5 replicate sd per feature, ``studies/emulator_holdout.py``),
+    the runs of the real model do not: on the six in-library labs of blind sets 2059 - 2063 with
+    such a tie, the true effect's runs were the nearer every time, three of them behind a wrong
+    name (docs/STATUS.md, #6 session 26).
+
+    Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there
+    is no rival, else with the winner named and the confirmation's "after" its runs; ``record``
+    lists every runner's DEM gap after and p (``runs``) and the ``emulated_best``."""
+    from .calibrate import two_sample_p_value
+
+    rivals = runoff_rivals(diagnosis)
+    if confirmation is None or not rivals or confirmation.gap_after is None:
+        return diagnosis, confirmation, None
+    best = diagnosis.best_candidate
+    lab, base = diagnosis.lab, diagnosis.baseline.calibration
+    runs = [{"candidate": best.name, "likelihood_ratio": best.likelihood_ratio,
+             "gap_after": confirmation.gap_after, "p_after": confirmation.p_after}]
+    checked = {best.name: (confirmation.extended_curves, confirmation.extended_features)}
+    for c in rivals:
+        curves, after, F = _dem_gap(config, c.name, c.calibration.params, confirmation.seeds,
+                                    lab, base, store)
+        runs.append({"candidate": c.name, "likelihood_ratio": c.likelihood_ratio,
+                     "gap_after": after,
+                     "p_after": two_sample_p_value(lab, F, base, model_sd, seed=seed)})
+        checked[c.name] = (curves, F)
+    # min() keeps the first of equals: the emulators' order breaks an exact tie
+    win = min(runs, key=lambda r: (r["gap_after"], -r["p_after"]))
+    record = {"emulated_best": best.name, "winner": win["candidate"], "runs": runs,
+              "margin": AMBIGUITY}
+    if win["candidate"] == best.name:
+        return diagnosis, confirmation, record
+    curves, F = checked[win["candidate"]]
+    return (dataclasses.replace(diagnosis, best=win["candidate"]),
+            dataclasses.replace(confirmation, extended_curves=curves,
+                                gap_after=win["gap_after"], p_after=win["p_after"],
+                                extended_features=F),
+            record)
 
 
 def refine_seeds(seeds, n: int | None = None) -> tuple[int, ...]:
@@ -979,6 +1046,14 @@ def summary_text(result: dict) -> str:
                      f"{veto['p_before']:.3g} >= {veto['level']:g}"
                      + (f", with power {veto['power']:.2f} to see it" if "power" in veto else "")
                      + "): an emulator error, not a gap")
+    runoff = result.get("dem_runoff")
+    if runoff:  # first under the verdict: it came before every other DEM rule
+        runs = "; ".join(f"{r['candidate']} gap after {r['gap_after']:.2f} (p = "
+                         f"{r['p_after']:.3g})" for r in runoff["runs"])
+        lines.insert(1, f"the emulators could not tell {runoff['emulated_best']} from "
+                     + ", ".join(r["candidate"] for r in runoff["runs"][1:])
+                     + f" (likelihood ratios within {runoff['margin']:g}), so their DEM runs "
+                     f"decided: {runs}; nearest: {runoff['winner']}")
     return "\n".join(lines)
 
 
@@ -1121,6 +1196,13 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                     model_sd=library.baseline.replicate_sd, seed=seed, store=store)
             if confirm_runs else None)
     refine_kw = {"model_sd": library.baseline.replicate_sd, "seed": seed, "store": store}
+    # an "explained" the emulators cannot tell from other closing candidates: their DEM runs
+    # decide which is named (dem_runoff); everything after judges the winner
+    runoff = None
+    if conf is not None and trial is None:
+        emulated, conf, runoff = dem_runoff(emulated, conf, library.config, seed=seed,
+                                            store=store,
+                                            model_sd=library.baseline.replicate_sd)
     # ``first``: what the check's first runs alone decide; ``second``: the refinement whose
     # fresh runs overturned a "no" of theirs (the second look, second_look_refutes)
     arbiter, settled, first, second, look = None, emulated, emulated, None, None
@@ -1189,6 +1271,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
+    if runoff is not None:
+        result["dem_runoff"] = runoff
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
     if detection is not None:

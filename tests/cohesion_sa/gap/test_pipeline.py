@@ -911,3 +911,91 @@ def test_the_overlay_names_the_refined_baseline_that_decided():
         "baseline DEM (gap 0.55; refined 0.00, p 0.49)")
     ref = pl.Refinement((10, 11), {}, {}, curves, curves, 0.3, 0.1, 0.2, 0.6)
     assert pl.baseline_label(conf, ref, det) == "baseline DEM (gap 0.55; refined 0.30)"
+
+
+def _ranked(*rows):
+    """CandidateResults from (name, misfit p, likelihood ratio, evidence p) rows."""
+    import dataclasses
+
+    return [dataclasses.replace(_candidate(n, p, evidence_p=ev), likelihood_ratio=lr)
+            for n, p, lr, ev in rows]
+
+
+def test_runoff_rivals_are_the_closing_candidates_near_the_named_ones_ratio():
+    from cohesion_sa.gap.diagnose import AMBIGUITY, Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import runoff_rivals
+
+    base = ModelFit("baseline", None, 0.001, {}, 0.9)
+    ranked = _ranked(("viscosity", 0.35, 9.2, 0.0095),   # named
+                     ("weak_plane", 0.47, 8.5, 0.012),   # closes, within 2, unsupported: a rival
+                     ("weibull", 0.30, 9.2 - AMBIGUITY, 0.02),  # on the margin: a rival
+                     ("residual", 0.04, 9.0, 0.005),     # near, but leaves a gap
+                     ("compliance", 0.60, 7.1, 0.03))    # closes, beyond the margin
+    d = Diagnosis("explained", "viscosity", base, ranked)
+    assert [c.name for c in runoff_rivals(d)] == ["weak_plane", "weibull"]
+    alone = [ranked[0], ranked[3], ranked[4]]  # near ones leave a gap, closing ones are far
+    assert runoff_rivals(Diagnosis("explained", "viscosity", base, alone)) == []
+    # the named one need not rank first: a closing candidate above it is a rival too
+    assert [c.name for c in runoff_rivals(Diagnosis("explained", "compliance", base,
+                                                    ranked))] == ["viscosity", "weak_plane",
+                                                                  "weibull"]
+    assert runoff_rivals(Diagnosis("unexplained", None, base, ranked)) == []
+    assert runoff_rivals(Diagnosis("no_gap", None, base, ranked)) == []
+
+
+@pytest.mark.parametrize("truth", ["residual", "rounding"])
+def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, library, monkeypatch,
+                                                                 truth):
+    """The emulators name residual with rounding tied (its ratio moved to within AMBIGUITY, its
+    misfit closing); the stub DEM runs of the ``truth`` effect carry the lab's own residual curve
+    and the other's 15 % less force: the runoff names ``truth`` either way, its runs are the
+    check's "after", and the summary says so; without the tie no rival is run. (Mutants: the
+    runoff keeping the emulated best, or taking the larger gap, fail the ``rounding`` case.)"""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    real = pl.diagnose
+    tie = {"on": True}
+
+    def tied(*a, **k):
+        d = real(*a, **k)
+        res = next(c for c in d.candidates if c.name == "residual")
+        lr = res.likelihood_ratio - (0.5 if tie["on"] else 5.0)
+        cands = [dataclasses.replace(c, likelihood_ratio=lr,
+                                     fit=dataclasses.replace(c.fit, p_value=0.3))
+                 if c.name == "rounding" else c for c in d.candidates]
+        return dataclasses.replace(d, candidates=sorted(cands, key=lambda c: -c.likelihood_ratio))
+
+    def force(effect, p, u):
+        if effect is None:
+            return family(u, p["k"], p["F_p"], p["soft"])
+        lab_like = family(u, 10.0, 15.0, 0.4, c=0.25)  # the lab's mean curve
+        return lab_like if effect == truth else 0.85 * lab_like
+
+    seen = []
+    monkeypatch.setattr(pl, "diagnose", tied)
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    lib = EmulatorLibrary.load(library)
+    result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
+    run = result["dem_runoff"]
+    assert run["emulated_best"] == "residual" and run["winner"] == truth
+    assert [r["candidate"] for r in run["runs"]] == ["residual", "rounding"]
+    gaps = {r["candidate"]: r["gap_after"] for r in run["runs"]}
+    assert gaps[truth] < gaps[next(n for n in gaps if n != truth)]
+    assert result["verdict"] == "explained" and result["best"] == truth
+    assert result["dem_confirmation"]["gap_after"] == gaps[truth]
+    assert seen.count(("rounding", tuple(result["dem_confirmation"]["seeds"]))) == 1
+    assert result["summary"].splitlines()[1].startswith(
+        "the emulators could not tell residual from rounding")
+    assert f"nearest: {truth}" in result["summary"]
+    tie["on"] = False
+    seen.clear()
+    result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
+    assert "dem_runoff" not in result
+    # residual's own runs then judge it alone: 15 % short of the lab's force, it is refuted
+    assert result["best"] == ("residual" if truth == "residual" else None)
+    assert all(effect != "rounding" for effect, _ in seen)
