@@ -427,11 +427,16 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
     their DEM runs decide: each rival runs at its own calibrated point on the check's packings
     (the named one's and the baseline's runs are the check's), and the candidate whose runs
     come nearest the lab (the smallest DEM gap after, the larger ``p_after`` on a tie) is the
-    answer. The likelihood ratios of near-tied candidates differ by what the emulators' error
+    answer -- a rival only where its runs also settle the gap by the arbiter's rule
+    (:func:`dem_settles`: they fit the lab at the closing level and are nearer to it than the
+    baseline's); otherwise the named one stays, for the DEM rules that follow to judge. The
+    likelihood ratios of near-tied candidates differ by what the emulators' error
     moves (an excess error of ~0.5 replicate sd per feature, ``studies/emulator_holdout.py``),
     the runs of the real model do not: on the six in-library labs of blind sets 2059 - 2063 with
     such a tie, the true effect's runs were the nearer every time, three of them behind a wrong
-    name (docs/STATUS.md, #6 session 26).
+    name, two of those three fitting the lab (p 0.75, 0.09); where the true effect was left
+    out, once an imitator's runs were the nearer at p 0.029, short of settling, and the lab
+    stayed "unexplained" (docs/STATUS.md, #6 session 26).
 
     Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there
     is no rival, else with the winner named and the confirmation's "after" its runs; ``record``
@@ -453,8 +458,11 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
                      "gap_after": after,
                      "p_after": two_sample_p_value(lab, F, base, model_sd, seed=seed)})
         checked[c.name] = (curves, F)
-    # min() keeps the first of equals: the emulators' order breaks an exact tie
-    win = min(runs, key=lambda r: (r["gap_after"], -r["p_after"]))
+    # a rival takes the name only by the arbiter's standard (dem_settles); min() keeps the
+    # first of equals: the emulators' order breaks an exact tie
+    eligible = [runs[0], *(r for r in runs[1:] if dem_settles(
+        confirmation.gap_before, r["gap_after"], r["p_after"]))]
+    win = min(eligible, key=lambda r: (r["gap_after"], -r["p_after"]))
     record = {"emulated_best": best.name, "winner": win["candidate"], "runs": runs,
               "margin": AMBIGUITY}
     if win["candidate"] == best.name:
@@ -1053,7 +1061,12 @@ def summary_text(result: dict) -> str:
         lines.insert(1, f"the emulators could not tell {runoff['emulated_best']} from "
                      + ", ".join(r["candidate"] for r in runoff["runs"][1:])
                      + f" (likelihood ratios within {runoff['margin']:g}), so their DEM runs "
-                     f"decided: {runs}; nearest: {runoff['winner']}")
+                     f"decided: {runs}; "
+                     + (f"nearest: {runoff['winner']}" if runoff["winner"] !=
+                        runoff["emulated_best"] or min(r["gap_after"] for r in runoff["runs"])
+                        == runoff["runs"][0]["gap_after"] else
+                        f"{runoff['winner']} kept (no nearer rival's runs fit the lab at "
+                        f"p >= {CLOSE_LEVEL:g})"))
     return "\n".join(lines)
 
 

@@ -943,14 +943,17 @@ def test_runoff_rivals_are_the_closing_candidates_near_the_named_ones_ratio():
     assert runoff_rivals(Diagnosis("no_gap", None, base, ranked)) == []
 
 
-@pytest.mark.parametrize("truth", ["residual", "rounding"])
+@pytest.mark.parametrize("truth", ["residual", "rounding", "neither"])
 def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, library, monkeypatch,
                                                                  truth):
     """The emulators name residual with rounding tied (its ratio moved to within AMBIGUITY, its
     misfit closing); the stub DEM runs of the ``truth`` effect carry the lab's own residual curve
     and the other's 15 % less force: the runoff names ``truth`` either way, its runs are the
-    check's "after", and the summary says so; without the tie no rival is run. (Mutants: the
-    runoff keeping the emulated best, or taking the larger gap, fail the ``rounding`` case.)"""
+    check's "after", and the summary says so; with ``neither`` (residual's runs 20 % short,
+    rounding's 10 %) rounding's runs are the nearer but miss the lab, so residual stays named
+    for the refutation to judge; without the tie no rival is run. (Mutants: the runoff keeping
+    the emulated best, or taking the larger gap, fail the ``rounding`` case; one that takes a
+    nearer rival that does not settle fails ``neither``.)"""
     import dataclasses
 
     import cohesion_sa.gap.pipeline as pl
@@ -973,6 +976,8 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
         if effect is None:
             return family(u, p["k"], p["F_p"], p["soft"])
         lab_like = family(u, 10.0, 15.0, 0.4, c=0.25)  # the lab's mean curve
+        if truth == "neither":
+            return (0.8 if effect == "residual" else 0.9) * lab_like
         return lab_like if effect == truth else 0.85 * lab_like
 
     seen = []
@@ -982,9 +987,15 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
     lib = EmulatorLibrary.load(library)
     result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
     run = result["dem_runoff"]
-    assert run["emulated_best"] == "residual" and run["winner"] == truth
     assert [r["candidate"] for r in run["runs"]] == ["residual", "rounding"]
     gaps = {r["candidate"]: r["gap_after"] for r in run["runs"]}
+    if truth == "neither":
+        assert gaps["rounding"] < gaps["residual"]
+        assert run["runs"][1]["p_after"] < pl.CLOSE_LEVEL
+        assert run["winner"] == "residual" and result["best"] != "rounding"
+        assert "nearest" not in result["summary"] and "kept" in result["summary"]
+        return
+    assert run["emulated_best"] == "residual" and run["winner"] == truth
     assert gaps[truth] < gaps[next(n for n in gaps if n != truth)]
     assert result["verdict"] == "explained" and result["best"] == truth
     assert result["dem_confirmation"]["gap_after"] == gaps[truth]
