@@ -1286,6 +1286,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if runoff is not None:
         result["dem_runoff"] = runoff
+        # the runoff's DEM runs told its runners apart: none is an alternative any more
+        ran = {r["candidate"] for r in runoff["runs"]}
+        result["alternatives"] = [a for a in result["alternatives"] if a not in ran]
     if arbiter is not None:
         result["dem_arbiter"] = arbiter
     if detection is not None:

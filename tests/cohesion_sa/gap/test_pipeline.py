@@ -1000,6 +1000,7 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
     assert result["verdict"] == "explained" and result["best"] == truth
     assert result["dem_confirmation"]["gap_after"] == gaps[truth]
     assert seen.count(("rounding", tuple(result["dem_confirmation"]["seeds"]))) == 1
+    assert result["alternatives"] == []  # the runs told the two apart
     assert result["summary"].splitlines()[1].startswith(
         "the emulators could not tell residual from rounding")
     assert f"nearest: {truth}" in result["summary"]
