@@ -520,14 +520,13 @@ def second_look_candidate(res: dict) -> str | None:
     runs' numbers (:func:`cohesion_sa.gap.pipeline.second_look_refutes` for a refutation,
     :func:`cohesion_sa.gap.pipeline.dem_settles` for the arbiter and the detection); None
     without one, or where they do not."""
-    from cohesion_sa.gap.diagnose import GAP_LEVEL
-    from cohesion_sa.gap.pipeline import dem_settles
+    from cohesion_sa.gap.pipeline import SECOND_LOOK_LEVEL, dem_settles
 
     look = res.get("dem_second_look") or {}
     if not look:
         return None
     if look["rule"] == "refutation":
-        ok = bool(look["p_after"] >= GAP_LEVEL)
+        ok = bool(look["p_after"] >= SECOND_LOOK_LEVEL)
     else:
         ok = dem_settles(look["gap_before"], look["gap_after"], look["p_after"])
     return look["candidate"] if ok else None

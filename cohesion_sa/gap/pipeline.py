@@ -566,22 +566,35 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
                       p_b, p_e, bool(bound), correction_of(library.baseline))
 
 
+SECOND_LOOK_LEVEL = CLOSE_LEVEL
+"""The refined runs of a refuted effect overturn the refutation when they fit the lab at this
+level (:func:`second_look_refutes`). It was the gap level, 0.01, to session 25: a lower bar than
+the arbiter's because the emulators had named the effect. On the blind sets since the second
+look (sessions 17 - 26; each library's diagnosis of a lab counted once) nine refutations were
+overturned at refined p in [0.01, 0.05): one a right answer (a Weibull, p 0.034), eight a wrong
+name -- two weak planes named viscosity (p 0.015, 0.021) and six imitators of an effect left
+out (a residual cohesion for a viscosity three times, a viscosity for a weak plane twice, a
+Weibull for a weak plane once; p 0.015 - 0.048); the five other right answers overturned at
+p 0.32 - 0.94 (docs/STATUS.md, #6 session 26). So the closing level, as for a candidate's own
+emulated fit."""
+
+
 def second_look_refutes(refinement: Refinement) -> bool:
     """Whether a refutation by the check's first runs (:func:`dem_refutes`) stands after the
     second look: the named effect and the baseline recalibrated with their emulators corrected
     by those runs (:func:`refine`) and run on fresh packings, the effect's runs still miss the
-    lab at the gap level (:data:`cohesion_sa.gap.diagnose.GAP_LEVEL`). To overturn a
-    refutation its refined runs must fit: a lower bar than the arbiter's (:func:`dem_settles`,
-    which also wants them nearer than the baseline's) because the emulators had named it,
-    and a higher one than the first refutation's, which lets an interior candidate whose runs
-    miss stand where it shrinks the gap. :func:`diagnose_lab` asks it, and :func:`dem_settles`
+    lab at :data:`SECOND_LOOK_LEVEL`. To overturn a refutation its refined runs must fit the
+    lab as a closing candidate must: the arbiter's bar (:func:`dem_settles`) less its "nearer
+    than the baseline's" (the emulators had named this effect), and a higher one than the first
+    refutation's, which lets an interior candidate whose runs miss stand where it shrinks the
+    gap. :func:`diagnose_lab` asks it, and :func:`dem_settles`
     on the refined runs for the arbiter's and the detection's "no" (the second look): the first
     runs judge each model at the point its emulator chose, and where that emulator is off there
     a right effect misses the lab by the emulator's error (seen in session 15's four blind
     sets: six right answers lost so, Weibull, compliance and viscosity, each at an
     emulator-sized miss). ``extended_at_bound`` is reported, not read: a refined magnitude
     still at its range's end whose runs fit is an answer, not a saturated miss."""
-    return not bool(refinement.p_after >= GAP_LEVEL)
+    return not bool(refinement.p_after >= SECOND_LOOK_LEVEL)
 
 
 DEM_GAP_LEVEL = 0.05

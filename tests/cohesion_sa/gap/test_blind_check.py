@@ -442,3 +442,12 @@ def test_the_refined_clearance_is_scored_beside_and_changes_nothing_else():
                                "b:full:none:explained:viscosity->no_gap",
                                "c:full:weibull:explained:weibull->no_gap",
                                "c:removed:weibull:explained:compliance->no_gap"]
+
+
+@pytest.mark.parametrize("p_after, overturns", [(0.0145, False), (0.048, False), (0.05, True)])
+def test_rescoring_reads_the_second_looks_bar_of_the_pipeline(p_after, overturns):
+    """A refutation's second look overturns at refined p >= SECOND_LOOK_LEVEL in the rescoring
+    as in the diagnosis (0.01 before session 26)."""
+    look = {"rule": "refutation", "candidate": "viscosity", "p_after": p_after}
+    assert blind.second_look_candidate({"dem_second_look": look}) == (
+        "viscosity" if overturns else None)

@@ -1011,3 +1011,17 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
     # residual's own runs then judge it alone: 15 % short of the lab's force, it is refuted
     assert result["best"] == ("residual" if truth == "residual" else None)
     assert all(effect != "rounding" for effect, _ in seen)
+
+
+@pytest.mark.parametrize("p_after, stands", [(0.0145, True), (0.034, True), (0.0499, True),
+                                             (0.05, False), (0.32, False)])
+def test_a_refutation_is_overturned_only_by_refined_runs_that_fit_at_the_closing_level(
+        p_after, stands):
+    """The second look's bar is SECOND_LOOK_LEVEL = CLOSE_LEVEL (0.05; 0.01 before session 26:
+    the imitators it let through sat at refined p 0.015 - 0.048)."""
+    from types import SimpleNamespace
+
+    from cohesion_sa.gap.pipeline import CLOSE_LEVEL, SECOND_LOOK_LEVEL, second_look_refutes
+
+    assert SECOND_LOOK_LEVEL == CLOSE_LEVEL
+    assert second_look_refutes(SimpleNamespace(p_after=p_after)) is stands
