@@ -468,12 +468,20 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     (:func:`cohesion_sa.gap.diagnose.decide`) on the candidates of the diagnosis JSON (ranked by
     likelihood ratio there). Where the DEM found a gap the emulators did not
     (:func:`cohesion_sa.gap.pipeline.dem_detection`) the baseline counts as missing the lab, and
-    the candidates' support is as the diagnosis re-judged it (``dem_detected``)."""
+    the candidates' support is as the diagnosis re-judged it (``dem_detected``). Where that
+    answer is the one a DEM runoff started from (``dem_runoff``, :func:`cohesion_sa.gap.
+    pipeline.dem_runoff`), its winner is the answer: the runoff ran on the emulators' named
+    effect, before every other DEM rule."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL, decide
 
     ranked = [(c["name"], c["supported"], c["p_value"]) for c in res["candidates"]]
     detected = bool((res.get("dem_detection") or {}).get("detects"))
-    return decide(res["baseline"]["p_value"] >= GAP_LEVEL and not detected, ranked, fit_level)
+    verdict, best = decide(res["baseline"]["p_value"] >= GAP_LEVEL and not detected, ranked,
+                           fit_level)
+    runoff = res.get("dem_runoff")
+    if runoff and verdict == "explained" and best == runoff["emulated_best"]:
+        best = runoff["winner"]
+    return verdict, best
 
 
 def _at_range_bound(res: dict, name) -> bool:

@@ -451,3 +451,20 @@ def test_rescoring_reads_the_second_looks_bar_of_the_pipeline(p_after, overturns
     look = {"rule": "refutation", "candidate": "viscosity", "p_after": p_after}
     assert blind.second_look_candidate({"dem_second_look": look}) == (
         "viscosity" if overturns else None)
+
+
+def test_rescoring_keeps_the_name_a_dem_runoff_gave():
+    """The emulators named viscosity, a runoff's runs named weak_plane (whose emulated LR was
+    the lower): rescoring at the diagnosis' own closing level keeps weak_plane and its runs' gap
+    after; at a level where the emulated answer is another, the runoff does not apply."""
+    r = _result("explained", "weak_plane", 0.007, 0.01, 0.81,
+                candidates=[("viscosity", True, 0.35), ("weak_plane", False, 0.47)])
+    r["dem_confirmation"].update(gap_before=0.49, gap_after=0.0)
+    r["dem_runoff"] = {"emulated_best": "viscosity", "winner": "weak_plane", "margin": 2.0,
+                       "runs": [{"candidate": "viscosity", "gap_after": 0.28, "p_after": 0.41},
+                                {"candidate": "weak_plane", "gap_after": 0.0, "p_after": 0.81}]}
+    assert blind.emulated_answer(r, 0.05) == ("explained", "weak_plane")
+    out = blind.at_levels(r, 0.1, None, 0.05)
+    assert (out["verdict"], out["best"]) == ("explained", "weak_plane")
+    assert out["dem_confirmation"]["gap_after"] == 0.0
+    assert blind.emulated_answer(r, 0.4) == ("unexplained", None)  # viscosity short of 0.4
