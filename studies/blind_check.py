@@ -599,8 +599,11 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
                                                 and _at_range_bound(res, eb))):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
-    if res.get("dem_refined") and (ev != "explained" or eb != res["best"]):
-        res.pop("dem_refined")  # refined for the diagnosis' own answer, not this one
+    # refined for the answer the diagnosis refined: its own, or the one its refined baseline
+    # then cleared to "no gap" (dem_refined_clearance), which cleared_by_refined_baseline reads
+    refined_for = (res.get("dem_refined_clearance") or {}).get("emulated_best", res["best"])
+    if res.get("dem_refined") and (ev != "explained" or eb != refined_for):
+        res.pop("dem_refined")
     res["verdict"], res["best"] = ev, eb
     return res
 

@@ -468,3 +468,22 @@ def test_rescoring_keeps_the_name_a_dem_runoff_gave():
     assert (out["verdict"], out["best"]) == ("explained", "weak_plane")
     assert out["dem_confirmation"]["gap_after"] == 0.0
     assert blind.emulated_answer(r, 0.4) == ("unexplained", None)  # viscosity short of 0.4
+
+
+def test_rescoring_keeps_the_refined_runs_of_an_answer_the_refined_baseline_cleared():
+    """The diagnosis named weak_plane, its refined baseline fitted the lab (p 0.111 >= 0.1) and
+    cleared it to "no gap" (set 2062 case018): rescored from the emulated answer, the refined
+    runs stay with weak_plane, so the clearance (``if_cleared_by_refined_baseline_any_p``, the
+    diagnosis' own rule) clears it again instead of scoring the emulated name."""
+    r = _result("no_gap", None, 0.0009, 0.018, 0.4,
+                candidates=[("weak_plane", True, 0.3), ("viscosity", False, 0.2)])
+    r["dem_refined"] = {"p_before": 0.111, "gap_before": 0.4, "gap_after": 0.1,
+                        "p_after": 0.6, "shrink": 0.75, "seeds": list(range(24, 48))}
+    r["dem_refined_clearance"] = {"emulated_best": "weak_plane", "gap_before_refined": 0.4,
+                                  "p_before_refined": 0.111, "level": 0.1}
+    out = blind.at_levels(r, 0.1, None, 0.05)
+    assert (out["verdict"], out["best"]) == ("explained", "weak_plane")
+    assert out["dem_refined"]["p_before"] == 0.111
+    row = {"verdict": out["verdict"], "p_before_dem": out["dem_confirmation"]["p_before"],
+           "p_before_refined": out["dem_refined"]["p_before"]}  # what _row copies
+    assert blind.cleared_by_refined_baseline(row, marginal_only=False)
