@@ -33,10 +33,16 @@ are scored on).
 Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
 emulators' training runs), so no replicate is a training run. With ``--packing-pool P`` (for the
 standard preset, whose packings take minutes each to compact) the replicates come from a pool of
-P packings instead, seeds 1000 .. 1000 + P - 1, compacted first, once each: case c's replicate r
-is packing 1000 + (K c + r) mod P, so a case's K specimens are distinct (P >= K) and consecutive
-cases take the next K of the pool (with K dividing P, case c and c + P/K have the same
-specimens); each case keeps its own noise stream.
+P packings instead, seeds 1000 .. 1000 + P - 1, compacted first, once each. ``--pool-draw
+random`` (the default since session 26): case c's K specimens are K distinct packings of the
+pool drawn at random from a stream of the set's seed and c, so two cases share K²/P specimens
+on average and no group of specimens recurs. ``--pool-draw rotate`` (every set to session 26,
+and what resuming or replaying one needs): case c's replicate r is packing 1000 + (K c + r) mod
+P, so consecutive cases take the next K of the pool and, with K dividing P, case c and c + P/K
+have the same specimens -- one strong batch then weighs on every P/K-th case of every set (the
+five packings 1030 - 1034 of cases 6, 14 and 22 held six of the ~eleven visible in-library
+misses of sets 2059 - 2066, docs/STATUS.md #6 session 26). Each case keeps its own noise
+stream either way.
 
 Targets (issue #6): top-1 accuracy >= 90 %; no false alarm on >= 90 % of effect-free cases;
 "unexplained" on >= 80 % of cases whose effect is outside the library; median gap shrink >= 80 %;
@@ -164,12 +170,28 @@ POOL_BASE = 1000
 """First packing seed of ``--packing-pool``."""
 
 
-def pool_packing_seeds(case_index: int, replicates: int, pool: int) -> list[int]:
-    """Packing seeds of case ``case_index``'s replicates drawn from a pool of ``pool``."""
+POOL_WORD = 0x9AC5
+"""Fixed entropy word of the random pool draw (:func:`pool_packing_seeds`)."""
+
+POOL_DRAWS = ("random", "rotate")
+
+
+def pool_packing_seeds(case_index: int, replicates: int, pool: int, draw: str = "rotate",
+                       seed: int | None = None) -> list[int]:
+    """Packing seeds of case ``case_index``'s replicates drawn from a pool of ``pool`` (module
+    docstring): ``draw`` "rotate", the next ``replicates`` of the pool in turn; "random",
+    that many distinct ones at random from the stream of (``seed``, ``case_index``)."""
     if not (isinstance(pool, int) and pool >= replicates):
         raise ValueError(f"packing pool = {pool!r}; need an integer >= replicates "
                          f"({replicates}), so that a case's specimens are distinct")
-    return [POOL_BASE + (replicates * case_index + r) % pool for r in range(replicates)]
+    if draw == "rotate":
+        return [POOL_BASE + (replicates * case_index + r) % pool for r in range(replicates)]
+    if draw != "random":
+        raise ValueError(f"pool draw = {draw!r}; allowed: {', '.join(POOL_DRAWS)}")
+    if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
+        raise ValueError(f"seed = {seed!r}; the random pool draw needs the set's integer seed")
+    rng = np.random.default_rng([int(seed), int(case_index), POOL_WORD])
+    return [POOL_BASE + int(k) for k in rng.choice(pool, size=replicates, replace=False)]
 
 
 def _make_case(spec, out_dir, replicates, config):
@@ -788,6 +810,10 @@ def main(argv=None) -> dict:
                     help="in-library cases: magnitude and point as drawn (range, default), or "
                          "drawn again until the emulators say the test could see the effect "
                          "with these replicates (resolvable; see the module docstring)")
+    ap.add_argument("--pool-draw", choices=POOL_DRAWS, default="random",
+                    help="with --packing-pool: each case's specimens drawn at random from the "
+                         "pool (random, default) or the next ones in turn (rotate: sets made "
+                         "before session 26)")
     ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
                     help="score finished checks again under the current rules, then exit")
     args = ap.parse_args(argv)
@@ -823,7 +849,8 @@ def main(argv=None) -> dict:
     drawn = draw_cases(args.cases, args.seed, effects, seen)
     if args.packing_pool:
         for c, spec in enumerate(drawn):
-            spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool)
+            spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool,
+                                                       args.pool_draw, args.seed)
     specs_path = out / "specs.json"
 
     def ident(specs):  # what makes a case (a resolvable draw's power may differ in its last bits)
@@ -832,7 +859,8 @@ def main(argv=None) -> dict:
 
     if specs_path.is_file() and ident(json.loads(specs_path.read_text())) != ident(drawn):
         raise SystemExit(f"{specs_path} holds other cases (another --seed, --cases, --draw, "
-                         "--replicates or packing pool): use another --out")
+                         "--replicates, packing pool or --pool-draw; sets made before session "
+                         "26 need --pool-draw rotate): use another --out")
     specs_path.write_text(json.dumps(drawn, indent=2))
     specs = [s for s in drawn if not s.get("unresolvable")]
     t0 = time.perf_counter()
@@ -865,6 +893,7 @@ def main(argv=None) -> dict:
     scores = score(rows)
     scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
                    "packing_pool": args.packing_pool, "fractures": args.fractures,
+                   "pool_draw": args.pool_draw if args.packing_pool else None,
                    "draw": args.draw, "draw_acceptance": draw_acceptance(drawn),
                    "unresolvable_cases": [s["name"] for s in drawn if s.get("unresolvable")],
                    "library": str(lib_path), "candidates": list(lib.candidates),

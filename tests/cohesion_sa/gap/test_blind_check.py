@@ -3,6 +3,7 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cohesion_sa.gap.features import FEATURES
@@ -95,6 +96,26 @@ def test_pool_packings_are_distinct_within_a_case_and_never_training_seeds():
     assert len(set(blind.pool_packing_seeds(1, 5, 7))) == 5  # wraps inside a case: distinct
     with pytest.raises(ValueError, match=r"packing pool = 4; need an integer >= replicates"):
         blind.pool_packing_seeds(0, 5, 4)
+
+
+def test_the_random_pool_draw_repeats_no_group_of_specimens():
+    """--pool-draw random: distinct pool packings within a case, the same for the same seed,
+    and no case's specimens those of another (rotate gives case c and c + 8 the same five)."""
+    draws = [blind.pool_packing_seeds(c, 5, 40, "random", 2066) for c in range(24)]
+    assert all(len(set(s)) == 5 and 1000 <= min(s) and max(s) < 1040 for s in draws)
+    assert draws == [blind.pool_packing_seeds(c, 5, 40, "random", 2066) for c in range(24)]
+    assert draws != [blind.pool_packing_seeds(c, 5, 40, "random", 2067) for c in range(24)]
+    groups = [frozenset(s) for s in draws]
+    assert len(set(groups)) == 24
+    rotate = [frozenset(blind.pool_packing_seeds(c, 5, 40)) for c in range(24)]
+    assert len(set(rotate)) == 8
+    # pairs of cases share K^2 / P = 0.625 specimens on average; allow the draw's spread
+    shared = [len(a & b) for i, a in enumerate(groups) for b in groups[i + 1:]]
+    assert 0.4 < np.mean(shared) < 0.85
+    with pytest.raises(ValueError, match=r"pool draw = 'shuffle'; allowed: random, rotate"):
+        blind.pool_packing_seeds(0, 5, 40, "shuffle", 1)
+    with pytest.raises(ValueError, match=r"needs the set's integer seed"):
+        blind.pool_packing_seeds(0, 5, 40, "random")
 
 
 def test_a_case_made_with_other_specimens_is_not_reused(tmp_path):
