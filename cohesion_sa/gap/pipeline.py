@@ -362,7 +362,11 @@ def _dem_runs(config, effect, params, seeds, store=None):
     return [r.curve for r in recs], [run_fracture_offset(r.meta) for r in recs]
 
 
-def _dem_gap(config, effect, params, seeds, lab, cal, store=None):
+def _dem_check(config, effect, params, seeds, lab, cal, model_sd, seed, store=None):
+    """(curves, gap, features, p) of the DEM runs of model ``effect`` at ``params`` on ``seeds``
+    against the lab, on the yardstick of calibration ``cal`` (its covariance and mask; p by
+    :func:`cohesion_sa.gap.calibrate.two_sample_p_value` with ``model_sd`` pooled in)."""
+    from .calibrate import two_sample_p_value
     from .features import feature_matrix
 
     curves, fractures = _dem_runs(config, effect, params, seeds, store)
@@ -370,7 +374,8 @@ def _dem_gap(config, effect, params, seeds, lab, cal, store=None):
     mask = cal.mask & np.all(np.isfinite(F), axis=0)
     mean = np.full(F.shape[1], np.nan)  # judged on the mask only: no mean of a NaN column
     mean[mask] = F[:, mask].mean(axis=0)
-    return curves, gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds)), F
+    gap = gap_size(lab, mean, cal.covariance, mask, m_model=len(seeds))
+    return curves, gap, F, two_sample_p_value(lab, F, cal, model_sd, seed=seed)
 
 
 def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
@@ -381,8 +386,6 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
     (None: :func:`confirm_seeds` of the lab's replicate count). With ``store`` the runs go
     through that run store: a second diagnosis that lands on the same parameters reuses
     them."""
-    from .calibrate import two_sample_p_value
-
     lab = diagnosis.lab
     seeds = confirm_seeds(lab.k) if seeds is None else tuple(int(s) for s in seeds)
     if len(seeds) < 2 or len(set(seeds)) != len(seeds):
@@ -390,16 +393,15 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
                          "packings")
     _not_training(seeds, "confirm")
     base = diagnosis.baseline.calibration
-    b_curves, before, F = _dem_gap(config, None, base.params, seeds, lab, base, store)
-    p_before = two_sample_p_value(lab, F, base, model_sd, seed=seed)
+    b_curves, before, F, p_before = _dem_check(config, None, base.params, seeds, lab, base,
+                                               model_sd, seed, store)
     e_curves = after = F_ext = None
     p_after = float("nan")
     best = diagnosis.best_candidate
     if best is not None:
         # judged on the baseline's covariance, so that before and after share one yardstick
-        e_curves, after, F_ext = _dem_gap(config, best.name, best.calibration.params, seeds,
-                                          lab, base, store)
-        p_after = two_sample_p_value(lab, F_ext, base, model_sd, seed=seed)
+        e_curves, after, F_ext, p_after = _dem_check(config, best.name, best.calibration.params,
+                                                     seeds, lab, base, model_sd, seed, store)
     return Confirmation(tuple(seeds), b_curves, before, e_curves, after, p_before, p_after,
                         F, F_ext)
 
@@ -441,8 +443,6 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
     Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there
     is no rival, else with the winner named and the confirmation's "after" its runs; ``record``
     lists every runner's DEM gap after and p (``runs``) and the ``emulated_best``."""
-    from .calibrate import two_sample_p_value
-
     rivals = runoff_rivals(diagnosis)
     if confirmation is None or not rivals or confirmation.gap_after is None:
         return diagnosis, confirmation, None
@@ -452,19 +452,21 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
              "gap_after": confirmation.gap_after, "p_after": confirmation.p_after}]
     checked = {best.name: (confirmation.extended_curves, confirmation.extended_features)}
     for c in rivals:
-        curves, after, F = _dem_gap(config, c.name, c.calibration.params, confirmation.seeds,
-                                    lab, base, store)
+        curves, after, F, p = _dem_check(config, c.name, c.calibration.params,
+                                         confirmation.seeds, lab, base, model_sd, seed, store)
         runs.append({"candidate": c.name, "likelihood_ratio": c.likelihood_ratio,
-                     "gap_after": after,
-                     "p_after": two_sample_p_value(lab, F, base, model_sd, seed=seed)})
+                     "gap_after": after, "p_after": p})
         checked[c.name] = (curves, F)
     # a rival takes the name only by the arbiter's standard (dem_settles); min() keeps the
     # first of equals: the emulators' order breaks an exact tie
     eligible = [runs[0], *(r for r in runs[1:] if dem_settles(
         confirmation.gap_before, r["gap_after"], r["p_after"]))]
-    win = min(eligible, key=lambda r: (r["gap_after"], -r["p_after"]))
+    def nearness(r):
+        return r["gap_after"], -r["p_after"]
+
+    win = min(eligible, key=nearness)
     record = {"emulated_best": best.name, "winner": win["candidate"], "runs": runs,
-              "margin": AMBIGUITY}
+              "nearest": min(runs, key=nearness)["candidate"], "margin": AMBIGUITY}
     if win["candidate"] == best.name:
         return diagnosis, confirmation, record
     curves, F = checked[win["candidate"]]
@@ -526,12 +528,11 @@ def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base,
     """(calibration, curves, gap, p) of model ``effect`` (None: the baseline) recalibrated
     from ``cal`` with its emulator corrected by ``runs`` (its DEM check's features there), run
     on ``seeds``; gap and p on the baseline calibration ``base``'s yardstick."""
-    from .calibrate import two_sample_p_value
-
     emulator = library.baseline if effect is None else library.candidates[effect]
     new = refined_calibration(emulator, cal, runs, lab, seed=seed)
-    curves, gap, F = _dem_gap(library.config, effect, new.params, seeds, lab, base, store)
-    return new, curves, gap, two_sample_p_value(lab, F, base, model_sd, seed=seed)
+    curves, gap, _, p = _dem_check(library.config, effect, new.params, seeds, lab, base,
+                                   model_sd, seed, store)
+    return new, curves, gap, p
 
 
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
@@ -1075,11 +1076,10 @@ def summary_text(result: dict) -> str:
                      + ", ".join(r["candidate"] for r in runoff["runs"][1:])
                      + f" (likelihood ratios within {runoff['margin']:g}), so their DEM runs "
                      f"decided: {runs}; "
-                     + (f"nearest: {runoff['winner']}" if runoff["winner"] !=
-                        runoff["emulated_best"] or min(r["gap_after"] for r in runoff["runs"])
-                        == runoff["runs"][0]["gap_after"] else
-                        f"{runoff['winner']} kept (no nearer rival's runs fit the lab at "
-                        f"p >= {CLOSE_LEVEL:g})"))
+                     + (f"nearest: {runoff['winner']}" if runoff["winner"] == runoff["nearest"]
+                        else f"{runoff['winner']} kept ({runoff['nearest']}'s nearer runs do "
+                        f"not settle the gap: p >= {CLOSE_LEVEL:g} and nearer than the "
+                        "baseline's)"))
     return "\n".join(lines)
 
 
