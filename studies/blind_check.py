@@ -296,6 +296,7 @@ def _row(spec, variant, res) -> dict:
     ref = res.get("dem_refined") or {}
     arb = res.get("dem_arbiter") or {}
     look = res.get("dem_second_look") or {}
+    runoff = res.get("dem_runoff") or {}
     ranked = [c["name"] for c in res.get("candidates", [])]
     return {
         "case": spec["name"], "variant": variant, "effect": spec["effect"],
@@ -335,8 +336,8 @@ def _row(spec, variant, res) -> dict:
         "arbiter_gap_after": arb.get("gap_after"),
         "second_look_p_after": look.get("p_after"),
         # the DEM runoff between near-tied closing candidates (pipeline.dem_runoff, session 26)
-        "runoff_emulated_best": (res.get("dem_runoff") or {}).get("emulated_best"),
-        "runoff_winner": (res.get("dem_runoff") or {}).get("winner"),
+        "runoff_emulated_best": runoff.get("emulated_best"),
+        "runoff_winner": runoff.get("winner"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
