@@ -78,7 +78,7 @@ CALIBRATED = ("YM", "NS", "NSL")
 DEFAULT_CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 """Candidate effects tried when none are named (see the module docstring)."""
 
-LIBRARY_VERSION = "5"
+LIBRARY_VERSION = "6"
 
 
 def calibration_space() -> ParameterSpace:

@@ -6,6 +6,7 @@ import pytest
 from cohesion_sa.gap.features import (
     DROP_LEVEL,
     FEATURES,
+    MIN_DUCTILITY,
     REGION_OF,
     count_drops,
     curve_features,
@@ -83,4 +84,33 @@ def test_a_curve_that_never_fails_gets_a_lower_bound_ductility():
     c = brittle(u_end=1.2)  # ends on the rise: the peak is its last point
     f = named(c)
     assert np.isfinite(f["log_F_max"])
-    assert f["log_ductility"] == pytest.approx(np.log(1e-4))
+    assert f["log_ductility"] == pytest.approx(np.log(MIN_DUCTILITY))
+
+
+def test_a_snapping_record_reads_the_floor_with_or_without_the_rigs_noise():
+    """A specimen that breaks in one record step past its peak (ductility 0, as over half the
+    compliance effect's runs do) reads the floor recorded clean (a DEM run), and nearly always
+    through the synthetic rig's noise (a lab): the noise cannot make a brittle lab differ from a
+    brittle model by construction. Spacing over peak as the quick bar's compliance runs (0.03 mm
+    at u_peak 3-30 mm: du / u_peak 0.001-0.01; theirs 0.0005-0.012, the rig's record is the
+    DEM's). Of the library's 843 such runs read through the noise 95 % read under 1.0 %, 99 %
+    under 2.4 % (docs/results/blind_check_s27/ductility_floor.py), so here at least 90 % of 150
+    readings sit at the floor and none is above 3 %. With the floor at 1e-4 (before session 27)
+    the median reading was 0.09 %, nine times that floor: this fails there."""
+    from cohesion_sa.gap.synth import Noise, add_noise
+
+    rng = np.random.default_rng(27)
+    floor = np.log(MIN_DUCTILITY)
+    readings = []
+    for u_p in (3.0, 6.0, 30.0):
+        k, f_p = 10.0 / u_p, 10.0
+        u = np.arange(0.0, u_p + 1.0, 0.03)
+        f = np.where(u <= u_p + 1e-12, k * u, 0.0)
+        clean = np.column_stack([u, f])
+        assert named(clean)["log_ductility"] == pytest.approx(floor)
+        readings += [named(add_noise(clean, Noise(), rng))["log_ductility"] for _ in range(50)]
+    readings = np.array(readings)
+    assert np.mean(np.isclose(readings, floor)) >= 0.9, np.sort(readings)[-20:]
+    assert readings.max() <= np.log(0.03)
+    # a ductile record is read as it is (ductility 0.21, far above the floor)
+    assert named(brittle())["log_ductility"] > floor + 2.0
