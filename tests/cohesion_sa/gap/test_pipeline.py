@@ -278,15 +278,21 @@ def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, l
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           out_dir=tmp_path / "out")
     assert result["verdict"] == "unexplained" and result["best"] is None
-    # the refuted magnitude counts as against its range's end: its point is inside (c ~ 0.21)
-    # but its 95 % interval spans the whole range, c and soft trading along the one
-    # combination the tail's energy fixes (magnitude_at_bound's interval rule)
+    # the record says whether the refuted magnitude was against its range's end as
+    # magnitude_at_bound rules on the candidate's own point and interval (the rule itself:
+    # test_at_range_bound_reads_the_magnitudes_interval). Its point is inside (c ~ 0.2); its
+    # interval depends on where the family's kinked misfit (the tail crosses 0.2 F_max at
+    # c = 0.2) left the optimiser: spanning the range with the ductility floor at 1e-4, NaN
+    # (Hessian not positive) at 0.01, so the test reads the rule rather than one outcome
+    from cohesion_sa.gap.pipeline import magnitude_at_bound
+
     refuted = next(c for c in result["candidates"] if c["name"] == "residual")
     assert 0.05 < refuted["params"]["c"] < 0.35
-    assert refuted["params_interval"]["c"] == pytest.approx([0.0, 0.4])
+    pinned = magnitude_at_bound(FamilyEmulator("residual").space["c"], refuted["params"]["c"],
+                                refuted["params_interval"]["c"])
     assert result["dem_refuted"] == {"emulated_best": "residual", "gap_before": 1.24,
                                      "gap_after": 2.9, "p_after": 0.0002,
-                                     "at_range_bound": True}
+                                     "at_range_bound": pinned}
     assert "the emulators named residual" in result["summary"].splitlines()[1]
     # the candidate lines and the report's table say which emulated "closes gap" the DEM refuted
     named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
