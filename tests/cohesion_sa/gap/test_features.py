@@ -103,7 +103,7 @@ def test_a_snapping_record_reads_the_floor_with_or_without_the_rigs_noise():
     floor = np.log(MIN_DUCTILITY)
     readings = []
     for u_p in (3.0, 6.0, 30.0):
-        k, f_p = 10.0 / u_p, 10.0
+        k = 10.0 / u_p  # a peak of 10 N at u_p
         u = np.arange(0.0, u_p + 1.0, 0.03)
         f = np.where(u <= u_p + 1e-12, k * u, 0.0)
         clean = np.column_stack([u, f])
