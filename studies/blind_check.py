@@ -338,6 +338,8 @@ def _row(spec, variant, res) -> dict:
         # the DEM runoff between near-tied closing candidates (pipeline.dem_runoff, session 26)
         "runoff_emulated_best": runoff.get("emulated_best"),
         "runoff_winner": runoff.get("winner"),
+        # the effect the shrink bar set aside (pipeline.closes_enough, session 28)
+        "shrink_bar_candidate": (res.get("dem_shrink_bar") or {}).get("emulated_best"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),
@@ -568,6 +570,7 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.pipeline import (
         CONFIRM_LEVEL,
+        closes_enough,
         dem_check_power,
         dem_refutes,
         refuted_verdict,
@@ -577,12 +580,15 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     res = dict(res)
     veto = res.get("dem_veto")
     refuted = res.get("dem_refuted")
+    short = res.get("dem_shrink_bar")
     if fit_level is not None:
         ev, eb = emulated_answer(res, fit_level)
     elif veto:
         ev, eb = veto["emulated_verdict"], veto["emulated_best"]
     elif refuted:
         ev, eb = "explained", refuted["emulated_best"]
+    elif short:
+        ev, eb = "explained", short["emulated_best"]
     else:
         ev, eb = res["verdict"], res["best"]
     arbiter = res.get("dem_arbiter")
@@ -602,7 +608,8 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     confirmed = (arbiter["candidate"] if arbiter and (arbiter.get("explains")
                                                       or second == arbiter["candidate"])
                  else veto["emulated_best"] if veto
-                 else refuted["emulated_best"] if refuted else res["best"])
+                 else refuted["emulated_best"] if refuted
+                 else short["emulated_best"] if short else res["best"])
     if conf and eb != confirmed:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
@@ -623,8 +630,23 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     # refined for the answer the diagnosis refined: its own, or the one its refined baseline
-    # then cleared to "no gap" (dem_refined_clearance), which cleared_by_refined_baseline reads
-    refined_for = (res.get("dem_refined_clearance") or {}).get("emulated_best", res["best"])
+    # then cleared to "no gap" (dem_refined_clearance), which cleared_by_refined_baseline reads,
+    # or the one the shrink bar set aside
+    refined_for = (res.get("dem_refined_clearance") or short or {}).get("emulated_best",
+                                                                        res["best"])
+    # the shrink bar (pipeline.closes_enough), last as in the diagnosis; also applied to
+    # diagnoses made before it existed
+    ref = res.get("dem_refined") or {}
+    if (ev == "explained" and conf and conf.get("gap_after") is not None
+            and not closes_enough(conf.get("shrink"),
+                                  ref.get("shrink") if eb == refined_for else None)):
+        level = CONFIRM_LEVEL if veto_level is None else veto_level
+        res["dem_shrink_bar"] = {"emulated_best": eb, "shrink": conf.get("shrink"),
+                                 "shrink_refined": ref.get("shrink") if eb == refined_for
+                                 else None}
+        ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
+    elif short:  # the bar did not decide at these levels
+        res.pop("dem_shrink_bar")
     if res.get("dem_refined") and (ev != "explained" or eb != refined_for):
         res.pop("dem_refined")
     res["verdict"], res["best"] = ev, eb

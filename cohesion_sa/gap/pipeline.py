@@ -30,7 +30,10 @@ nearest the lab is named (a rival only where its runs also settle the gap,
 emulators corrected by the check's runs at their calibrated points (conditioned on them) and
 run again on fresh packings, for the refined gap before and after; and an emulated "no gap"
 whose DEM check misses the lab is a gap only if the refined baseline's fresh runs miss it too
-(:func:`dem_detection`, :func:`dem_detected`).
+(:func:`dem_detection`, :func:`dem_detected`). Last, a **shrink bar** (:func:`closes_enough`):
+an "explained" whose named effect's DEM runs close less than :data:`SHRINK_BAR` of the gap, by
+the check's runs and by the refined ones, is no explanation ("unexplained" where the gap
+stands).
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -819,6 +822,34 @@ def refuted_verdict(baseline_fits: bool, p_before, level: float = CONFIRM_LEVEL)
     return "unexplained" if (not baseline_fits or dem_gap) else "no_gap"
 
 
+SHRINK_BAR = 0.2
+"""An "explained" answer stands only where the named effect's DEM runs close at least this share
+of the gap (:func:`closes_enough`), by the check's runs or by the refined ones. The other DEM
+rules ask whether the effect's runs fit the lab or are further from it than the baseline's; an
+effect whose runs come out a little nearer than the baseline's, still missing the lab, passed
+them all with a shrink of a few per cent -- an answer that explains nothing of the gap it is
+named for. Seen on the stored blind sets that keep both shrinks (25 sets, 2043 - 2067, sessions
+14 - 27, the default library; each lab counted once; docs/results/blind_check_s28/
+shrink_bar_scan.py): of 39 imitators (an effect named where the true one was left out of the
+library) 10 closed less than 20 % by both measures in every stored version of their diagnosis
+(12 in some), of 258 right answers one (2054 case014, a viscosity: 0.00 and 0.06; two in some);
+at 25 % two right answers and 11 imitators, at 15 % one and 8. On the newest version of each
+set, "unexplained when removed" 262 -> 273 of 400, top-1 257 -> 256 of 400. A right effect's
+runs carry the DEM scatter of a few specimens (a gap of ~0.4 replicate sd at no true gap), so
+each shrink alone is noisy; both of two runs below a fifth is what an effect that does not act
+on the gap gives about half the time, and a right one rarely."""
+
+
+def closes_enough(shrink, refined_shrink=None) -> bool:
+    """Whether the named effect's DEM runs close at least :data:`SHRINK_BAR` of the gap: by its
+    DEM check's runs at the emulators' calibration (``shrink``, :attr:`Confirmation.shrink`) or
+    by its DEM-refined runs (``refined_shrink``, :attr:`Refinement.shrink`), either one. A
+    measure that is None or NaN (not run) is not counted; with neither, nothing is judged
+    (True)."""
+    shrinks = [float(s) for s in (shrink, refined_shrink) if s is not None and s == s]
+    return not shrinks or max(shrinks) >= SHRINK_BAR
+
+
 def _emulated_curve(emulator, params, grid):
     """The emulated curve at ``params`` on ``grid``, or None for an emulator without curves."""
     try:
@@ -987,7 +1018,10 @@ def summary_text(result: dict) -> str:
         lines.append(f"  {c['name']:<12} LR {c['likelihood_ratio']:7.1f}  p {c['evidence_p']:.2g}"
                      f"  supported: {c['supported']!s:<5}  closes gap: {c['closes_gap']}"
                      + ("  (refuted by its DEM runs)" if refuted
-                        and c["name"] == refuted["emulated_best"] else ""))
+                        and c["name"] == refuted["emulated_best"] else "")
+                     + ("  (its DEM runs close too little of the gap)"
+                        if result.get("dem_shrink_bar")
+                        and c["name"] == result["dem_shrink_bar"]["emulated_best"] else ""))
     limits = result.get("detection_limits")
     if limits:
         k = result.get("replicates")
@@ -1061,6 +1095,13 @@ def summary_text(result: dict) -> str:
                      f"{clear['p_before_refined']:.3g} >= {clear['level']:g}, gap "
                      f"{clear['gap_before_refined']:.2f}): the emulators' calibration error, "
                      "not a gap")
+    short = result.get("dem_shrink_bar")
+    if short:  # right under the verdict: the lines below show the effect and its shrinks
+        refined = ("" if short["shrink_refined"] is None else
+                   f", its DEM-refined runs {short['shrink_refined']:.0%}")
+        lines.insert(1, f"the emulators named {short['emulated_best']}, but its DEM runs close "
+                     f"{short['shrink']:.0%} of the gap{refined}: less than {short['bar']:.0%}"
+                     " by either, no explanation of the gap")
     veto = result.get("dem_veto")
     if veto:  # right under the verdict: the emulated lines below still show that gap
         lines.insert(1, f"the emulators saw a gap ({veto['emulated_verdict']}"
@@ -1101,6 +1142,7 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
             row += f" {h.model:.3f} | {h.z:+.2f}{' **gap**' if h.significant else ''} |"
         rows.append(row)
     refuted = (result.get("dem_refuted") or {}).get("emulated_best")
+    short = (result.get("dem_shrink_bar") or {}).get("emulated_best")
     cands = ["| candidate | LR | p | supported | closes gap (emulated) | magnitude (95 % interval) "
              "|", "|---|---|---|---|---|---|"]
     for c in diagnosis.candidates:
@@ -1110,7 +1152,9 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
                         f"{ci[n][1]:.3g})" for n in extra)
         cands.append(f"| {c.name} | {c.likelihood_ratio:.1f} | {c.evidence_p:.2g} | "
                      f"{c.supported} | {c.closes_gap}"
-                     f"{' (refuted by its DEM runs)' if c.name == refuted else ''} | {mag} |")
+                     f"{' (refuted by its DEM runs)' if c.name == refuted else ''}"
+                     f"{' (its DEM runs close too little of the gap)' if c.name == short else ''}"
+                     f" | {mag} |")
     params = ", ".join(f"{k} = {v:.4g}" for k, v in diagnosis.baseline.calibration.params.items())
     return "\n".join([
         f"# Gap diagnosis of {result['lab']}", "", "```", result["summary"], "```", "",
@@ -1294,6 +1338,16 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     cleared = refined_clearance(d, refined, detection)
     if cleared is not None:
         d = dataclasses.replace(d, verdict="no_gap", best=None)
+    # an effect whose DEM runs close less than SHRINK_BAR of the gap, first or refined, is no
+    # explanation of it (closes_enough)
+    short = None
+    if (d.verdict == "explained" and conf is not None and conf.gap_after is not None
+            and not closes_enough(conf.shrink, None if refined is None else refined.shrink)):
+        short = {"emulated_best": d.best, "shrink": conf.shrink,
+                 "shrink_refined": None if refined is None else refined.shrink,
+                 "bar": SHRINK_BAR}
+        d = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
+                                                                       conf.p_before))
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
@@ -1315,6 +1369,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                               "power": power}
     if cleared is not None:
         result["dem_refined_clearance"] = cleared
+    if short is not None:
+        result["dem_shrink_bar"] = short
     if refuted:
         result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,
@@ -1337,6 +1393,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         out.mkdir(parents=True, exist_ok=True)
         set_aside = ((cleared["emulated_best"], "no gap by the refined DEM")
                      if cleared is not None else
+                     (short["emulated_best"], "closes too little of the gap")
+                     if short is not None else
                      (result["dem_refuted"]["emulated_best"], "refuted")
                      if "dem_refuted" in result else
                      (emulated.best, "no gap by the DEM") if "dem_veto" in result

@@ -508,3 +508,37 @@ def test_rescoring_keeps_the_refined_runs_of_an_answer_the_refined_baseline_clea
     row = {"verdict": out["verdict"], "p_before_dem": out["dem_confirmation"]["p_before"],
            "p_before_refined": out["dem_refined"]["p_before"]}  # what _row copies
     assert blind.cleared_by_refined_baseline(row, marginal_only=False)
+
+
+@pytest.mark.parametrize("shrink, refined, want", [
+    (0.05, None, "unexplained"), (0.05, 0.1, "unexplained"), (0.05, 0.4, "explained"),
+    (0.3, -0.2, "explained")])
+def test_rescoring_applies_the_shrink_bar_also_to_older_diagnoses(shrink, refined, want):
+    """A diagnosis JSON from before the bar: "explained", the named effect's DEM runs nearer
+    the lab than the baseline's (no refutation) by ``shrink`` of the gap, its refined runs by
+    ``refined`` (None: none stored). Rescored, below pipeline.SHRINK_BAR by both it is
+    "unexplained" (the baseline misses the lab) with the bar's record; a diagnosis written
+    with the bar rescores to the same; at another emulated closing level the bar judges the
+    candidate the DEM ran only."""
+    old = _result("explained", "viscosity", 0.001, 0.002, 0.02,
+                  candidates=[("viscosity", True, 0.2), ("weibull", True, 0.5)])
+    old["dem_confirmation"].update(gap_before=1.0, gap_after=1.0 - shrink, shrink=shrink)
+    if refined is not None:
+        old["dem_refined"] = {"p_before": 0.001, "gap_before": 1.0, "gap_after": 1.0 - refined,
+                              "p_after": 0.04, "shrink": refined, "seeds": list(range(24, 48))}
+    out = blind.at_levels(old, 0.1)
+    assert out["verdict"] == want
+    if want == "explained":
+        assert out["best"] == "viscosity" and "dem_shrink_bar" not in out
+        return
+    assert out["best"] is None
+    assert out["dem_shrink_bar"] == {"emulated_best": "viscosity", "shrink": shrink,
+                                     "shrink_refined": refined}
+    # as the diagnosis writes it now: the set-aside candidate is the emulated answer
+    new = {**old, "verdict": "unexplained", "best": None,
+           "dem_shrink_bar": out["dem_shrink_bar"]}
+    assert blind.at_levels(new, 0.1)["verdict"] == "unexplained"
+    # an emulated closing level that names another candidate: its DEM runs are not known
+    moved = blind.at_levels(new, 0.1, None, 0.3)
+    assert (moved["verdict"], moved["best"]) == ("explained", "weibull")
+    assert "dem_shrink_bar" not in moved

@@ -312,6 +312,59 @@ def test_diagnose_lab_refutes_a_named_effect_its_dem_runs_contradict(tmp_path, l
     assert again["verdict"] == "explained" and "dem_refuted" not in again
 
 
+@pytest.mark.parametrize("shrink, refined, want", [
+    (0.19, None, False), (0.2, None, True), (-0.5, 0.25, True), (0.05, 0.1, False),
+    (None, None, True), (float("nan"), 0.1, False), (-1.0, float("nan"), False)])
+def test_the_shrink_bar_asks_a_fifth_of_the_gap_by_either_run(shrink, refined, want):
+    from cohesion_sa.gap.pipeline import SHRINK_BAR, closes_enough
+
+    assert SHRINK_BAR == 0.2
+    assert closes_enough(shrink, refined) is want
+
+
+@pytest.mark.parametrize("after, refined_after, want", [
+    (1.1, None, "unexplained"), (1.1, 0.6, "explained"), (0.9, None, "explained"),
+    (1.1, 1.05, "unexplained")])
+def test_diagnose_lab_sets_aside_an_effect_whose_dem_runs_close_too_little(
+        tmp_path, library, monkeypatch, after, refined_after, want):
+    """pipeline.closes_enough, wired: the DEM check (stubbed) says the named effect's runs come
+    out nearer the lab than the baseline's (gap 1.24 -> ``after``) but still miss it (p 0.02:
+    no refutation, which needs p < 0.01 or a larger gap); its refined runs (stubbed; None: not
+    run) close ``refined_after`` of the refined baseline's 1.2. Below a fifth by both, the
+    named effect is no explanation: "unexplained" (the baseline's runs miss the lab), with the
+    record, the summary line and the marks in the candidate lines and the report."""
+    import cohesion_sa.gap.pipeline as pl
+
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    monkeypatch.setattr(pl, "confirm", lambda *a, **k: pl.Confirmation(
+        (0, 1), curves, 1.24, curves, after, 0.001, 0.02))
+    refined = (None if refined_after is None else pl.Refinement(
+        (2, 3), {}, {}, curves, curves, 1.2, refined_after, 0.001, 0.3))
+    monkeypatch.setattr(pl, "refine", lambda *a, **k: refined)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          out_dir=tmp_path / "out")
+    assert result["verdict"] == want
+    assert "dem_refuted" not in result and "dem_refined_clearance" not in result
+    if want == "explained":
+        assert result["best"] == "residual" and "dem_shrink_bar" not in result
+        assert "close too little" not in result["summary"]
+        return
+    bar = result["dem_shrink_bar"]
+    assert bar["emulated_best"] == "residual" and bar["bar"] == pl.SHRINK_BAR
+    assert bar["shrink"] == pytest.approx(1 - after / 1.24)
+    assert bar["shrink_refined"] == (None if refined is None else pytest.approx(refined.shrink))
+    assert result["best"] is None
+    line = result["summary"].splitlines()[1]
+    assert line.startswith("the emulators named residual") and "no explanation" in line
+    named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
+    assert len(named) == 1 and named[0].endswith("(its DEM runs close too little of the gap)")
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert sum("close too little" in ln for ln in report.splitlines()
+               if ln.startswith("| residual |")) == 1
+    assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
+
+
 def test_overlay_cuts_off_only_a_recoil_after_the_peak():
     import matplotlib
 
