@@ -20,8 +20,9 @@ refutation (:func:`dem_refute`): a named effect falls when its own
 DEM runs miss the lab at the gap level and either are further from it than the baseline's or
 its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
 arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
-supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)) is
-decided by that candidate's DEM runs; and a **runoff** (:func:`dem_runoff`): an "explained"
+supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)), or
+without one the best-ranked supported candidate below it, is decided by that candidate's DEM
+runs; and a **runoff** (:func:`dem_runoff`): an "explained"
 whose named effect the emulators cannot tell from other closing candidates (likelihood ratios
 within :data:`cohesion_sa.gap.diagnose.AMBIGUITY`) runs them too, and the one whose runs come
 nearest the lab is named (a rival only where its runs also settle the gap,
@@ -781,11 +782,25 @@ def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
     band where a wrong effect bent far enough imitates the lab and where a right one calibrated
     through an emulator-sized error also lands (:data:`cohesion_sa.gap.diagnose.CLOSE_LEVEL`).
     The emulators cannot tell the two apart there; the candidate's full DEM runs can
-    (:func:`dem_settles`)."""
+    (:func:`dem_settles`). Where no supported candidate is in that band, the best-ranked
+    supported one below it (misfit p < GAP_LEVEL): an emulator's error can be larger than the
+    band (the Weibull emulator at weibull_cov ~0.7, its error ~0.6 specimen sd in log F_max and
+    energy at random points there; a compliance lab whose five specimens broke off-centre, a
+    reading the emulator averages away), and an imitator's DEM runs miss the lab as its emulator
+    says. Seen on fresh blind sets 2068 and 2069 (K5) before the rule, the diagnoses' best-ranked
+    supported candidate of every "unexplained" without an arbiter run as the arbiter runs one,
+    with its second look (docs/results/blind_check_s28/top_candidate_probe.py, its .jsonl): one
+    of two in-library labs settled, a compliance lab (2068 case019: DEM p 0.097, gap 1.44 ->
+    0.67; refined p 0.14) -- the Weibull one at cov 0.70 came nearer but missed (p 0.002,
+    refined 0.022) -- and none of the eleven imitators of a removed effect (DEM p <= 0.013,
+    refined <= 0.041: one of them near the closing level, 2069 case014, residual for a
+    Weibull). Few labs; a fresh-set question what it costs where an imitator's refined runs
+    come nearer."""
     if diagnosis.verdict != "unexplained":
         return None
-    return next((c for c in diagnosis.candidates
-                 if c.supported and GAP_LEVEL <= c.fit.p_value < CLOSE_LEVEL), None)
+    supported = [c for c in diagnosis.candidates if c.supported and c.fit.p_value < CLOSE_LEVEL]
+    return next((c for c in supported if c.fit.p_value >= GAP_LEVEL),
+                supported[0] if supported else None)
 
 
 def dem_settles(gap_before, gap_after, p_after) -> bool:
@@ -1257,9 +1272,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets, features=features)
     seeds = None if dem_specimens is None else check_seeds(dem_specimens)
-    # an "unexplained" with a supported candidate in the emulators' grey band: the best-ranked
-    # such candidate's DEM runs go with the baseline's and decide (arbitrated_candidate,
-    # dem_settles)
+    # an "unexplained" with a supported candidate: the best-ranked such candidate in the
+    # emulators' grey band (or, without one there, below it) has its DEM runs go with the
+    # baseline's, and they decide (arbitrated_candidate, dem_settles)
     grey = arbitrated_candidate(emulated) if confirm_runs else None
     trial = (None if grey is None else
              dataclasses.replace(emulated, verdict="explained", best=grey.name))

@@ -534,7 +534,7 @@ def test_at_range_bound_reads_the_magnitudes_interval(unit, interval, want):
     assert at_range_bound(cand, space, ("YM", "NS", "NSL")) is want
 
 
-def test_the_dem_arbitrates_only_an_unexplained_verdict_in_the_grey_band():
+def test_the_dem_arbitrates_an_unexplained_verdict_in_the_grey_band_first():
     from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
     from cohesion_sa.gap.pipeline import arbitrated_candidate, dem_settles
 
@@ -544,8 +544,13 @@ def test_the_dem_arbitrates_only_an_unexplained_verdict_in_the_grey_band():
               _candidate("viscosity", 0.03),                  # the one the DEM judges
               _candidate("residual", 0.04)]
     d = Diagnosis("unexplained", None, base, ranked)
-    assert arbitrated_candidate(d).name == "viscosity"
-    assert arbitrated_candidate(Diagnosis("unexplained", None, base, ranked[:2])) is None
+    assert arbitrated_candidate(d).name == "viscosity"  # the band's, not weibull below it
+    # no supported candidate in the band: the best-ranked supported one below it
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, ranked[:2])).name == "weibull"
+    below = [_candidate("residual", 0.002, evidence_p=0.5), _candidate("weibull", 0.0002),
+             _candidate("compliance", 0.001)]
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, below)).name == "weibull"
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, below[:1])) is None
     assert arbitrated_candidate(Diagnosis("explained", "weibull", base, ranked)) is None
     assert arbitrated_candidate(Diagnosis("no_gap", None, base, ranked)) is None
     # the band's edges: GAP_LEVEL in, CLOSE_LEVEL out (there the emulators close the gap)
@@ -616,6 +621,40 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     # without the DEM check nothing is arbitrated: the emulated answer stands
     result = diagnose_lab(case, lib, confirm_runs=False)
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
+
+
+@pytest.mark.parametrize("fit", [True, False])
+def test_the_dem_decides_a_supported_candidate_below_the_grey_band(tmp_path, library,
+                                                                   monkeypatch, fit):
+    """The wiring below the band: an emulated "unexplained" whose only supported candidate
+    misses the lab by its emulator (misfit p 0.003 < GAP_LEVEL) gets its DEM runs as the grey
+    band's candidate would; runs that fit and shrink the gap name it, runs that miss leave
+    "unexplained"."""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    real = pl.diagnose
+
+    def below(*a, **k):  # the real diagnosis, with residual's misfit p moved below the band
+        d = real(*a, **k)
+        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=0.003))
+                 if c.name == "residual" else c for c in d.candidates]
+        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
+
+    monkeypatch.setattr(pl, "diagnose", below)
+    monkeypatch.setattr(pl, "refine", lambda *a, **k: None)  # no second look to stub
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    conf = pl.Confirmation((0, 1), curves, 1.2, curves, 0.3 if fit else 1.1, 0.001,
+                           0.4 if fit else 0.002)
+    monkeypatch.setattr(pl, "confirm", lambda *a, **k: conf)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    arb = result["dem_arbiter"]
+    assert arb["candidate"] == "residual" and arb["emulated_p"] == 0.003
+    assert arb["explains"] is fit
+    assert (result["verdict"], result["best"]) == (("explained", "residual") if fit
+                                                   else ("unexplained", None))
 
 
 def stub_dem(seen, force):
