@@ -564,24 +564,28 @@ def test_the_dem_arbitrates_an_unexplained_verdict_in_the_grey_band_first():
     assert not dem_settles(0.86, None, None)
 
 
+def _unexplained_with(real, name, p_value):
+    """``real`` (pipeline.diagnose) with its verdict made "unexplained" and candidate ``name``'s
+    recalibrated misfit p set to ``p_value``."""
+    import dataclasses
+
+    def moved(*a, **k):
+        d = real(*a, **k)
+        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=p_value))
+                 if c.name == name else c for c in d.candidates]
+        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
+    return moved
+
+
 def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path, library,
                                                                        monkeypatch):
     """The wiring: an emulated "unexplained" whose supported candidate misses the closing level
     narrowly gets its DEM runs in the one confirmation; they fit -> "explained" by the DEM,
     they miss -> "unexplained" with no gap after reported and the runs drawn set aside."""
-    import dataclasses
-
     import cohesion_sa.gap.pipeline as pl
 
-    real = pl.diagnose
-
-    def grey(*a, **k):  # the real diagnosis, with residual's misfit p moved into the band
-        d = real(*a, **k)
-        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=0.03))
-                 if c.name == "residual" else c for c in d.candidates]
-        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
-
-    monkeypatch.setattr(pl, "diagnose", grey)
+    # the real diagnosis, with residual's misfit p moved into the band
+    monkeypatch.setattr(pl, "diagnose", _unexplained_with(pl.diagnose, "residual", 0.03))
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
     judged = []
@@ -630,19 +634,10 @@ def test_the_dem_decides_a_supported_candidate_below_the_grey_band(tmp_path, lib
     misses the lab by its emulator (misfit p 0.003 < GAP_LEVEL) gets its DEM runs as the grey
     band's candidate would; runs that fit and shrink the gap name it, runs that miss leave
     "unexplained"."""
-    import dataclasses
-
     import cohesion_sa.gap.pipeline as pl
 
-    real = pl.diagnose
-
-    def below(*a, **k):  # the real diagnosis, with residual's misfit p moved below the band
-        d = real(*a, **k)
-        cands = [dataclasses.replace(c, fit=dataclasses.replace(c.fit, p_value=0.003))
-                 if c.name == "residual" else c for c in d.candidates]
-        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
-
-    monkeypatch.setattr(pl, "diagnose", below)
+    # the real diagnosis, with residual's misfit p moved below the band
+    monkeypatch.setattr(pl, "diagnose", _unexplained_with(pl.diagnose, "residual", 0.003))
     monkeypatch.setattr(pl, "refine", lambda *a, **k: None)  # no second look to stub
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
