@@ -1114,7 +1114,7 @@ def summary_text(result: dict) -> str:
     if short:  # right under the verdict: the lines below show the effect and its shrinks
         refined = ("" if short["shrink_refined"] is None else
                    f", its DEM-refined runs {short['shrink_refined']:.0%}")
-        lines.insert(1, f"the emulators named {short['emulated_best']}, but its DEM runs close "
+        lines.insert(1, f"{short['emulated_best']} was named, but its DEM runs close "
                      f"{short['shrink']:.0%} of the gap{refined}: less than {short['bar']:.0%}"
                      " by either, no explanation of the gap")
     veto = result.get("dem_veto")

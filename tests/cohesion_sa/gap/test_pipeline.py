@@ -356,8 +356,9 @@ def test_diagnose_lab_sets_aside_an_effect_whose_dem_runs_close_too_little(
     assert bar["shrink_refined"] == (None if refined is None else pytest.approx(refined.shrink))
     assert result["best"] is None
     line = result["summary"].splitlines()[1]
-    assert line.startswith("the emulators named residual") and "no explanation" in line
-    named = [ln for ln in result["summary"].splitlines() if ln.strip().startswith("residual ")]
+    assert line.startswith("residual was named, but its DEM runs close")
+    assert "no explanation" in line
+    named = [ln for ln in result["summary"].splitlines() if ln.startswith("  residual ")]
     assert len(named) == 1 and named[0].endswith("(its DEM runs close too little of the gap)")
     report = (tmp_path / "out" / "report.md").read_text()
     assert sum("close too little" in ln for ln in report.splitlines()
