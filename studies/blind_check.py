@@ -636,14 +636,12 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
                                                                         res["best"])
     # the shrink bar (pipeline.closes_enough), last as in the diagnosis; also applied to
     # diagnoses made before it existed
-    ref = res.get("dem_refined") or {}
+    refined_shrink = (res.get("dem_refined") or {}).get("shrink") if eb == refined_for else None
     if (ev == "explained" and conf and conf.get("gap_after") is not None
-            and not closes_enough(conf.get("shrink"),
-                                  ref.get("shrink") if eb == refined_for else None)):
+            and not closes_enough(conf.get("shrink"), refined_shrink)):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         res["dem_shrink_bar"] = {"emulated_best": eb, "shrink": conf.get("shrink"),
-                                 "shrink_refined": ref.get("shrink") if eb == refined_for
-                                 else None}
+                                 "shrink_refined": refined_shrink}
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
     elif short:  # the bar did not decide at these levels
         res.pop("dem_shrink_bar")

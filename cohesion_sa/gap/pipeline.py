@@ -1356,11 +1356,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     # an effect whose DEM runs close less than SHRINK_BAR of the gap, first or refined, is no
     # explanation of it (closes_enough)
     short = None
+    refined_shrink = None if refined is None else refined.shrink
     if (d.verdict == "explained" and conf is not None and conf.gap_after is not None
-            and not closes_enough(conf.shrink, None if refined is None else refined.shrink)):
+            and not closes_enough(conf.shrink, refined_shrink)):
         short = {"emulated_best": d.best, "shrink": conf.shrink,
-                 "shrink_refined": None if refined is None else refined.shrink,
-                 "bar": SHRINK_BAR}
+                 "shrink_refined": refined_shrink, "bar": SHRINK_BAR}
         d = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
                                                                        conf.p_before))
     used = d.baseline.calibration.mask
