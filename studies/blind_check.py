@@ -338,6 +338,8 @@ def _row(spec, variant, res) -> dict:
         # the DEM runoff between near-tied closing candidates (pipeline.dem_runoff, session 26)
         "runoff_emulated_best": runoff.get("emulated_best"),
         "runoff_winner": runoff.get("winner"),
+        # which runs decided it: "refined" (each runner refined, session 29) or "check"
+        "runoff_decided_by": runoff.get("decided_by", "check" if runoff else None),
         # the effect the shrink bar set aside (pipeline.closes_enough, session 28)
         "shrink_bar_candidate": (res.get("dem_shrink_bar") or {}).get("emulated_best"),
         "seconds": res.get("seconds"),

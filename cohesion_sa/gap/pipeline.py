@@ -428,26 +428,87 @@ def runoff_rivals(diagnosis: Diagnosis) -> list[CandidateResult]:
             and c.likelihood_ratio >= best.likelihood_ratio - AMBIGUITY]
 
 
+RUNOFF_REFINED_SHRINK = 0.5
+"""In the refined runoff (:func:`runoff_winner`) a runner's DEM-refined runs name it only where
+they close at least this share of the refined baseline's gap (and settle it,
+:func:`dem_settles`). Why refined: each runner's first runs stand at the point its emulator
+chose, and where that emulator is off there a right effect misses the lab by the emulator's
+error while an imitator's runs may not; refined (its emulator conditioned on those runs,
+recalibrated, run on fresh packings) each is judged at the point its own DEM runs favour. Why a
+half: an imitator's refined runs can settle a gap they close only partly. Seen on the fourteen
+runoffs of the stored blind sets 2063 (replayed) - 2067 and 2070 (docs/results/blind_check_s27/
+refined_runoff_probe.jsonl, docs/results/blind_check_s28/refined_runoff_probe_2070.jsonl; the
+refined shrink of each runner against the one refined baseline): the right effects that the
+first runs had named wrong closed 100 %, 53 % and 100 % of the refined gap (three weak planes,
+2065 case022, 2067 case007, 2070 case009), the right ones kept 66 - 100 %; the one imitator
+whose refined runs settled (2066 case011 removed: viscosity for a weak plane, p 0.10) closed
+28 %, and the wrong rivals next to a right answer 12 - 40 %. On these fourteen: top-1 +3, no
+"unexplained when removed" lost; without the bar the imitator takes the name (-1). The margin
+is thin at the bar (2067 case007: the weak plane 53 % against viscosity's 49.5 %): a fresh-set
+figure, not a settled one."""
+
+
+def runoff_winner(runs: Sequence[dict], gap_before: float,
+                  refined_gap_before: float | None = None) -> tuple[str, str]:
+    """The runoff's answer from its runners' DEM figures, ``runs`` in the emulators' order with
+    the named one first (each a dict of ``candidate``, ``gap_after``, ``p_after`` and, where
+    refined, ``refined_gap_after`` and ``refined_p_after``): ``(winner, decided_by)``.
+
+    Refined first: among the runners whose refined runs settle the refined baseline's gap
+    (``refined_gap_before``; :func:`dem_settles`) and close at least
+    :data:`RUNOFF_REFINED_SHRINK` of it, the nearest (smallest refined gap after, the larger
+    refined p on a tie) takes the name, ``decided_by`` "refined". Without such a runner the
+    check's first runs decide (``decided_by`` "check"): the nearest of the named one and the
+    rivals whose runs settle the check's gap (``gap_before``), so the named one stays unless a
+    rival's runs fit the lab and come nearer. ``min`` keeps the first of equals: the emulators'
+    order breaks an exact tie."""
+    def shrinks_enough(r):
+        return (r.get("refined_gap_after") is not None and refined_gap_before is not None
+                and dem_settles(refined_gap_before, r["refined_gap_after"],
+                                r["refined_p_after"])
+                and shrink_of(refined_gap_before, r["refined_gap_after"])
+                >= RUNOFF_REFINED_SHRINK)
+
+    refined = [r for r in runs if shrinks_enough(r)]
+    if refined:
+        win = min(refined, key=lambda r: (r["refined_gap_after"], -r["refined_p_after"]))
+        return win["candidate"], "refined"
+    eligible = [runs[0], *(r for r in runs[1:]
+                           if dem_settles(gap_before, r["gap_after"], r["p_after"]))]
+    win = min(eligible, key=lambda r: (r["gap_after"], -r["p_after"]))
+    return win["candidate"], "check"
+
+
 def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
-               model_sd=None, seed: int = 0, store=None):
+               model_sd=None, seed: int = 0, store=None,
+               library: EmulatorLibrary | None = None):
     """Where the emulators cannot tell the named effect from others (:func:`runoff_rivals`),
     their DEM runs decide: each rival runs at its own calibrated point on the check's packings
-    (the named one's and the baseline's runs are the check's), and the candidate whose runs
-    come nearest the lab (the smallest DEM gap after, the larger ``p_after`` on a tie) is the
-    answer -- a rival only where its runs also settle the gap by the arbiter's rule
-    (:func:`dem_settles`: they fit the lab at the closing level and are nearer to it than the
-    baseline's); otherwise the named one stays, for the DEM rules that follow to judge. The
-    likelihood ratios of near-tied candidates differ by what the emulators' error
-    moves (an excess error of ~0.5 replicate sd per feature, ``studies/emulator_holdout.py``),
-    the runs of the real model do not: on the six in-library labs of blind sets 2059 - 2063 with
-    such a tie, the true effect's runs were the nearer every time, three of them behind a wrong
-    name, two of those three fitting the lab (p 0.75, 0.09); where the true effect was left
-    out, once an imitator's runs were the nearer at p 0.029, short of settling, and the lab
-    stayed "unexplained" (docs/STATUS.md, #6 session 26).
+    (the named one's and the baseline's runs are the check's). With the ``library`` given
+    (the refined runoff, session 29) every runner is then refined as :func:`refine` refines a
+    named effect -- its emulator corrected by its check runs, recalibrated, run on the refined
+    packings beside the one refined baseline -- and a runner whose refined runs settle the gap
+    and close at least :data:`RUNOFF_REFINED_SHRINK` of it takes the name, the nearest such
+    one; without one (or without the library) the check's first runs decide: a rival takes the
+    name only where its runs also settle the gap by the arbiter's rule (:func:`dem_settles`:
+    they fit the lab at the closing level and are nearer to it than the baseline's) and come
+    nearest; otherwise the named one stays, for the DEM rules that follow to judge
+    (:func:`runoff_winner`). The likelihood ratios of near-tied candidates differ by what the
+    emulators' error moves (an excess error of ~0.5 replicate sd per feature,
+    ``studies/emulator_holdout.py``), the runs of the real model do not: on the six in-library
+    labs of blind sets 2059 - 2063 with such a tie, the true effect's runs were the nearer
+    every time, three of them behind a wrong name, two of those three fitting the lab (p 0.75,
+    0.09); where the true effect was left out, once an imitator's runs were the nearer at p
+    0.029, short of settling, and the lab stayed "unexplained" (docs/STATUS.md, #6 session
+    26). The first runs alone lost right answers where the right effect's emulator was off at
+    its point (three weak planes in fourteen runoffs, :data:`RUNOFF_REFINED_SHRINK`).
 
     Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there
     is no rival, else with the winner named and the confirmation's "after" its runs; ``record``
-    lists every runner's DEM gap after and p (``runs``) and the ``emulated_best``."""
+    lists every runner's DEM gap after and p (``runs``, with the refined figures where
+    refined), the ``emulated_best``, the ``winner``, ``decided_by`` ("refined" or "check") and
+    the refined baseline's gap and p; the winner's :class:`Refinement` (not serialised) is
+    ``record["refinements"][winner]`` for the later rules to reuse."""
     rivals = runoff_rivals(diagnosis)
     if confirmation is None or not rivals or confirmation.gap_after is None:
         return diagnosis, confirmation, None
@@ -462,20 +523,34 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
         runs.append({"candidate": c.name, "likelihood_ratio": c.likelihood_ratio,
                      "gap_after": after, "p_after": p})
         checked[c.name] = (curves, F)
-    # a rival takes the name only by the arbiter's standard (dem_settles); min() keeps the
-    # first of equals: the emulators' order breaks an exact tie
-    eligible = [runs[0], *(r for r in runs[1:] if dem_settles(
-        confirmation.gap_before, r["gap_after"], r["p_after"]))]
-    def nearness(r):
-        return r["gap_after"], -r["p_after"]
-
-    win = min(eligible, key=nearness)
-    record = {"emulated_best": best.name, "winner": win["candidate"], "runs": runs,
-              "nearest": min(runs, key=nearness)["candidate"], "margin": AMBIGUITY}
-    if win["candidate"] == best.name:
+    record = {"emulated_best": best.name, "runs": runs, "margin": AMBIGUITY}
+    refinements = {}
+    if library is not None and confirmation.baseline_features is not None:
+        seeds = _refine_packings(confirmation, None)
+        refined_baseline = _refined_runs(library, None, base, confirmation.baseline_features,
+                                         seeds, lab, base, model_sd, seed, store)
+        for c, r in zip([best, *rivals], runs, strict=True):
+            ref = _refinement_of(library, c, checked[c.name][1], seeds, lab, base,
+                                 refined_baseline, model_sd, seed, store)
+            refinements[c.name] = ref
+            r.update(refined_gap_after=ref.gap_after, refined_p_after=ref.p_after,
+                     refined_shrink=ref.shrink)
+        record.update(refined_gap_before=refined_baseline[2],
+                      refined_p_before=refined_baseline[3],
+                      refined_seeds=list(seeds), refined_bar=RUNOFF_REFINED_SHRINK)
+    winner, decided_by = runoff_winner(runs, confirmation.gap_before,
+                                       record.get("refined_gap_before"))
+    record.update(winner=winner, decided_by=decided_by,
+                  nearest=min(runs, key=lambda r: (r["gap_after"], -r["p_after"]))["candidate"])
+    if refinements:
+        record["refined_nearest"] = min(
+            runs, key=lambda r: (r["refined_gap_after"], -r["refined_p_after"]))["candidate"]
+        record["refinements"] = {winner: refinements[winner]}
+    if winner == best.name:
         return diagnosis, confirmation, record
-    curves, F = checked[win["candidate"]]
-    return (dataclasses.replace(diagnosis, best=win["candidate"]),
+    win = next(r for r in runs if r["candidate"] == winner)
+    curves, F = checked[winner]
+    return (dataclasses.replace(diagnosis, best=winner),
             dataclasses.replace(confirmation, extended_curves=curves,
                                 gap_after=win["gap_after"], p_after=win["p_after"],
                                 extended_features=F),
@@ -540,6 +615,31 @@ def _refined_runs(library: EmulatorLibrary, effect, cal, runs, seeds, lab, base,
     return new, curves, gap, p
 
 
+def _refinement_of(library: EmulatorLibrary, candidate: CandidateResult, features, seeds, lab,
+                   base, refined_baseline, model_sd, seed, store) -> Refinement:
+    """The :class:`Refinement` of ``candidate`` (its check's runs' ``features`` correcting its
+    emulator) beside ``refined_baseline``, the baseline's :func:`_refined_runs` on ``seeds``."""
+    cal_b, b_curves, before, p_b = refined_baseline
+    cal_e, e_curves, after, p_e = _refined_runs(library, candidate.name, candidate.calibration,
+                                                features, seeds, lab, base, model_sd, seed,
+                                                store)
+    bound = calibration_at_bound(cal_e, library.candidates[candidate.name].space,
+                                 library.baseline.space.names)
+    return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
+                      p_b, p_e, bool(bound), correction_of(library.baseline))
+
+
+def _refine_packings(confirmation: Confirmation, seeds) -> tuple[int, ...]:
+    """The refined runs' packings: ``seeds``, or None for :func:`refine_seeds` of the check's;
+    refused where they are training packings or the check's own."""
+    seeds = refine_seeds(confirmation.seeds) if seeds is None else tuple(int(s) for s in seeds)
+    _not_training(seeds, "refine")
+    if set(seeds) & set(confirmation.seeds):
+        raise ValueError(f"refine: seeds {list(seeds)} overlap the check's packings "
+                         f"{list(confirmation.seeds)}; the refined runs need fresh ones")
+    return seeds
+
+
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
            model_sd=None, seed: int = 0, store=None, seeds=None) -> Refinement | None:
     """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
@@ -555,21 +655,11 @@ def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLi
         return None
     lab = diagnosis.lab
     base = diagnosis.baseline.calibration
-    seeds = refine_seeds(confirmation.seeds) if seeds is None else tuple(int(s) for s in seeds)
-    _not_training(seeds, "refine")
-    if set(seeds) & set(confirmation.seeds):
-        raise ValueError(f"refine: seeds {list(seeds)} overlap the check's packings "
-                         f"{list(confirmation.seeds)}; the refined runs need fresh ones")
-    cal_b, b_curves, before, p_b = _refined_runs(library, None, base,
-                                                 confirmation.baseline_features, seeds, lab,
-                                                 base, model_sd, seed, store)
-    cal_e, e_curves, after, p_e = _refined_runs(library, best.name, best.calibration,
-                                                confirmation.extended_features, seeds, lab,
-                                                base, model_sd, seed, store)
-    bound = calibration_at_bound(cal_e, library.candidates[best.name].space,
-                                 library.baseline.space.names)
-    return Refinement(seeds, cal_b.params, cal_e.params, b_curves, e_curves, before, after,
-                      p_b, p_e, bool(bound), correction_of(library.baseline))
+    seeds = _refine_packings(confirmation, seeds)
+    refined_baseline = _refined_runs(library, None, base, confirmation.baseline_features,
+                                     seeds, lab, base, model_sd, seed, store)
+    return _refinement_of(library, best, confirmation.extended_features, seeds, lab, base,
+                          refined_baseline, model_sd, seed, store)
 
 
 SECOND_LOOK_LEVEL = CLOSE_LEVEL
@@ -1010,6 +1100,34 @@ def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> d
     return out
 
 
+def runoff_line(runoff: dict) -> str:
+    """The summary's line for a DEM runoff record (:func:`dem_runoff`)."""
+    refined = "refined_gap_before" in runoff
+
+    def figures(r):
+        out = f"{r['candidate']} gap after {r['gap_after']:.2f} (p = {r['p_after']:.3g}"
+        if refined:
+            out += (f"; refined {r['refined_gap_after']:.2f}, p = {r['refined_p_after']:.3g}, "
+                    f"closing {r['refined_shrink']:.0%}")
+        return out + ")"
+
+    head = (f"the emulators could not tell {runoff['emulated_best']} from "
+            + ", ".join(r["candidate"] for r in runoff["runs"][1:])
+            + f" (likelihood ratios within {runoff['margin']:g}), so their DEM runs decided"
+            + (f" (refined baseline gap {runoff['refined_gap_before']:.2f})" if refined else "")
+            + ": " + "; ".join(figures(r) for r in runoff["runs"]) + "; ")
+    win = runoff["winner"]
+    if runoff.get("decided_by") == "refined":
+        return head + (f"{win}'s refined runs fit the lab, nearest, closing at least "
+                       f"{runoff['refined_bar']:.0%} of the gap: {win} named")
+    lead = (f"no runner's refined runs fit the lab closing {runoff['refined_bar']:.0%} of the "
+            "gap, so the first runs decide: " if refined else "")
+    return head + lead + (
+        f"nearest: {win}" if win == runoff["nearest"] else
+        f"{win} kept ({runoff['nearest']}'s nearer runs do not settle the gap: p >= "
+        f"{CLOSE_LEVEL:g} and nearer than the baseline's)")
+
+
 def summary_text(result: dict) -> str:
     """A few lines: the verdict, where the baseline misses, the ranking, the DEM check."""
     base = result["baseline"]
@@ -1127,16 +1245,7 @@ def summary_text(result: dict) -> str:
                      + "): an emulator error, not a gap")
     runoff = result.get("dem_runoff")
     if runoff:  # first under the verdict: it came before every other DEM rule
-        runs = "; ".join(f"{r['candidate']} gap after {r['gap_after']:.2f} (p = "
-                         f"{r['p_after']:.3g})" for r in runoff["runs"])
-        lines.insert(1, f"the emulators could not tell {runoff['emulated_best']} from "
-                     + ", ".join(r["candidate"] for r in runoff["runs"][1:])
-                     + f" (likelihood ratios within {runoff['margin']:g}), so their DEM runs "
-                     f"decided: {runs}; "
-                     + (f"nearest: {runoff['winner']}" if runoff["winner"] == runoff["nearest"]
-                        else f"{runoff['winner']} kept ({runoff['nearest']}'s nearer runs do "
-                        f"not settle the gap: p >= {CLOSE_LEVEL:g} and nearer than the "
-                        "baseline's)"))
+        lines.insert(1, runoff_line(runoff))
     return "\n".join(lines)
 
 
@@ -1284,11 +1393,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     refine_kw = {"model_sd": library.baseline.replicate_sd, "seed": seed, "store": store}
     # an "explained" the emulators cannot tell from other closing candidates: their DEM runs
     # decide which is named (dem_runoff); everything after judges the winner
-    runoff = None
+    runoff, runoff_refined = None, None
     if conf is not None and trial is None:
         emulated, conf, runoff = dem_runoff(emulated, conf, library.config, seed=seed,
                                             store=store,
-                                            model_sd=library.baseline.replicate_sd)
+                                            model_sd=library.baseline.replicate_sd,
+                                            library=library if refine_runs else None)
+        if runoff is not None:
+            # the winner's refinement, run in the runoff, is the one the later rules read
+            runoff_refined = runoff.pop("refinements", {}).get(runoff["winner"])
     # ``first``: what the check's first runs alone decide; ``second``: the refinement whose
     # fresh runs overturned a "no" of theirs (the second look, second_look_refutes)
     arbiter, settled, first, second, look = None, emulated, emulated, None, None
@@ -1334,21 +1447,25 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                 # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
                 conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
                                            p_after=float("nan"), extended_features=None)
+    def refined_of(dx: Diagnosis, seeds=None) -> Refinement | None:
+        if (runoff_refined is not None and seeds is None and dx.verdict == "explained"
+                and dx.best == runoff["winner"]):
+            return runoff_refined
+        return refine(dx, conf, library, seeds=seeds, **refine_kw)
+
     power, vetoed, saturated, d = _veto_and_refute(settled, conf, library)
     first_d = d if first is settled else _veto_and_refute(first, conf, library)[3]
     if d is not vetoed and second is not None:
         d = vetoed  # refined runs that settled the arbiter's or the detection's "no" fit the lab
     elif d is not vetoed and refine_runs:
         # refuted by the check's first runs: the refined runs decide (second_look_refutes)
-        look = ("refutation", vetoed.best, refine(vetoed, conf, library, seeds=refined_seeds,
-                                                  **refine_kw))
+        look = ("refutation", vetoed.best, refined_of(vetoed, refined_seeds))
         if look[2] is not None and not second_look_refutes(look[2]):
             d, second = vetoed, look[2]
     if second is not None and d.verdict != "explained":
         second = None  # vetoed after the arbiter's or the detection's second look
     refined = (second if second is not None else
-               refine(d, conf, library, seeds=refined_seeds, **refine_kw)
-               if conf is not None and refine_runs else None)
+               refined_of(d, refined_seeds) if conf is not None and refine_runs else None)
     refuted = d is not vetoed
     cleared = refined_clearance(d, refined, detection)
     if cleared is not None:

@@ -1115,6 +1115,122 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
     assert all(effect != "rounding" for effect, _ in seen)
 
 
+def _runner(name, gap, p, refined_gap=None, refined_p=None):
+    r = {"candidate": name, "gap_after": gap, "p_after": p}
+    if refined_gap is not None:
+        r.update(refined_gap_after=refined_gap, refined_p_after=refined_p)
+    return r
+
+
+def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refined_gap():
+    """Figures of the stored runoffs (docs/results/blind_check_s27/refined_runoff_probe.jsonl):
+    the right weak planes the first runs named viscosity take the name by their refined runs
+    (2065 case022: refined 0.00 p 0.49 against 0.86 p 0.015, refined baseline 1.23; 2067
+    case007: 0.46 p 0.28 against 0.50 p 0.25, baseline 0.98 -- closing 53 % against 49.5 %);
+    the imitator that settles closing 28 % of the gap does not (2066 case011 removed:
+    viscosity 0.63 p 0.10, baseline 0.87), so the first runs decide and the named one stays;
+    where no runner is refined, or none settles, the first runs' rule stands as it was.
+    (Mutants: a bar of 0.25, refined runs ignored, or the larger refined gap taken.)"""
+    from cohesion_sa.gap.pipeline import RUNOFF_REFINED_SHRINK, runoff_winner
+
+    assert RUNOFF_REFINED_SHRINK == 0.5
+    case022 = [_runner("viscosity", 0.913, 0.0097, 0.862, 0.0145),
+               _runner("weak_plane", 1.232, 0.0015, 0.000, 0.4936)]
+    assert runoff_winner(case022, 1.30, 1.234) == ("weak_plane", "refined")
+    case007 = [_runner("viscosity", 0.824, 0.0545, 0.496, 0.2499),
+               _runner("weak_plane", 1.243, 0.0035, 0.459, 0.2802)]
+    assert runoff_winner(case007, 1.0, 0.983) == ("weak_plane", "refined")
+    imitator = [_runner("weibull", 1.114, 0.0060, 1.004, 0.0120),
+                _runner("viscosity", 1.006, 0.0115, 0.625, 0.1007)]
+    assert runoff_winner(imitator, 1.2, 0.871) == ("weibull", "check")
+    # both settle and close half: the nearer refined runs (2064 case016: residual 0.14 p 0.55
+    # against the Weibull's 0.66 p 0.18, baseline 2.88) -- the named one's too
+    both = [_runner("residual", 0.830, 0.0957, 0.140, 0.5459),
+            _runner("weibull", 1.144, 0.0205, 0.656, 0.1767)]
+    assert runoff_winner(both, 1.5, 2.882) == ("residual", "refined")
+    assert runoff_winner(both[::-1], 1.5, 2.882) == ("residual", "refined")
+    # closing more than half but missing the lab (p < CLOSE_LEVEL) is no refined answer
+    miss = [_runner("viscosity", 0.5, 0.2, 0.9, 0.2), _runner("weak_plane", 0.4, 0.3, 0.2, 0.04)]
+    assert runoff_winner(miss, 1.0, 1.0) == ("weak_plane", "check")
+    # the first runs' rule: a nearer rival must settle the check's gap; without refined figures
+    plain = [_runner("viscosity", 0.6, 0.03), _runner("weak_plane", 0.4, 0.04)]
+    assert runoff_winner(plain, 1.0) == ("viscosity", "check")
+    plain[1]["p_after"] = 0.06
+    assert runoff_winner(plain, 1.0) == ("weak_plane", "check")
+    # no refined gap to close (a refined baseline that fits): the first runs decide
+    fits = [_runner("viscosity", 0.0, 0.67, 0.222, 0.40), _runner("weak_plane", 0.3, 0.34,
+                                                                  0.401, 0.24)]
+    assert runoff_winner(fits, 0.9, 0.0) == ("viscosity", "check")
+
+
+def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, library,
+                                                                    monkeypatch):
+    """The emulators name residual with rounding tied (as in the runoff test above). The stub
+    DEM runs of residual carry the lab's curve on the check's packings and 15 % less force on
+    the refined ones; rounding's the other way round (its emulator off at its first point, as
+    the weak planes the first runs lost were). With the refinement the runoff names rounding
+    by its refined runs (``decided_by`` "refined"), the refined baseline run once for both
+    runners, and the winner's refinement is the one the later rules read and report, not run
+    again; with ``refine_runs=False`` the first runs keep residual. (Mutants: refined figures
+    ignored; the winner's refinement run a second time.)"""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    real = pl.diagnose
+
+    def tied(*a, **k):
+        d = real(*a, **k)
+        res = next(c for c in d.candidates if c.name == "residual")
+        cands = [dataclasses.replace(c, likelihood_ratio=res.likelihood_ratio - 0.5,
+                                     fit=dataclasses.replace(c.fit, p_value=0.3))
+                 if c.name == "rounding" else c for c in d.candidates]
+        return dataclasses.replace(d, candidates=sorted(cands, key=lambda c: -c.likelihood_ratio))
+
+    seen = []
+
+    def runs(config, effect, params, seeds, store=None):
+        seen.append((effect, tuple(seeds)))
+        u = np.linspace(0, 4.0, 200)
+        if effect is None:
+            f = family(u, params["k"], params["F_p"], params["soft"])
+        else:
+            refined = min(seeds) > 8
+            lab_like = family(u, 10.0, 15.0, 0.4, c=0.25)
+            f = lab_like if (effect == "rounding") == refined else 0.85 * lab_like
+        return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
+
+    monkeypatch.setattr(pl, "diagnose", tied)
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    lib = EmulatorLibrary.load(library)
+    result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=True)
+    run = result["dem_runoff"]
+    assert "refinements" not in run  # the Refinement object is not in the record
+    json.dumps(result)
+    check, refined = tuple(result["dem_confirmation"]["seeds"]), tuple(run["refined_seeds"])
+    assert min(refined) == max(check) + 1
+    by = {r["candidate"]: r for r in run["runs"]}
+    assert by["rounding"]["gap_after"] > by["residual"]["gap_after"]  # the first runs' pick
+    assert by["rounding"]["refined_gap_after"] < by["residual"]["refined_gap_after"]
+    assert by["rounding"]["refined_shrink"] >= pl.RUNOFF_REFINED_SHRINK
+    assert run["winner"] == "rounding" and run["decided_by"] == "refined"
+    assert run["nearest"] == "residual" and run["refined_nearest"] == "rounding"
+    assert result["verdict"] == "explained" and result["best"] == "rounding"
+    assert result["dem_refined"]["gap_after"] == by["rounding"]["refined_gap_after"]
+    assert result["dem_refined"]["seeds"] == list(refined)
+    assert seen.count((None, refined)) == 1
+    assert seen.count(("rounding", refined)) == 1 and seen.count(("residual", refined)) == 1
+    assert "rounding's refined runs fit the lab" in result["summary"]
+    seen.clear()
+    plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
+    assert plain["dem_runoff"]["decided_by"] == "check"
+    assert plain["dem_runoff"]["winner"] == "residual"
+    assert all(s == check for _, s in seen)
+
+
 @pytest.mark.parametrize("p_after, stands", [(0.0145, True), (0.034, True), (0.0499, True),
                                              (0.05, False), (0.32, False)])
 def test_a_refutation_is_overturned_only_by_refined_runs_that_fit_at_the_closing_level(
