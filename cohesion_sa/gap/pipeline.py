@@ -24,9 +24,10 @@ supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_L
 without one the best-ranked supported candidate below it, is decided by that candidate's DEM
 runs; and a **runoff** (:func:`dem_runoff`): an "explained"
 whose named effect the emulators cannot tell from other closing candidates (likelihood ratios
-within :data:`cohesion_sa.gap.diagnose.AMBIGUITY`) runs them too, and the one whose runs come
-nearest the lab is named (a rival only where its runs also settle the gap,
-:func:`dem_settles`). Then the DEM corrects the emulators (:func:`refine`,
+within :data:`cohesion_sa.gap.diagnose.AMBIGUITY`) runs them too and refines each: the nearest
+whose refined runs settle the gap closing half of it is named, else the one whose first runs
+come nearest (a rival only where its runs also settle the gap, :func:`dem_settles`;
+:func:`runoff_winner`). Then the DEM corrects the emulators (:func:`refine`,
 :mod:`cohesion_sa.gap.refine`): an "explained" answer's two models are recalibrated with their
 emulators corrected by the check's runs at their calibrated points (conditioned on them) and
 run again on fresh packings, for the refined gap before and after; and an emulated "no gap"
