@@ -19,8 +19,14 @@ warnings.filterwarnings("ignore")
 from pathlib import Path  # noqa: E402
 
 from cohesion_sa.gap.diagnose import diagnose  # noqa: E402
-from cohesion_sa.gap.pipeline import (EmulatorLibrary, confirm, dem_detected,  # noqa: E402
-                                      dem_settles, refine, refine_seeds)
+from cohesion_sa.gap.pipeline import (  # noqa: E402
+    EmulatorLibrary,
+    confirm,
+    dem_detected,
+    dem_settles,
+    refine,
+    refine_seeds,
+)
 from cohesion_sa.gap.synth import read_lab, read_lab_curves  # noqa: E402
 
 
