@@ -327,6 +327,8 @@ def _row(spec, variant, res) -> dict:
         "fracture_z": _fracture_z(res),
         "top_extra_params": _extra_params(res),
         "p_refined_detection": (res.get("dem_detection") or {}).get("p_refined"),
+        # the detection tried its top-ranked candidate, none supported (session 29)
+        "detection_unsupported": bool((res.get("dem_detection") or {}).get("unsupported")),
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)

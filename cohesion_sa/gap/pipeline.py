@@ -725,6 +725,27 @@ def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: Emu
             "detects": bool(p < DEM_GAP_LEVEL)}
 
 
+def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
+    """The candidate whose DEM runs are tried for a gap only the DEM saw (:func:`dem_detected`)
+    where no candidate is supported there and closes: the top-ranked one (by likelihood ratio),
+    None without candidates or where ``detected`` names one already. The emulators fitted the
+    lab with the baseline, so no candidate's likelihood ratio can rise far above its null's:
+    their support, asked at :data:`cohesion_sa.gap.diagnose.EXPLAIN_LEVEL`, is what these gaps
+    rarely have (the right weak planes of blind set 2068 case017 and case020: evidence p 0.21
+    and 0.018), and the DEM runs decide as for a supported one (:func:`dem_settles`, with the
+    second look). Seen on the fresh sets 2068 - 2070 before the rule, every DEM-detected gap
+    left "unexplained" without a supported candidate, its top-ranked candidate run so
+    (docs/results/blind_check_s29/detection_top_probe.py, .jsonl): both right weak planes
+    settle (DEM p 0.14 and 0.076, refined 0.69 and 0.83), both imitators of their removed twins
+    miss (a residual cohesion and a viscosity: p 0.0002 and 0.010, refined 0.0045 and 0.011);
+    an effect-free lab whose baseline the detection had kept missing (2069 case021, a false
+    alarm "unexplained" either way) gets viscosity named (p 0.15). Few labs: a fresh-set
+    question."""
+    if detected.best is not None or not detected.candidates:
+        return None
+    return detected.candidates[0]
+
+
 def dem_detected(diagnosis: Diagnosis) -> Diagnosis:
     """The diagnosis re-decided as where the baseline misses the lab (the DEM's finding,
     :func:`dem_detection`): the candidates counted as supported at the closed-testing level
@@ -1202,8 +1223,10 @@ def summary_text(result: dict) -> str:
                 f" < {det['level']:g})")
         refined = (f"its DEM-refined calibration on {len(det['seeds'])} fresh packings "
                    f"(p = {det['p_refined']:.3g})")
-        tried = (f"; {det['candidate']}'s DEM runs " + ("fit it" if det["explains"] else
-                                                         "do not fit it")
+        tried = (f"; {det['candidate']}'s DEM runs "
+                 + ("(the top-ranked candidate, none supported by the emulators) "
+                    if det.get("unsupported") else "")
+                 + ("fit it" if det["explains"] else "do not fit it")
                  if det.get("candidate") else "")
         lines.insert(1, f"the emulators saw no gap, but {runs} and so do those of {refined}: "
                      f"a gap the emulators missed{tried}" if det["detects"] else
@@ -1415,6 +1438,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         # would start from runs kept because they missed, so refine() takes a third block
         refined_seeds = refine_seeds(tuple(conf.seeds) + tuple(detection["seeds"]),
                                      len(conf.seeds))
+        top = detection_candidate(settled)
+        if top is not None:
+            # no candidate supported: the top-ranked one's DEM runs are tried all the same
+            settled = first = dataclasses.replace(settled, verdict="explained", best=top.name)
+            detection["unsupported"] = True
         if settled.best is not None:
             # the candidate's DEM runs join the check (the baseline's come from the store, or
             # are run again without one) and decide, as the arbiter's do (dem_settles)

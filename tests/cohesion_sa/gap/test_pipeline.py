@@ -883,7 +883,9 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     misses it at the emulated calibration either way: by 8 % more force ("scaled", an error
     the parameters absorb: the DEM-refined baseline on fresh packings fits, "no gap" stands) or
     by a residual tail at 30 % of the peak that no baseline parameter makes ("tail": the refined
-    runs miss too, a gap the emulators missed; no candidate is supported, "unexplained")."""
+    runs miss too, a gap the emulators missed; no candidate is supported, so the top-ranked one
+    is tried (detection_candidate), and its runs -- the stub's tail whatever the model -- do not
+    fit it, first or refined: "unexplained")."""
     import cohesion_sa.gap.pipeline as pl
 
     from .test_diagnose import family
@@ -903,8 +905,12 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
     line = result["summary"].splitlines()[1]
     if detects:
-        assert result["verdict"] == "unexplained" and "candidate" not in det  # none supported
-        assert "a gap the emulators missed" in line
+        assert result["verdict"] == "unexplained" and result["best"] is None
+        assert not any(c["supported"] for c in result["candidates"])
+        assert det["unsupported"] and det["candidate"] == result["candidates"][0]["name"]
+        assert det["explains"] is False
+        assert result["dem_second_look"]["overturns"] is False
+        assert "a gap the emulators missed" in line and "none supported" in line
     else:
         assert result["verdict"] == "no_gap" and "the emulators' calibration error" in line
     plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
@@ -975,6 +981,57 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
         assert result["verdict"] == "unexplained" and "dem_refined" not in result
         assert f"{top}'s DEM runs do not fit it" in result["summary"]
         assert "do not fit it either" in result["summary"]
+
+
+@pytest.mark.parametrize("candidate_runs", ["fit", "inert"])
+def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_one(
+        tmp_path, library, monkeypatch, candidate_runs):
+    """As above, but no candidate's evidence is set: none is supported (the emulators fit the
+    lab with the baseline), so the top-ranked candidate's DEM runs decide
+    (detection_candidate): where they fit the lab it is named, where they carry the baseline's
+    tail whatever its magnitude ("inert") the gap stays unexplained; the rule itself names no
+    one where the detected diagnosis names a candidate already or has none. (Mutants: the
+    rule left out fails "fit"; the candidate named without its runs deciding fails
+    "inert".)"""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    def force(effect, p, u):
+        if effect is None or candidate_runs == "inert":
+            return family(u, p["k"], p["F_p"], p["soft"], c=0.3)
+        kw = {"c": p["c"]} if "c" in p else {"a": p["a"]}
+        return family(u, p["k"], p["F_p"], p["soft"], **kw)
+
+    seen = []
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    case = write_curves(tmp_path / "case.csv", lab(0))
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    det = result["dem_detection"]
+    top = result["candidates"][0]["name"]
+    assert det["detects"] and not any(c["supported"] for c in result["candidates"])
+    assert det["unsupported"] and det["candidate"] == top
+    assert (top, tuple(range(8, 18))) in seen
+    if candidate_runs == "fit":
+        assert det["explains"] and result["verdict"] == "explained" and result["best"] == top
+    else:
+        assert not det["explains"] and result["verdict"] == "unexplained"
+        assert result["best"] is None
+    d = pl.dem_detected(pl.diagnose(*_args_of(case, library)))
+    assert pl.detection_candidate(d) is (d.candidates[0] if d.best is None else None)
+    assert pl.detection_candidate(dataclasses.replace(d, best=top)) is None
+    assert pl.detection_candidate(dataclasses.replace(d, candidates=[])) is None
+
+
+def _args_of(case, library):
+    """(lab features, baseline emulator, candidate emulators) as diagnose_lab passes them."""
+    from cohesion_sa.gap.synth import read_lab
+
+    lib = EmulatorLibrary.load(library)
+    curves, offsets = read_lab(case, None)
+    return curves, lib.baseline, dict(lib.candidates)
 
 
 def test_a_dem_check_on_the_emulators_training_packings_is_refused():
