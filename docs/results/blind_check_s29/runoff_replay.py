@@ -1,7 +1,9 @@
 """Replay the stored diagnoses with a DEM runoff under the current rules (the refined runoff of
 session 29): each such lab diagnosed again as the blind check does (same effects, the library's
 store, so the check's runs are reused), old and new answer printed beside the truth.
-Usage: python runoff_replay.py OUTDIR [OUTDIR ...]  (blind-check output folders)."""
+With --detection first, the diagnoses replayed are those whose gap the DEM detection found and
+left "unexplained" (the detection's top-ranked candidate, session 29), not the runoffs.
+Usage: python runoff_replay.py [--detection] OUTDIR [OUTDIR ...]  (blind-check folders)."""
 
 import glob
 import json
@@ -20,11 +22,16 @@ from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab  # noqa: E402
 if __name__ == "__main__":
     lib_path = Path("runs/gap_library/library_quick.joblib")
     lib = EmulatorLibrary.load(lib_path)
-    for d0 in sys.argv[1:]:
+    args = sys.argv[1:]
+    detection = args[:1] == ["--detection"]
+    for d0 in args[1:] if detection else args:
         specs = {x["name"]: x for x in json.load(open(f"{d0}/specs.json"))}
         for f in sorted(glob.glob(f"{d0}/diagnoses/*/diagnosis.json")):
             old = json.load(open(f))
-            if "dem_runoff" not in old:
+            det = old.get("dem_detection") or {}
+            if detection and not (det.get("detects") and old["verdict"] == "unexplained"):
+                continue
+            if not detection and "dem_runoff" not in old:
                 continue
             t = time.time()
             name = f.split("/")[-2]
@@ -38,6 +45,10 @@ if __name__ == "__main__":
                 "truth": specs[case]["effect"], "mag": round(specs[case]["magnitude"], 3),
                 "old": [old["verdict"], old["best"]], "new": [new["verdict"], new["best"]],
                 "decided_by": run.get("decided_by"), "winner": run.get("winner"),
+                "detection": {k: new.get("dem_detection", {}).get(k)
+                              for k in ("candidate", "unsupported", "explains")},
+                "second_look": {k: new.get("dem_second_look", {}).get(k)
+                                for k in ("candidate", "p_after", "overturns")},
                 "refined_gap_before": run.get("refined_gap_before"),
                 "runs": [{k: (round(v, 4) if isinstance(v, float) else v) for k, v in r.items()}
                          for r in run.get("runs", [])],
