@@ -344,6 +344,8 @@ def _row(spec, variant, res) -> dict:
         "runoff_decided_by": runoff.get("decided_by", "check" if runoff else None),
         # the effect the shrink bar set aside (pipeline.closes_enough, session 28)
         "shrink_bar_candidate": (res.get("dem_shrink_bar") or {}).get("emulated_best"),
+        # the rule the named effect's DEM runs overruled (veto, refined clearance; session 29)
+        "overruled": (res.get("dem_overrule") or {}).get("rule"),
         "seconds": res.get("seconds"),
         "effects_tried": ",".join(res["effects_tried"]),
         "fractures_used": res.get("fractures_used", False),

@@ -800,21 +800,65 @@ def veto_power(diagnosis: Diagnosis, confirmation: Confirmation,
                            int(diagnosis.baseline.calibration.mask.sum()), level)
 
 
+OVERRULE_SHRINK = 0.5
+"""The named effect's DEM runs overrule the veto and the refined clearance
+(:func:`effect_runs_overrule`) where they fit the lab and close at least this share of the
+DEM baseline's gap."""
+
+
+def effect_runs_overrule(diagnosis: Diagnosis, confirmation: Confirmation | None) -> bool:
+    """Whether an "explained" answer's own DEM runs stand against the rules that take its gap
+    away because the baseline's DEM runs fit the lab (:func:`dem_veto`, and
+    :func:`refined_clearance` for the refined baseline): the named effect's check runs fit the
+    lab at the closing level, nearer than the baseline's (:func:`dem_settles`), and close at
+    least :data:`OVERRULE_SHRINK` of the DEM baseline's gap. Those rules read "the baseline's
+    runs do not miss the lab" as "no gap"; with K = 5 replicates a real gap of half a
+    replicate sd often does not reach p < 0.1, while the effect that makes it, run, removes it.
+    Seen on the stored blind sets 2049 - 2071 (sessions 16 - 29; each lab once, its newest
+    diagnosis): seven in-library labs whose right effect was named and then taken away, its
+    runs closing the DEM gap (2050 case022 viscosity 0.48 -> 0.10, p 0.41; 2062 case018 weak
+    plane 1.24 -> 0.16, p 0.51, cleared; 2068 case002 viscosity 0.48 -> 0.00, p 0.58; 2069
+    case023 0.45 -> 0.18, p 0.50; 2070 case015 0.23 -> 0.00, p 0.67, cleared; 2071 case010
+    0.30 -> 0.00, p 0.72, cleared; 2071 case018 0.61 -> 0.00, p 0.93), and no effect-free lab
+    named and then taken away at all; an imitator of a removed effect would be named in two
+    removed twins (2049 case005, 2071 case010: weak planes for a viscosity), whose "no gap"
+    was no right answer either. The risk is where the rules were built: in the early sets
+    (2028 - 2034, other libraries) two of the four effect-free labs named and then vetoed had
+    the named effect's runs closing a DEM gap of ~0.4 (2029 case010, 2032 case010): a
+    fresh-set question (docs/STATUS.md, #6 session 29)."""
+    if (confirmation is None or diagnosis.verdict != "explained"
+            or confirmation.gap_after is None):
+        return False
+    return (dem_settles(confirmation.gap_before, confirmation.gap_after, confirmation.p_after)
+            and bool(confirmation.shrink >= OVERRULE_SHRINK))
+
+
 def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None,
              power: float | None = None) -> Diagnosis:
     """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
     (:data:`CONFIRM_LEVEL`) though they could have (:data:`VETO_POWER`; ``power`` the check's,
-    :func:`veto_power` if None). A candidate supported while the baseline fits (strong
+    :func:`veto_power` if None), unless the named effect's own runs overrule it
+    (:func:`effect_runs_overrule`). A candidate supported while the baseline fits (strong
     evidence, :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
     if confirmation is None:
         return diagnosis
     if power is None:
         power = veto_power(diagnosis, confirmation)
-    if not vetoes(diagnosis.verdict, diagnosis.baseline.fits, confirmation.p_before,
-                  power=power):
+    if (not vetoes(diagnosis.verdict, diagnosis.baseline.fits, confirmation.p_before,
+                   power=power) or effect_runs_overrule(diagnosis, confirmation)):
         return diagnosis
     return dataclasses.replace(diagnosis, verdict="no_gap", best=None)
+
+
+def veto_overruled(diagnosis: Diagnosis, confirmation: Confirmation | None,
+                   power: float) -> bool:
+    """Whether the veto would have taken this answer's gap away but its named effect's DEM
+    runs overruled it (:func:`dem_veto`, :func:`effect_runs_overrule`)."""
+    return (confirmation is not None
+            and vetoes(diagnosis.verdict, diagnosis.baseline.fits, confirmation.p_before,
+                       power=power)
+            and effect_runs_overrule(diagnosis, confirmation))
 
 
 def dem_refutes(verdict: str, gap_before, gap_after, p_after, saturated: bool = False) -> bool:
@@ -1252,6 +1296,17 @@ def summary_text(result: dict) -> str:
                      f"{clear['p_before_refined']:.3g} >= {clear['level']:g}, gap "
                      f"{clear['gap_before_refined']:.2f}): the emulators' calibration error, "
                      "not a gap")
+    over = result.get("dem_overrule")
+    if over:  # right under the verdict: the named effect stands against that rule
+        base = (f"the DEM runs of the calibrated baseline do not miss the lab (p = "
+                f"{over['p_before']:.3g} >= {over['level']:g})" if over["rule"] == "veto" else
+                "the baseline recalibrated with its emulator corrected by the check's runs "
+                f"fits the lab on fresh packings (p = {over['p_before_refined']:.3g} >= "
+                f"{over['level']:g})")
+        lines.insert(1, f"{base}, but {over['emulated_best']}'s DEM runs fit it (p = "
+                     f"{over['p_after']:.3g}) closing {over['shrink']:.0%} of the DEM gap "
+                     f"({over['gap_before']:.2f} -> {over['gap_after']:.2f}; at least "
+                     f"{over['bar']:.0%} asked): they overrule the {over['rule']}")
     short = result.get("dem_shrink_bar")
     if short:  # right under the verdict: the lines below show the effect and its shrinks
         refined = ("" if short["shrink_refined"] is None else
@@ -1317,7 +1372,8 @@ def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
 
 
 def refined_clearance(diagnosis: Diagnosis, refinement: Refinement | None,
-                      detection: dict | None = None) -> dict | None:
+                      detection: dict | None = None,
+                      confirmation: Confirmation | None = None) -> dict | None:
     """An "explained" answer to a gap the emulators saw falls to "no gap" when the refined
     baseline -- recalibrated with its emulator conditioned on the DEM check's runs and run on
     fresh packings (:func:`refine`) -- fits the lab at :data:`CONFIRM_LEVEL`: corrected for the
@@ -1334,13 +1390,17 @@ def refined_clearance(diagnosis: Diagnosis, refinement: Refinement | None,
     runs shrank the gap by 0.01 - 0.08 -- and no right answer. Fresh set 2058 (session 21) gave
     it nothing to clear: no false alarm, and its right answers' refined baselines missed the lab
     at p <= 0.01 (2057's at <= 0.004), two orders below the level the false alarms passed by
-    (0.88 - 0.89). Adopted in session 21."""
+    (0.88 - 0.89). Adopted in session 21. Where the named effect's DEM check runs (the
+    ``confirmation``) fit the lab closing half of the DEM gap, they overrule it
+    (:func:`effect_runs_overrule`, session 29; those false alarms' runs closed 1 - 8 %): the
+    record then carries ``overruled`` True and the answer stands."""
     if (diagnosis.verdict != "explained" or refinement is None
             or (detection is not None and detection.get("detects"))
             or not bool(refinement.p_before >= CONFIRM_LEVEL)):
         return None
     return {"emulated_best": diagnosis.best, "gap_before_refined": float(refinement.gap_before),
-            "p_before_refined": float(refinement.p_before), "level": CONFIRM_LEVEL}
+            "p_before_refined": float(refinement.p_before), "level": CONFIRM_LEVEL,
+            "overruled": effect_runs_overrule(diagnosis, confirmation)}
 
 
 def _settles(refinement: Refinement | None) -> bool:
@@ -1496,7 +1556,16 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     refined = (second if second is not None else
                refined_of(d, refined_seeds) if conf is not None and refine_runs else None)
     refuted = d is not vetoed
-    cleared = refined_clearance(d, refined, detection)
+    cleared = refined_clearance(d, refined, detection, conf)
+    overrule = None
+    if cleared is not None and cleared["overruled"]:
+        overrule, cleared = {"rule": "refined clearance", **cleared}, None
+    elif conf is not None and veto_overruled(settled, conf, power):
+        overrule = {"rule": "veto", "emulated_best": settled.best, "p_before": conf.p_before,
+                    "level": CONFIRM_LEVEL, "power": power}
+    if overrule is not None:
+        overrule.update(gap_before=conf.gap_before, gap_after=conf.gap_after,
+                        p_after=conf.p_after, shrink=conf.shrink, bar=OVERRULE_SHRINK)
     if cleared is not None:
         d = dataclasses.replace(d, verdict="no_gap", best=None)
     # an effect whose DEM runs close less than SHRINK_BAR of the gap, first or refined, is no
@@ -1530,6 +1599,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                               "power": power}
     if cleared is not None:
         result["dem_refined_clearance"] = cleared
+    if overrule is not None:
+        result["dem_overrule"] = overrule
     if short is not None:
         result["dem_shrink_bar"] = short
     if refuted:

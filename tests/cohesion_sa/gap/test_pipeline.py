@@ -614,15 +614,24 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     assert result["dem_confirmation"]["gap_after"] is None
     assert "they do not (p = 0.002" in result["summary"].splitlines()[1]
     assert (tmp_path / "miss" / "overlay.png").stat().st_size > 10_000
-    # the arbiter's runs fit, but the baseline's do not miss the lab (p 0.4): the veto has the
-    # last word, and its record keeps what the emulators said ("unexplained"), not the arbiter
-    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 0.3, curves, 0.1,
+    # the arbiter's runs fit closing a third of the DEM gap, but the baseline's do not miss the
+    # lab (p 0.4): the veto has the last word, and its record keeps what the emulators said
+    # ("unexplained"), not the arbiter
+    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 0.3, curves, 0.2,
                                                             0.4, 0.8)))
     monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.95)  # a check that could see it
     result = diagnose_lab(case, lib, confirm_runs=True)
     assert result["verdict"] == "no_gap" and result["dem_arbiter"]["explains"] is True
     assert result["dem_veto"]["emulated_verdict"] == "unexplained"
-    assert result["dem_veto"]["emulated_best"] is None
+    assert result["dem_veto"]["emulated_best"] is None and "dem_overrule" not in result
+    # closing two thirds of it, they overrule the veto (effect_runs_overrule)
+    monkeypatch.setattr(pl, "confirm", stub(pl.Confirmation((0, 1), curves, 0.3, curves, 0.1,
+                                                            0.4, 0.8)))
+    result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
+    assert result["verdict"] == "explained" and result["best"] == "residual"
+    assert "dem_veto" not in result and result["dem_overrule"]["rule"] == "veto"
+    assert result["dem_overrule"]["shrink"] == pytest.approx(2 / 3)
+    assert "they overrule the veto" in result["summary"]
     # without the DEM check nothing is arbitrated: the emulated answer stands
     result = diagnose_lab(case, lib, confirm_runs=False)
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
@@ -829,15 +838,45 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
                                                         ("residual", tuple(range(8, 18)))}
 
 
+def test_the_named_effects_dem_runs_overrule_a_veto_only_where_they_fit_closing_half_the_gap():
+    """effect_runs_overrule on the figures of the blind sets: 2071 case018 (viscosity, DEM gap
+    0.61 -> 0.00, p 0.93) and 2069 case023 (0.45 -> 0.18, p 0.50: 60 %) overrule; a false alarm
+    of 2055 - 2057 whose named effect's runs closed 8 % does not, nor runs that close the gap
+    but miss the lab (p < CLOSE_LEVEL), nor an answer that names nothing or has no runs after.
+    (Mutants: the bar at 0.6 or above fails 2069 case023; no p asked fails the third.)"""
+    from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
+    from cohesion_sa.gap.pipeline import OVERRULE_SHRINK, Confirmation, effect_runs_overrule
+
+    assert OVERRULE_SHRINK == 0.5
+    d = Diagnosis("explained", "viscosity", ModelFit("baseline", None, 0.001, {}, 0.9), [])
+
+    def conf(before, after, p_after):
+        return Confirmation((8, 9), [], before, [], after, 0.13, p_after)
+
+    assert effect_runs_overrule(d, conf(0.612, 0.0, 0.932))
+    assert effect_runs_overrule(d, conf(0.449, 0.180, 0.495))
+    assert not effect_runs_overrule(d, conf(0.50, 0.46, 0.30))
+    assert not effect_runs_overrule(d, conf(0.9, 0.1, 0.04))
+    assert not effect_runs_overrule(d, conf(0.5, None, float("nan")))
+    assert not effect_runs_overrule(d, None)
+    import dataclasses
+
+    assert not effect_runs_overrule(dataclasses.replace(d, verdict="unexplained", best=None),
+                                    conf(0.612, 0.0, 0.932))
+
+
+@pytest.mark.parametrize("overrule", [False, True])
 def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path, library,
-                                                                         monkeypatch):
+                                                                         monkeypatch, overrule):
     """pipeline.refined_clearance, wired: the lab carries a residual tail, the emulators name
     residual and the DEM check's baseline runs (packings 8..17) miss the lab, but the
     baseline's runs on the refinement's fresh packings (18..27) fit it (the stub gives them the
     lab's own curve): the gap was the first runs' error, so the answer is "no gap", with the
-    clearance in the report and the detection limits of a "no gap". Where the refined
-    baseline misses too, the answer stands (test_diagnose_lab_refines_an_explained_answer_on_
-    fresh_packings)."""
+    clearance in the report and the detection limits of a "no gap" -- with the overrule's bar
+    set out of reach. residual's own check runs carry the tail and fit the lab, closing the
+    DEM gap: at the bar of 0.5 they overrule the clearance (effect_runs_overrule) and residual
+    stands. Where the refined baseline misses too, the answer stands
+    (test_diagnose_lab_refines_an_explained_answer_on_fresh_packings)."""
     import cohesion_sa.gap.pipeline as pl
 
     from .test_diagnose import family
@@ -851,13 +890,24 @@ def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
 
     monkeypatch.setattr(pl, "_dem_runs", runs)
+    if not overrule:
+        monkeypatch.setattr(pl, "OVERRULE_SHRINK", 1.01)  # no runs close more than the gap
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           out_dir=tmp_path / "out")
     assert result["first_check"] == {"verdict": "explained", "best": "residual"}
     assert result["dem_confirmation"]["p_before"] < pl.CONFIRM_LEVEL  # the check saw the gap
+    if overrule:
+        over = result["dem_overrule"]
+        assert over["rule"] == "refined clearance" and over["p_before_refined"] >= 0.1
+        assert over["shrink"] >= pl.OVERRULE_SHRINK and over["p_after"] >= pl.CLOSE_LEVEL
+        assert "dem_refined_clearance" not in result
+        assert result["verdict"] == "explained" and result["best"] == "residual"
+        assert "they overrule the refined clearance" in result["summary"]
+        return
     clear = result["dem_refined_clearance"]
     assert clear["emulated_best"] == "residual" and clear["p_before_refined"] >= pl.CONFIRM_LEVEL
+    assert clear["overruled"] is False and "dem_overrule" not in result
     assert result["dem_refined"]["p_before"] == clear["p_before_refined"]
     assert result["verdict"] == "no_gap" and result["best"] is None
     assert "detection_limits" in result and "dem_refuted" not in result
