@@ -3,7 +3,10 @@ session 29): each such lab diagnosed again as the blind check does (same effects
 store, so the check's runs are reused), old and new answer printed beside the truth.
 With --detection first, the diagnoses replayed are those whose gap the DEM detection found and
 left "unexplained" (the detection's top-ranked candidate, session 29), not the runoffs.
-Usage: python runoff_replay.py [--detection] OUTDIR [OUTDIR ...]  (blind-check folders)."""
+With --overrule first, those answered "no gap" after a named effect's DEM runs (the veto or
+the refined clearance took it away; the overrule of session 29).
+Usage: python runoff_replay.py [--detection|--overrule] OUTDIR [OUTDIR ...]  (blind-check
+folders)."""
 
 import glob
 import json
@@ -23,15 +26,19 @@ if __name__ == "__main__":
     lib_path = Path("runs/gap_library/library_quick.joblib")
     lib = EmulatorLibrary.load(lib_path)
     args = sys.argv[1:]
-    detection = args[:1] == ["--detection"]
-    for d0 in args[1:] if detection else args:
+    mode = args[0] if args[:1] in (["--detection"], ["--overrule"]) else "--runoff"
+    detection = mode == "--detection"
+    for d0 in args if mode == "--runoff" else args[1:]:
         specs = {x["name"]: x for x in json.load(open(f"{d0}/specs.json"))}
         for f in sorted(glob.glob(f"{d0}/diagnoses/*/diagnosis.json")):
             old = json.load(open(f))
             det = old.get("dem_detection") or {}
             if detection and not (det.get("detects") and old["verdict"] == "unexplained"):
                 continue
-            if not detection and "dem_runoff" not in old:
+            named_runs = (old.get("dem_confirmation") or {}).get("gap_after") is not None
+            if mode == "--overrule" and not (old["verdict"] == "no_gap" and named_runs):
+                continue
+            if mode == "--runoff" and "dem_runoff" not in old:
                 continue
             t = time.time()
             name = f.split("/")[-2]
@@ -47,6 +54,7 @@ if __name__ == "__main__":
                 "decided_by": run.get("decided_by"), "winner": run.get("winner"),
                 "detection": {k: new.get("dem_detection", {}).get(k)
                               for k in ("candidate", "unsupported", "explains")},
+                "overrule": new.get("dem_overrule"),
                 "second_look": {k: new.get("dem_second_look", {}).get(k)
                                 for k in ("candidate", "p_after", "overturns")},
                 "refined_gap_before": run.get("refined_gap_before"),
