@@ -445,8 +445,13 @@ first runs had named wrong closed 100 %, 53 % and 100 % of the refined gap (thre
 whose refined runs settled (2066 case011 removed: viscosity for a weak plane, p 0.10) closed
 28 %, and the wrong rivals next to a right answer 12 - 40 %. On these fourteen: top-1 +3, no
 "unexplained when removed" lost; without the bar the imitator takes the name (-1). The margin
-is thin at the bar (2067 case007: the weak plane 53 % against viscosity's 49.5 %): a fresh-set
-figure, not a settled one."""
+is thin at the bar (2067 case007: the weak plane 53 % against viscosity's 49.5 %). On the fresh
+sets after the rule (session 29): 2070 case009's weak plane named (its refined runs 100 %, p
+0.83, against viscosity's 40 %), 2072 case019's residual (100 %, p 0.77, against the Weibull's
+41 %), and one right answer lost: 2072 case023, a viscosity whose refined runs moved away
+(-35 %, p 0.0015) while the weak plane's closed 69 % (p 0.26) -- the first runs had named
+viscosity (p 0.056 against 0.013). +2 / -1 there; a higher bar (0.75) would have kept that
+one and lost 2067 case007: not chosen on the set it would be tuned to."""
 
 
 def runoff_winner(runs: Sequence[dict], gap_before: float,
@@ -739,8 +744,9 @@ def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
     settle (DEM p 0.14 and 0.076, refined 0.69 and 0.83), both imitators of their removed twins
     miss (a residual cohesion and a viscosity: p 0.0002 and 0.010, refined 0.0045 and 0.011);
     an effect-free lab whose baseline the detection had kept missing (2069 case021, a false
-    alarm "unexplained" either way) gets viscosity named (p 0.15). Few labs: a fresh-set
-    question."""
+    alarm "unexplained" either way) gets viscosity named (p 0.15). Fresh set 2071 replayed
+    with the rule: its one such lab, a removed twin, had the Weibull tried, whose runs missed
+    (refined p 0.00075): "unexplained" kept. Few labs."""
     if detected.best is not None or not detected.candidates:
         return None
     return detected.candidates[0]
@@ -824,8 +830,13 @@ def effect_runs_overrule(diagnosis: Diagnosis, confirmation: Confirmation | None
     removed twins (2049 case005, 2071 case010: weak planes for a viscosity), whose "no gap"
     was no right answer either. The risk is where the rules were built: in the early sets
     (2028 - 2034, other libraries) two of the four effect-free labs named and then vetoed had
-    the named effect's runs closing a DEM gap of ~0.4 (2029 case010, 2032 case010): a
-    fresh-set question (docs/STATUS.md, #6 session 29)."""
+    the named effect's runs closing a DEM gap of ~0.4 (2029 case010, 2032 case010). Replayed
+    on the fresh sets 2068 - 2072 (docs/results/blind_check_s29/overrule_replay_*.jsonl): five
+    viscosity labs named right that were "no gap" (2068 case002, 2069 case023, 2070 case015,
+    2071 case010 and case018), one removed twin named residual instead of "no gap" (2071
+    case010), nothing else moved; fresh set 2073 run with it: one more (case014, a viscosity
+    whose refined baseline fitted at p >= 0.1), no effect-free lab named (docs/STATUS.md, #6
+    session 29)."""
     if (confirmation is None or diagnosis.verdict != "explained"
             or confirmation.gap_after is None):
         return False
