@@ -451,7 +451,10 @@ sets after the rule (session 29): 2070 case009's weak plane named (its refined r
 41 %), and one right answer lost: 2072 case023, a viscosity whose refined runs moved away
 (-35 %, p 0.0015) while the weak plane's closed 69 % (p 0.26) -- the first runs had named
 viscosity (p 0.056 against 0.013). +2 / -1 there; a higher bar (0.75) would have kept that
-one and lost 2067 case007: not chosen on the set it would be tuned to."""
+one and lost 2067 case007: not chosen on the set it would be tuned to. 2074 case009 then
+showed the refined runs alone ranking two eligible runners by a hair (a viscosity lost to the
+weak plane, 0.46 against 0.47): the ranking among the eligible takes both blocks of runs since
+(:func:`runoff_winner`), which names it and changes no other of the seventeen runoffs."""
 
 
 def runoff_winner(runs: Sequence[dict], gap_before: float,
@@ -462,8 +465,12 @@ def runoff_winner(runs: Sequence[dict], gap_before: float,
 
     Refined first: among the runners whose refined runs settle the refined baseline's gap
     (``refined_gap_before``; :func:`dem_settles`) and close at least
-    :data:`RUNOFF_REFINED_SHRINK` of it, the nearest (smallest refined gap after, the larger
-    refined p on a tie) takes the name, ``decided_by`` "refined". Without such a runner the
+    :data:`RUNOFF_REFINED_SHRINK` of it, the nearest by both blocks of its runs (the smallest
+    sum of its first and refined gaps after, the larger sum of their p on a tie) takes the
+    name, ``decided_by`` "refined": the refined runs say who may take it, and two independent
+    blocks of DEM runs say more than the second alone where refined runs come out alike (blind
+    set 2074 case009, a viscosity: refined 0.47 against the weak plane's 0.46, first runs 0.35
+    against 0.74). Without such a runner the
     check's first runs decide (``decided_by`` "check"): the nearest of the named one and the
     rivals whose runs settle the check's gap (``gap_before``), so the named one stays unless a
     rival's runs fit the lab and come nearer. ``min`` keeps the first of equals: the emulators'
@@ -477,7 +484,8 @@ def runoff_winner(runs: Sequence[dict], gap_before: float,
 
     refined = [r for r in runs if shrinks_enough(r)]
     if refined:
-        win = min(refined, key=lambda r: (r["refined_gap_after"], -r["refined_p_after"]))
+        win = min(refined, key=lambda r: (r["gap_after"] + r["refined_gap_after"],
+                                          -(r["p_after"] + r["refined_p_after"])))
         return win["candidate"], "refined"
     eligible = [runs[0], *(r for r in runs[1:]
                            if dem_settles(gap_before, r["gap_after"], r["p_after"]))]
@@ -1195,8 +1203,9 @@ def runoff_line(runoff: dict) -> str:
             + ": " + "; ".join(figures(r) for r in runoff["runs"]) + "; ")
     win = runoff["winner"]
     if runoff.get("decided_by") == "refined":
-        return head + (f"{win}'s refined runs fit the lab, nearest, closing at least "
-                       f"{runoff['refined_bar']:.0%} of the gap: {win} named")
+        return head + (f"{win}'s refined runs fit the lab closing at least "
+                       f"{runoff['refined_bar']:.0%} of the gap, and its two blocks of runs come "
+                       f"nearest of those that do: {win} named")
     lead = (f"no runner's refined runs fit the lab closing {runoff['refined_bar']:.0%} of the "
             "gap, so the first runs decide: " if refined else "")
     return head + lead + (

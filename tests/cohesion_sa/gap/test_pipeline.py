@@ -1236,8 +1236,9 @@ def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refine
     case007: 0.46 p 0.28 against 0.50 p 0.25, baseline 0.98 -- closing 53 % against 49.5 %);
     the imitator that settles closing 28 % of the gap does not (2066 case011 removed:
     viscosity 0.63 p 0.10, baseline 0.87), so the first runs decide and the named one stays;
-    where no runner is refined, or none settles, the first runs' rule stands as it was.
-    (Mutants: a bar of 0.25, refined runs ignored, or the larger refined gap taken.)"""
+    where no runner is refined, or none settles, the first runs' rule stands as it was; among
+    eligible runners both blocks of runs rank them. (Mutants: a bar of 0.25, refined runs
+    ignored, the larger gap taken, or the refined runs alone ranking.)"""
     from cohesion_sa.gap.pipeline import RUNOFF_REFINED_SHRINK, runoff_winner
 
     assert RUNOFF_REFINED_SHRINK == 0.5
@@ -1250,12 +1251,18 @@ def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refine
     imitator = [_runner("weibull", 1.114, 0.0060, 1.004, 0.0120),
                 _runner("viscosity", 1.006, 0.0115, 0.625, 0.1007)]
     assert runoff_winner(imitator, 1.2, 0.871) == ("weibull", "check")
-    # both settle and close half: the nearer refined runs (2064 case016: residual 0.14 p 0.55
-    # against the Weibull's 0.66 p 0.18, baseline 2.88) -- the named one's too
+    # both settle and close half: the nearer by both blocks of runs (2064 case016: residual
+    # 0.83 + 0.14 against the Weibull's 1.14 + 0.66, baseline 2.88) -- the named one's too
     both = [_runner("residual", 0.830, 0.0957, 0.140, 0.5459),
             _runner("weibull", 1.144, 0.0205, 0.656, 0.1767)]
     assert runoff_winner(both, 1.5, 2.882) == ("residual", "refined")
     assert runoff_winner(both[::-1], 1.5, 2.882) == ("residual", "refined")
+    # refined runs alike, first runs apart: the first runs count too (2074 case009: viscosity
+    # 0.35 + 0.47 against the weak plane's 0.74 + 0.46, refined baseline 1.12)
+    alike = [_runner("viscosity", 0.35, 0.342, 0.47, 0.233),
+             _runner("weak_plane", 0.74, 0.0712, 0.46, 0.239)]
+    assert runoff_winner(alike, 0.92, 1.12) == ("viscosity", "refined")
+    assert runoff_winner(alike[::-1], 0.92, 1.12) == ("viscosity", "refined")
     # closing more than half but missing the lab (p < CLOSE_LEVEL) is no refined answer
     miss = [_runner("viscosity", 0.5, 0.2, 0.9, 0.2), _runner("weak_plane", 0.4, 0.3, 0.2, 0.04)]
     assert runoff_winner(miss, 1.0, 1.0) == ("weak_plane", "check")
@@ -1330,7 +1337,7 @@ def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, li
     assert result["dem_refined"]["seeds"] == list(refined)
     assert seen.count((None, refined)) == 1
     assert seen.count(("rounding", refined)) == 1 and seen.count(("residual", refined)) == 1
-    assert "rounding's refined runs fit the lab" in result["summary"]
+    assert "rounding's refined runs fit the lab closing at least 50%" in result["summary"]
     seen.clear()
     plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
     assert plain["dem_runoff"]["decided_by"] == "check"
