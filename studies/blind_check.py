@@ -458,8 +458,10 @@ def cleared_by_refined_baseline(row, marginal_only: bool = True) -> bool:
 
     p_check, p_refined = num("p_before_dem"), num("p_before_refined")
     marginal = GAP_LEVEL <= p_check < CONFIRM_LEVEL
+    # the named effect's DEM runs overruled the clearance (pipeline.effect_runs_overrule)
+    overruled = "refined clearance" in str(row.get("overruled") or "")
     return bool(row["verdict"] == "explained" and (marginal or not marginal_only)
-                and p_refined >= CONFIRM_LEVEL)
+                and p_refined >= CONFIRM_LEVEL and not overruled)
 
 
 def refined_clearance_scores(rows, marginal_only: bool = True) -> dict:
@@ -579,6 +581,7 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         closes_enough,
         dem_check_power,
         dem_refutes,
+        overrules,
         refuted_verdict,
         vetoes,
     )
@@ -610,6 +613,11 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     if (det.get("detects") and det.get("candidate") and not det.get("explains")
             and second != det["candidate"] and ev == "explained" and eb == det["candidate"]):
         ev, eb = "unexplained", None  # a DEM-detected gap its candidate's DEM runs missed
+    if (det.get("detects") and det.get("unsupported") and ev == "unexplained"
+            and (det.get("explains") or second == det["candidate"])):
+        # the detection's top-ranked candidate, none supported (pipeline.detection_candidate),
+        # whose DEM runs (or their second look) settled the gap
+        ev, eb = "explained", det["candidate"]
     conf = res.get("dem_confirmation") or {}
     confirmed = (arbiter["candidate"] if arbiter and (arbiter.get("explains")
                                                       or second == arbiter["candidate"])
@@ -621,7 +629,11 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
         res["dem_confirmation"] = conf
     fits = res["baseline"]["p_value"] >= GAP_LEVEL
-    if veto_level is not None and conf and vetoes(
+    # the named effect's own DEM runs overrule the veto (pipeline.effect_runs_overrule, session
+    # 29; applied also to diagnoses made before it)
+    overruled = (ev == "explained" and bool(conf) and conf.get("gap_after") is not None
+                 and overrules(conf.get("gap_before"), conf["gap_after"], conf.get("p_after")))
+    if veto_level is not None and conf and not overruled and vetoes(
             ev, fits, conf.get("p_before"), veto_level,
             power=dem_check_power(res["gap_before"], res["replicates"], len(conf["seeds"]),
                                   len(res["baseline"]["features"]), veto_level)):

@@ -740,9 +740,11 @@ def dem_detection(diagnosis: Diagnosis, confirmation: Confirmation, library: Emu
 
 def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
     """The candidate whose DEM runs are tried for a gap only the DEM saw (:func:`dem_detected`)
-    where no candidate is supported there and closes: the top-ranked one (by likelihood ratio),
-    None without candidates or where ``detected`` names one already. The emulators fitted the
-    lab with the baseline, so no candidate's likelihood ratio can rise far above its null's:
+    where no candidate is supported there: the top-ranked one (by likelihood ratio); None
+    without candidates, where ``detected`` names one already, or where a candidate is supported
+    that does not close (the rule was measured on labs with none supported). The emulators
+    fitted the lab with the baseline, so no candidate's likelihood ratio can rise far above its
+    null's:
     their support, asked at :data:`cohesion_sa.gap.diagnose.EXPLAIN_LEVEL`, is what these gaps
     rarely have (the right weak planes of blind set 2068 case017 and case020: evidence p 0.21
     and 0.018), and the DEM runs decide as for a supported one (:func:`dem_settles`, with the
@@ -755,7 +757,8 @@ def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
     alarm "unexplained" either way) gets viscosity named (p 0.15). Fresh set 2071 replayed
     with the rule: its one such lab, a removed twin, had the Weibull tried, whose runs missed
     (refined p 0.00075): "unexplained" kept. Few labs."""
-    if detected.best is not None or not detected.candidates:
+    if (detected.best is not None or not detected.candidates
+            or any(c.supported for c in detected.candidates)):
         return None
     return detected.candidates[0]
 
@@ -848,8 +851,14 @@ def effect_runs_overrule(diagnosis: Diagnosis, confirmation: Confirmation | None
     if (confirmation is None or diagnosis.verdict != "explained"
             or confirmation.gap_after is None):
         return False
-    return (dem_settles(confirmation.gap_before, confirmation.gap_after, confirmation.p_after)
-            and bool(confirmation.shrink >= OVERRULE_SHRINK))
+    return overrules(confirmation.gap_before, confirmation.gap_after, confirmation.p_after)
+
+
+def overrules(gap_before, gap_after, p_after) -> bool:
+    """:func:`effect_runs_overrule`'s test on the DEM check's figures: the named effect's runs
+    settle the gap (:func:`dem_settles`) and close at least :data:`OVERRULE_SHRINK` of it."""
+    return (gap_before is not None and dem_settles(gap_before, gap_after, p_after)
+            and bool(shrink_of(gap_before, gap_after) >= OVERRULE_SHRINK))
 
 
 def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None,
@@ -1317,13 +1326,17 @@ def summary_text(result: dict) -> str:
                      f"{clear['gap_before_refined']:.2f}): the emulators' calibration error, "
                      "not a gap")
     over = result.get("dem_overrule")
-    if over:  # right under the verdict: the named effect stands against that rule
-        base = (f"the DEM runs of the calibrated baseline do not miss the lab (p = "
-                f"{over['p_before']:.3g} >= {over['level']:g})" if over["rule"] == "veto" else
-                "the baseline recalibrated with its emulator corrected by the check's runs "
-                f"fits the lab on fresh packings (p = {over['p_before_refined']:.3g} >= "
-                f"{over['level']:g})")
-        lines.insert(1, f"{base}, but {over['emulated_best']}'s DEM runs fit it (p = "
+    if over:  # right under the verdict: the named effect stands against those rules
+        said = []
+        if "veto" in over["rules"]:
+            said.append(f"the DEM runs of the calibrated baseline do not miss the lab (p = "
+                        f"{over['p_before']:.3g} >= {over['level']:g})")
+        if "refined clearance" in over["rules"]:
+            said.append("the baseline recalibrated with its emulator corrected by the check's "
+                        f"runs fits the lab on fresh packings (p = "
+                        f"{over['p_before_refined']:.3g} >= {over['level_refined']:g})")
+        base = " and ".join(said)
+        lines.insert(1, f"{base}, but {over['candidate']}'s DEM runs fit it (p = "
                      f"{over['p_after']:.3g}) closing {over['shrink']:.0%} of the DEM gap "
                      f"({over['gap_before']:.2f} -> {over['gap_after']:.2f}; at least "
                      f"{over['bar']:.0%} asked): they overrule the {over['rule']}")
@@ -1577,15 +1590,24 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                refined_of(d, refined_seeds) if conf is not None and refine_runs else None)
     refuted = d is not vetoed
     cleared = refined_clearance(d, refined, detection, conf)
-    overrule = None
+    # the rules the named effect's DEM runs overruled (effect_runs_overrule): the veto, the
+    # refined clearance, or both
+    overrule = {"rules": [], "candidate": d.best}
+    if conf is not None and veto_overruled(settled, conf, power):
+        overrule.update(p_before=conf.p_before, level=CONFIRM_LEVEL, power=power)
+        overrule["rules"].append("veto")
     if cleared is not None and cleared["overruled"]:
-        overrule, cleared = {"rule": "refined clearance", **cleared}, None
-    elif conf is not None and veto_overruled(settled, conf, power):
-        overrule = {"rule": "veto", "emulated_best": settled.best, "p_before": conf.p_before,
-                    "level": CONFIRM_LEVEL, "power": power}
-    if overrule is not None:
-        overrule.update(gap_before=conf.gap_before, gap_after=conf.gap_after,
-                        p_after=conf.p_after, shrink=conf.shrink, bar=OVERRULE_SHRINK)
+        overrule.update(p_before_refined=cleared["p_before_refined"],
+                        gap_before_refined=cleared["gap_before_refined"],
+                        level_refined=cleared["level"])
+        overrule["rules"].append("refined clearance")
+        cleared = None
+    if overrule["rules"]:
+        overrule.update(rule=" and ".join(overrule["rules"]), gap_before=conf.gap_before,
+                        gap_after=conf.gap_after, p_after=conf.p_after, shrink=conf.shrink,
+                        bar=OVERRULE_SHRINK)
+    else:
+        overrule = None
     if cleared is not None:
         d = dataclasses.replace(d, verdict="no_gap", best=None)
     # an effect whose DEM runs close less than SHRINK_BAR of the gap, first or refined, is no

@@ -542,3 +542,54 @@ def test_rescoring_applies_the_shrink_bar_also_to_older_diagnoses(shrink, refine
     moved = blind.at_levels(new, 0.1, None, 0.3)
     assert (moved["verdict"], moved["best"]) == ("explained", "weibull")
     assert "dem_shrink_bar" not in moved
+
+
+def test_rescoring_lets_the_named_effects_runs_overrule_the_veto():
+    """pipeline.effect_runs_overrule in the rescoring: a diagnosis vetoed before the rule (K20,
+    the check could see the gap; DEM p_before 0.15 >= 0.1) whose named viscosity's runs fit
+    the lab (p 0.5) closing 0.8 -> 0.2 of the DEM gap is "explained" again; closing only
+    0.8 -> 0.6 it stays vetoed; a diagnosis written with the rule (``dem_overrule``) rescores
+    to its own answer. (Mutant: the rescoring's veto without the overrule fails the first.)"""
+    veto = {"emulated_verdict": "explained", "emulated_best": "viscosity"}
+    old = _result("no_gap", None, 0.001, 0.15, 0.5, veto=veto)
+    old["dem_confirmation"].update(gap_before=0.8, gap_after=0.2, shrink=0.75)
+    out = blind.at_levels(old, 0.1)
+    assert (out["verdict"], out["best"]) == ("explained", "viscosity")
+    short = _result("no_gap", None, 0.001, 0.15, 0.5, veto=veto)
+    short["dem_confirmation"].update(gap_before=0.8, gap_after=0.6, shrink=0.25)
+    assert blind.at_levels(short, 0.1)["verdict"] == "no_gap"
+    new = _result("explained", "viscosity", 0.001, 0.15, 0.5)
+    new["dem_confirmation"].update(gap_before=0.8, gap_after=0.2, shrink=0.75)
+    new["dem_overrule"] = {"rules": ["veto"], "rule": "veto", "candidate": "viscosity"}
+    assert blind.at_levels(new, 0.1)["best"] == "viscosity"
+
+
+def test_rescoring_keeps_the_detections_unsupported_candidate():
+    """A DEM-detected gap (the emulators fitted the lab) whose top-ranked candidate, none
+    supported, the detection tried (pipeline.detection_candidate) and whose runs fitted: the
+    rescoring at the diagnosis' own levels and at another emulated closing level keeps it named;
+    where its runs missed, "unexplained". (Mutant: the rescoring's emulated answer alone, which
+    knows no unsupported candidate, fails the first.)"""
+    res = _result("explained", "weak_plane", 0.3, 0.03, 0.14, k=5, gap=0.3,
+                  candidates=[("weak_plane", False, 0.77), ("viscosity", False, 0.5)])
+    res["dem_confirmation"].update(gap_before=0.75, gap_after=0.47, shrink=0.38)
+    res["dem_detection"] = {"detects": True, "candidate": "weak_plane", "unsupported": True,
+                            "explains": True, "p_before": 0.03, "p_refined": 0.017}
+    for fit_level in (None, 0.05):
+        out = blind.at_levels(res, 0.1, None, fit_level)
+        assert (out["verdict"], out["best"]) == ("explained", "weak_plane")
+    missed = {**res, "verdict": "unexplained", "best": None,
+              "dem_detection": {**res["dem_detection"], "explains": False}}
+    assert blind.at_levels(missed, 0.1, None, 0.05)["verdict"] == "unexplained"
+
+
+def test_the_clearance_side_score_leaves_an_overruled_clearance_alone():
+    """cleared_by_refined_baseline (the side score) does not clear an answer whose named
+    effect's runs overruled the refined clearance (cases.csv ``overruled``)."""
+    row = {"verdict": "explained", "p_before_dem": "0.02", "p_before_refined": "0.3",
+           "overruled": ""}
+    assert blind.cleared_by_refined_baseline(row, marginal_only=False)
+    row["overruled"] = "refined clearance"
+    assert not blind.cleared_by_refined_baseline(row, marginal_only=False)
+    row["overruled"] = "veto and refined clearance"
+    assert not blind.cleared_by_refined_baseline(row, marginal_only=False)

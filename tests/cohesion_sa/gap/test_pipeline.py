@@ -1040,7 +1040,8 @@ def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_o
     lab with the baseline), so the top-ranked candidate's DEM runs decide
     (detection_candidate): where they fit the lab it is named, where they carry the baseline's
     tail whatever its magnitude ("inert") the gap stays unexplained; the rule itself names no
-    one where the detected diagnosis names a candidate already or has none. (Mutants: the
+    one where the detected diagnosis names a candidate already, has none, or holds a supported
+    one that does not close. (Mutants: the
     rule left out fails "fit"; the candidate named without its runs deciding fails
     "inert".)"""
     import dataclasses
@@ -1070,9 +1071,16 @@ def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_o
         assert not det["explains"] and result["verdict"] == "unexplained"
         assert result["best"] is None
     d = pl.dem_detected(pl.diagnose(*_args_of(case, library)))
-    assert pl.detection_candidate(d) is (d.candidates[0] if d.best is None else None)
+    assert d.best is None and not any(c.supported for c in d.candidates)
+    assert pl.detection_candidate(d) is d.candidates[0]
     assert pl.detection_candidate(dataclasses.replace(d, best=top)) is None
     assert pl.detection_candidate(dataclasses.replace(d, candidates=[])) is None
+    # a supported candidate that does not close: not this rule's case (none supported)
+    held = [dataclasses.replace(d.candidates[-1], evidence_p=0.001,
+                                fit=dataclasses.replace(d.candidates[-1].fit, p_value=0.001)),
+            *d.candidates[:-1]]
+    assert held[0].supported and pl.detection_candidate(
+        dataclasses.replace(d, candidates=held)) is None
 
 
 def _args_of(case, library):
