@@ -573,6 +573,16 @@ def second_look_candidate(res: dict) -> str | None:
     return look["candidate"] if ok else None
 
 
+def _note_overrule(res: dict, rule: str, candidate) -> None:
+    """Add ``rule`` to the rules the record says the named effect's DEM runs overruled
+    (``dem_overrule``, as pipeline.diagnose_lab writes it: "veto", "refined clearance" or both
+    joined by " and "), keeping those it names already."""
+    old = res.get("dem_overrule") or {}
+    rules = [r for r in ("veto", "refined clearance")
+             if r == rule or r in str(old.get("rule") or "")]
+    res["dem_overrule"] = {**old, "rule": " and ".join(rules), "candidate": candidate}
+
+
 def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     """:func:`at_levels` with the second look as the record has it."""
     from cohesion_sa.gap.diagnose import GAP_LEVEL
@@ -623,7 +633,9 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
                                                       or second == arbiter["candidate"])
                  else veto["emulated_best"] if veto
                  else refuted["emulated_best"] if refuted
-                 else short["emulated_best"] if short else res["best"])
+                 else short["emulated_best"] if short
+                 else res["dem_refined_clearance"]["emulated_best"]
+                 if res.get("dem_refined_clearance") else res["best"])
     if conf and eb != confirmed:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
@@ -633,11 +645,14 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     # 29; applied also to diagnoses made before it)
     overruled = (ev == "explained" and bool(conf) and conf.get("gap_after") is not None
                  and overrules(conf.get("gap_before"), conf["gap_after"], conf.get("p_after")))
-    if veto_level is not None and conf and not overruled and vetoes(
+    if veto_level is not None and conf and vetoes(
             ev, fits, conf.get("p_before"), veto_level,
             power=dem_check_power(res["gap_before"], res["replicates"], len(conf["seeds"]),
                                   len(res["baseline"]["features"]), veto_level)):
-        ev, eb = "no_gap", None
+        if overruled:
+            _note_overrule(res, "veto", eb)
+        else:
+            ev, eb = "no_gap", None
     if leaves_gap(ev, look["p_after"] if eb is not None and eb == second
                   else conf.get("p_after"), close_level):
         ev, eb = "unexplained", None
@@ -647,6 +662,15 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
                                                 and _at_range_bound(res, eb))):
         level = CONFIRM_LEVEL if veto_level is None else veto_level
         ev, eb = refuted_verdict(fits, conf.get("p_before"), level), None
+    # the refined clearance as the diagnosis applies it (pipeline.refined_clearance: the refined
+    # baseline fits the lab), unless the named effect's runs overrule it (session 29); before
+    # session 29 the rescoring left it to the side scores and counted the cleared answer
+    clear = res.get("dem_refined_clearance")
+    if clear and ev == "explained" and eb == clear["emulated_best"]:
+        if overruled:
+            _note_overrule(res, "refined clearance", eb)
+        else:
+            ev, eb = "no_gap", None
     # refined for the answer the diagnosis refined: its own, or the one its refined baseline
     # then cleared to "no gap" (dem_refined_clearance), which cleared_by_refined_baseline reads,
     # or the one the shrink bar set aside

@@ -491,23 +491,27 @@ def test_rescoring_keeps_the_name_a_dem_runoff_gave():
     assert blind.emulated_answer(r, 0.4) == ("unexplained", None)  # viscosity short of 0.4
 
 
-def test_rescoring_keeps_the_refined_runs_of_an_answer_the_refined_baseline_cleared():
+def test_rescoring_applies_the_refined_clearance_unless_the_named_effects_runs_overrule_it():
     """The diagnosis named weak_plane, its refined baseline fitted the lab (p 0.111 >= 0.1) and
-    cleared it to "no gap" (set 2062 case018): rescored from the emulated answer, the refined
-    runs stay with weak_plane, so the clearance (``if_cleared_by_refined_baseline_any_p``, the
-    diagnosis' own rule) clears it again instead of scoring the emulated name."""
+    cleared it to "no gap" (set 2062 case018): rescored from the emulated answer, the clearance
+    clears it again in the headline (since session 29; before, only the side score
+    ``if_cleared_by_refined_baseline_any_p`` did, and the headline counted the emulated name);
+    where weak_plane's DEM check runs fit the lab closing most of its gap (1.2 -> 0.2, p 0.4)
+    they overrule it (pipeline.effect_runs_overrule) and the refined runs stay with weak_plane,
+    the side score leaving it alone too."""
     r = _result("no_gap", None, 0.0009, 0.018, 0.4,
                 candidates=[("weak_plane", True, 0.3), ("viscosity", False, 0.2)])
+    r["dem_confirmation"].update(gap_before=1.2, gap_after=0.9, shrink=0.25)
     r["dem_refined"] = {"p_before": 0.111, "gap_before": 0.4, "gap_after": 0.1,
                         "p_after": 0.6, "shrink": 0.75, "seeds": list(range(24, 48))}
     r["dem_refined_clearance"] = {"emulated_best": "weak_plane", "gap_before_refined": 0.4,
                                   "p_before_refined": 0.111, "level": 0.1}
     out = blind.at_levels(r, 0.1, None, 0.05)
+    assert (out["verdict"], out["best"]) == ("no_gap", None)
+    r["dem_confirmation"].update(gap_after=0.2, shrink=1 - 0.2 / 1.2)
+    out = blind.at_levels(r, 0.1, None, 0.05)
     assert (out["verdict"], out["best"]) == ("explained", "weak_plane")
     assert out["dem_refined"]["p_before"] == 0.111
-    row = {"verdict": out["verdict"], "p_before_dem": out["dem_confirmation"]["p_before"],
-           "p_before_refined": out["dem_refined"]["p_before"]}  # what _row copies
-    assert blind.cleared_by_refined_baseline(row, marginal_only=False)
 
 
 @pytest.mark.parametrize("shrink, refined, want", [
@@ -593,3 +597,13 @@ def test_the_clearance_side_score_leaves_an_overruled_clearance_alone():
     assert not blind.cleared_by_refined_baseline(row, marginal_only=False)
     row["overruled"] = "veto and refined clearance"
     assert not blind.cleared_by_refined_baseline(row, marginal_only=False)
+
+
+def test_the_rescorings_overrule_keeps_the_rules_the_record_names():
+    """_note_overrule adds a rule the rescoring overruled to those the diagnosis recorded."""
+    res = {"dem_overrule": {"rule": "refined clearance", "candidate": "viscosity"}}
+    blind._note_overrule(res, "veto", "viscosity")
+    assert res["dem_overrule"]["rule"] == "veto and refined clearance"
+    fresh = {}
+    blind._note_overrule(fresh, "veto", "weibull")
+    assert fresh["dem_overrule"] == {"rule": "veto", "candidate": "weibull"}
