@@ -1194,6 +1194,19 @@ def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> d
     return out
 
 
+def clearance_line(clear: dict, p_check=None) -> str:
+    """The summary's line for a refined clearance record (:func:`refined_clearance`);
+    ``p_check``: the DEM check's p for the baseline (at or above :data:`CONFIRM_LEVEL` where the
+    check's power was too low for the veto to act on it)."""
+    check = ("confirmed" if p_check is None or p_check < CONFIRM_LEVEL else
+             f"did not rule out (p = {p_check:.3g}, too weak a check to veto it)")
+    return (f"the emulators named {clear['emulated_best']} for a gap the DEM check {check}, "
+            "but the baseline recalibrated with its emulator corrected by those runs fits the "
+            f"lab on fresh packings (p = {clear['p_before_refined']:.3g} >= {clear['level']:g}, "
+            f"gap {clear['gap_before_refined']:.2f}): the emulators' calibration error, not a "
+            "gap")
+
+
 def runoff_line(runoff: dict) -> str:
     """The summary's line for a DEM runoff record (:func:`dem_runoff`)."""
     refined = "refined_gap_before" in runoff
@@ -1319,12 +1332,8 @@ def summary_text(result: dict) -> str:
                         f"do not fit it either ({runs})"))
     clear = result.get("dem_refined_clearance")
     if clear:  # right under the verdict: the lines below still show the gap and the effect
-        lines.insert(1, f"the emulators named {clear['emulated_best']} for a gap the DEM check "
-                     "confirmed, but the baseline recalibrated with its emulator corrected by "
-                     "those runs fits the lab on fresh packings (p = "
-                     f"{clear['p_before_refined']:.3g} >= {clear['level']:g}, gap "
-                     f"{clear['gap_before_refined']:.2f}): the emulators' calibration error, "
-                     "not a gap")
+        lines.insert(1, clearance_line(clear, (result.get("dem_confirmation") or {}).get(
+            "p_before")))
     over = result.get("dem_overrule")
     if over:  # right under the verdict: the named effect stands against those rules
         said = []

@@ -1365,3 +1365,17 @@ def test_a_refutation_is_overturned_only_by_refined_runs_that_fit_at_the_closing
 
     assert SECOND_LOOK_LEVEL == CLOSE_LEVEL
     assert second_look_refutes(SimpleNamespace(p_after=p_after)) is stands
+
+
+def test_the_clearance_line_says_whether_the_dem_check_confirmed_the_gap():
+    """The refined clearance's summary line: "confirmed" where the check's baseline p was below
+    CONFIRM_LEVEL; otherwise the check did not rule the gap out, too weak (power < 0.9) for the
+    veto (2071 case010: p 0.32)."""
+    from cohesion_sa.gap.pipeline import clearance_line
+
+    clear = {"emulated_best": "viscosity", "p_before_refined": 0.233, "level": 0.1,
+             "gap_before_refined": 0.39}
+    assert "the DEM check confirmed, but" in clearance_line(clear, 0.02)
+    line = clearance_line(clear, 0.322)
+    assert "did not rule out (p = 0.322, too weak a check to veto it)" in line
+    assert line.endswith("not a gap") and "p = 0.233 >= 0.1" in line
