@@ -457,6 +457,12 @@ weak plane, 0.46 against 0.47): the ranking among the eligible takes both blocks
 (:func:`runoff_winner`), which names it and changes no other of the seventeen runoffs."""
 
 
+def _nearness(r: dict, block: str = "") -> tuple[float, float]:
+    """A runoff runner's sort key on one block of its runs (``block`` "" for the check's,
+    "refined_" for the refined ones): its gap after, then the larger p first."""
+    return r[f"{block}gap_after"], -r[f"{block}p_after"]
+
+
 def runoff_winner(runs: Sequence[dict], gap_before: float,
                   refined_gap_before: float | None = None) -> tuple[str, str]:
     """The runoff's answer from its runners' DEM figures, ``runs`` in the emulators' order with
@@ -489,7 +495,7 @@ def runoff_winner(runs: Sequence[dict], gap_before: float,
         return win["candidate"], "refined"
     eligible = [runs[0], *(r for r in runs[1:]
                            if dem_settles(gap_before, r["gap_after"], r["p_after"]))]
-    win = min(eligible, key=lambda r: (r["gap_after"], -r["p_after"]))
+    win = min(eligible, key=_nearness)
     return win["candidate"], "check"
 
 
@@ -555,10 +561,10 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
     winner, decided_by = runoff_winner(runs, confirmation.gap_before,
                                        record.get("refined_gap_before"))
     record.update(winner=winner, decided_by=decided_by,
-                  nearest=min(runs, key=lambda r: (r["gap_after"], -r["p_after"]))["candidate"])
+                  nearest=min(runs, key=_nearness)["candidate"])
     if refinements:
         record["refined_nearest"] = min(
-            runs, key=lambda r: (r["refined_gap_after"], -r["refined_p_after"]))["candidate"]
+            runs, key=lambda r: _nearness(r, "refined_"))["candidate"]
         record["refinements"] = {winner: refinements[winner]}
     if winner == best.name:
         return diagnosis, confirmation, record

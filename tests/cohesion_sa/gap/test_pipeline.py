@@ -1250,39 +1250,46 @@ def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refine
     from cohesion_sa.gap.pipeline import RUNOFF_REFINED_SHRINK, runoff_winner
 
     assert RUNOFF_REFINED_SHRINK == 0.5
-    case022 = [_runner("viscosity", 0.913, 0.0097, 0.862, 0.0145),
-               _runner("weak_plane", 1.232, 0.0015, 0.000, 0.4936)]
-    assert runoff_winner(case022, 1.30, 1.234) == ("weak_plane", "refined")
-    case007 = [_runner("viscosity", 0.824, 0.0545, 0.496, 0.2499),
-               _runner("weak_plane", 1.243, 0.0035, 0.459, 0.2802)]
-    assert runoff_winner(case007, 1.0, 0.983) == ("weak_plane", "refined")
-    imitator = [_runner("weibull", 1.114, 0.0060, 1.004, 0.0120),
-                _runner("viscosity", 1.006, 0.0115, 0.625, 0.1007)]
-    assert runoff_winner(imitator, 1.2, 0.871) == ("weibull", "check")
-    # both settle and close half: the nearer by both blocks of runs (2064 case016: residual
-    # 0.83 + 0.14 against the Weibull's 1.14 + 0.66, baseline 2.88) -- the named one's too
-    both = [_runner("residual", 0.830, 0.0957, 0.140, 0.5459),
-            _runner("weibull", 1.144, 0.0205, 0.656, 0.1767)]
-    assert runoff_winner(both, 1.5, 2.882) == ("residual", "refined")
-    assert runoff_winner(both[::-1], 1.5, 2.882) == ("residual", "refined")
-    # refined runs alike, first runs apart: the first runs count too (2074 case009: viscosity
-    # 0.35 + 0.47 against the weak plane's 0.74 + 0.46, refined baseline 1.12)
-    alike = [_runner("viscosity", 0.35, 0.342, 0.47, 0.233),
-             _runner("weak_plane", 0.74, 0.0712, 0.46, 0.239)]
-    assert runoff_winner(alike, 0.92, 1.12) == ("viscosity", "refined")
-    assert runoff_winner(alike[::-1], 0.92, 1.12) == ("viscosity", "refined")
-    # closing more than half but missing the lab (p < CLOSE_LEVEL) is no refined answer
-    miss = [_runner("viscosity", 0.5, 0.2, 0.9, 0.2), _runner("weak_plane", 0.4, 0.3, 0.2, 0.04)]
-    assert runoff_winner(miss, 1.0, 1.0) == ("weak_plane", "check")
-    # the first runs' rule: a nearer rival must settle the check's gap; without refined figures
-    plain = [_runner("viscosity", 0.6, 0.03), _runner("weak_plane", 0.4, 0.04)]
-    assert runoff_winner(plain, 1.0) == ("viscosity", "check")
-    plain[1]["p_after"] = 0.06
-    assert runoff_winner(plain, 1.0) == ("weak_plane", "check")
-    # no refined gap to close (a refined baseline that fits): the first runs decide
-    fits = [_runner("viscosity", 0.0, 0.67, 0.222, 0.40), _runner("weak_plane", 0.3, 0.34,
-                                                                  0.401, 0.24)]
-    assert runoff_winner(fits, 0.9, 0.0) == ("viscosity", "check")
+    R = _runner
+    # (runners as (name, gap after, p, refined gap after, refined p), the check's gap before,
+    # the refined baseline's gap, the answer)
+    table = [
+        # the weak planes the first runs lost (2065 case022, 2067 case007)
+        ([R("viscosity", 0.913, 0.0097, 0.862, 0.0145), R("weak_plane", 1.232, 0.0015, 0.0,
+                                                          0.4936)], 1.30, 1.234,
+         ("weak_plane", "refined")),
+        ([R("viscosity", 0.824, 0.0545, 0.496, 0.2499), R("weak_plane", 1.243, 0.0035, 0.459,
+                                                          0.2802)], 1.0, 0.983,
+         ("weak_plane", "refined")),
+        # the imitator that settles closing 28 % (2066 case011 removed)
+        ([R("weibull", 1.114, 0.0060, 1.004, 0.0120), R("viscosity", 1.006, 0.0115, 0.625,
+                                                        0.1007)], 1.2, 0.871,
+         ("weibull", "check")),
+        # both settle and close half: the nearer by both blocks of runs (2064 case016: residual
+        # 0.83 + 0.14 against the Weibull's 1.14 + 0.66) -- the named one's too, either order
+        ([R("residual", 0.830, 0.0957, 0.140, 0.5459), R("weibull", 1.144, 0.0205, 0.656,
+                                                         0.1767)], 1.5, 2.882,
+         ("residual", "refined")),
+        # refined runs alike, first runs apart: the first runs count too (2074 case009:
+        # viscosity 0.35 + 0.47 against the weak plane's 0.74 + 0.46), either order
+        ([R("viscosity", 0.35, 0.342, 0.47, 0.233), R("weak_plane", 0.74, 0.0712, 0.46, 0.239)],
+         0.92, 1.12, ("viscosity", "refined")),
+        # closing more than half but missing the lab (p < CLOSE_LEVEL) is no refined answer
+        ([R("viscosity", 0.5, 0.2, 0.9, 0.2), R("weak_plane", 0.4, 0.3, 0.2, 0.04)], 1.0, 1.0,
+         ("weak_plane", "check")),
+        # the first runs' rule without refined figures: a nearer rival must settle the gap
+        ([R("viscosity", 0.6, 0.03), R("weak_plane", 0.4, 0.04)], 1.0, None,
+         ("viscosity", "check")),
+        ([R("viscosity", 0.6, 0.03), R("weak_plane", 0.4, 0.06)], 1.0, None,
+         ("weak_plane", "check")),
+        # no refined gap to close (a refined baseline that fits): the first runs decide
+        ([R("viscosity", 0.0, 0.67, 0.222, 0.40), R("weak_plane", 0.3, 0.34, 0.401, 0.24)],
+         0.9, 0.0, ("viscosity", "check")),
+    ]
+    for runs, before, refined_before, want in table:
+        assert runoff_winner(runs, before, refined_before) == want
+        if want[0] == runs[0]["candidate"] and want[1] == "refined":
+            assert runoff_winner(runs[::-1], before, refined_before) == want
 
 
 def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, library,
