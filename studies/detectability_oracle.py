@@ -21,8 +21,17 @@ can be seen: a lab the oracle passes is, for a test on these features, as the ba
 make it), and its rejection rate on the effect-free labs (the test's level, ~alpha if it is
 exact; a check of the study itself).
 
+Two more bounds per in-library case, from paired DEM runs of the effect on the oracle's
+packings (same rig noise): the **Neyman-Pearson power** of the most powerful test of the
+baseline against this effect at this magnitude, both known (:func:`neyman_pearson`: the bound
+for any test or rule on these features), and the same for the part of the effect's shift that
+a recalibration of the baseline cannot take up (:func:`calibrated_neyman_pearson`, the library
+baseline's derivatives at the true point): the gap that is left to find. Their sums over the
+cases are the expected numbers of labs such tests would see.
+
     python studies/detectability_oracle.py SET_DIR [SET_DIR ...] [--specimens 20]
         [--alpha 0.01] [--permutations 4000] [--workers 2] [--out FILE.jsonl]
+        [--library runs/gap_library/library_quick.joblib | none]
 
 SET_DIR: a blind set's output folder (``specs.json``, ``cases/``, ``cases.csv``, and the
 packing pool the set used: seeds 1000 .. 1000 + P - 1 from its ``scores.json``). One JSON line
@@ -154,6 +163,65 @@ def neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: floa
     return {"np_lambda": lam, "np_power": power, "np_lambda_plugin": k * raw}
 
 
+def baseline_jacobian(emulator, params: dict, rel_step: float = 0.02) -> np.ndarray:
+    """(p, n) derivatives of the baseline emulator's mean features by its n parameters at
+    ``params`` (central differences, steps of ``rel_step`` of each parameter's range in design
+    coordinates -- NS's log scale included): the directions in which a recalibration of the
+    baseline moves a lab's features."""
+    space = emulator.space
+    x0 = np.array([[float(params[q.name]) for q in space.parameters]])
+    u0 = space.to_design(x0)
+    lo, hi = space.design_bounds.T
+    J = np.empty((len(FEATURES), len(space.parameters)))
+    for c in range(len(space.parameters)):
+        h = rel_step * (hi[c] - lo[c])
+        up, dn = u0.copy(), u0.copy()
+        up[0, c] += h
+        dn[0, c] -= h
+        fu = emulator.predict_features(space.to_physical(up))[0][0]
+        fd = emulator.predict_features(space.to_physical(dn))[0][0]
+        J[:, c] = (fu - fd) / (2.0 * h)
+    return J
+
+
+def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: float,
+                              jacobian: np.ndarray, floor: np.ndarray | None = None) -> dict:
+    """:func:`neyman_pearson` for the part of the effect's shift that no recalibration of the
+    baseline can take up: delta's component orthogonal (in the Sigma^-1 metric) to the columns
+    of ``jacobian`` (the baseline's feature derivatives by its parameters, local-linear), i.e.
+    the gap that is left once the baseline is fitted to the lab -- what the diagnosis is asked
+    to find. lam = k (delta' A delta - tr(A D)/m) (m - q - 2)/(m - 1) with A = Sigma^-1 -
+    Sigma^-1 J (J' Sigma^-1 J)^-1 J' Sigma^-1; still generous (the models and the covariance
+    known, the calibration's own noise ignored)."""
+    from scipy.stats import norm
+
+    B = np.asarray(baseline, dtype=float)
+    E = np.asarray(effect, dtype=float)
+    m = len(B)
+    cols = np.all(np.isfinite(B), axis=0) & np.all(np.isfinite(E), axis=0)
+    q = int(cols.sum())
+    if m < q + 3:
+        raise ValueError(f"{m} specimens for {q} features: need at least {q + 3}")
+    fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, float)
+    B, E, J = B[:, cols], E[:, cols], np.asarray(jacobian, float)[cols]
+    S = np.cov(B, rowvar=False) + np.diag(fl[cols] ** 2)
+    Si = np.linalg.inv(S)
+    # columns scaled to unit length in the Sigma^-1 metric; a parameter that moves no feature
+    # (below 1e-3 of the strongest) spans nothing and is left out, so the solve stays regular
+    norms = np.sqrt(np.einsum("pc,pq,qc->c", J, Si, J))
+    keep = norms > 1e-3 * norms.max()
+    J = J[:, keep] / norms[keep]
+    G = Si @ J
+    A = Si - G @ np.linalg.solve(J.T @ G, G.T)
+    diff = E - B
+    delta = diff.mean(axis=0)
+    D = np.cov(diff, rowvar=False)
+    raw = float(delta @ A @ delta)
+    lam = max(0.0, k * (m - q - 2) / (m - 1) * (raw - float(np.trace(A @ D)) / m))
+    return {"np_cal_lambda": lam,
+            "np_cal_power": float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))}
+
+
 def oracle_runs(label: dict, effect: str, lab_seeds, pool: int, specimens: int,
                 runner=None) -> np.ndarray:
     """Features (m, p) of the model -- the baseline (``effect`` "none") or the label's effect at
@@ -239,8 +307,9 @@ def summary(rows: list[dict], alpha: float) -> dict:
         rs = [r for r in inlib if r["effect"] == e]
         by_effect[e] = {"cases": len(rs), "visible": int(sum(r["visible"] for r in rs)),
                         "median_oracle_p": float(np.median([r["oracle_p"] for r in rs]))}
-        if all("np_power" in r for r in rs):
-            by_effect[e]["np_expected_visible"] = float(sum(r["np_power"] for r in rs))
+        for key in ("np_power", "np_cal_power"):
+            if all(key in r for r in rs):
+                by_effect[e][f"{key}_sum"] = float(sum(r[key] for r in rs))
     out = {"summary": "detectability_oracle", "alpha": alpha, "cases": len(rows),
            "in_library": len(inlib), "effect_free": len(free), "by_effect": by_effect}
     if inlib:
@@ -251,6 +320,10 @@ def summary(rows: list[dict], alpha: float) -> dict:
         if all("np_power" in r for r in inlib):
             # the most powerful test's expected detection share: the bound for any rule
             out["np_expected_visible_share"] = float(np.mean([r["np_power"] for r in inlib]))
+        if all("np_cal_power" in r for r in inlib):
+            # the same for the gap left after the baseline's recalibration
+            out["np_cal_expected_visible_share"] = float(np.mean([r["np_cal_power"]
+                                                                  for r in inlib]))
     if free:
         out["oracle_rejects_effect_free"] = float(np.mean([r["visible"] for r in free]))
     judged = [r for r in inlib if "verdict_full" in r]
@@ -269,6 +342,28 @@ def summary(rows: list[dict], alpha: float) -> dict:
     return out
 
 
+DEFAULT_LIBRARY = Path("runs/gap_library/library_quick.joblib")
+
+
+def _add_calibrated(rows: list[dict], set_dirs: dict, library: Path, alpha: float) -> None:
+    """:func:`calibrated_neyman_pearson` of every in-library row, from its stored features and
+    the library baseline's derivatives at the case's true parameters."""
+    from cohesion_sa.gap.pipeline import EmulatorLibrary
+
+    if not library.is_file():
+        raise SystemExit(f"--library {library}: no such file (build the library, or pass "
+                         "--library none)")
+    baseline = EmulatorLibrary.load(library).baseline
+    for r in rows:
+        if r["effect"] == "none" or "effect_features" not in r or r["set"] not in set_dirs:
+            continue
+        label = json.loads((set_dirs[r["set"]] / "cases" / f"{r['case']}.json").read_text())
+        J = baseline_jacobian(baseline, label["params"])
+        B = np.array(r["baseline_features"], dtype=float)
+        E = np.array(r["effect_features"], dtype=float)
+        r.update(calibrated_neyman_pearson(B, E, r["replicates"], alpha, J))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("sets", nargs="+", type=Path)
@@ -279,6 +374,9 @@ def main(argv=None) -> int:
     ap.add_argument("--effect-free", type=int, default=None,
                     help="at most this many effect-free cases a set (default: all)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--library", type=Path, default=DEFAULT_LIBRARY,
+                    help="the emulator library whose baseline gives the recalibration's "
+                         "directions (calibrated_neyman_pearson); 'none': leave it out")
     a = ap.parse_args(argv)
     if not 0.0 < a.alpha < 1.0:
         ap.error(f"--alpha = {a.alpha}; allowed: a number in (0, 1)")
@@ -320,6 +418,9 @@ def main(argv=None) -> int:
     finally:
         if sink is not None:
             sink.close()
+    set_dirs = {s.name: s for s in a.sets}
+    if str(a.library) != "none":
+        _add_calibrated(rows, set_dirs, a.library, a.alpha)
     for r in rows:
         v = verdicts.get(r["set"], {})
         if (r["case"], "full") in v:

@@ -109,6 +109,33 @@ def test_neyman_pearson_sees_nothing_where_the_effect_does_nothing():
     assert r["np_lambda"] < 0.05 and r["np_power"] < 0.02
 
 
+def test_the_calibrated_bound_removes_what_a_recalibration_takes_up():
+    # An effect whose shift lies along a parameter's direction is absorbed by recalibrating that
+    # parameter: nothing is left (lam ~0). One orthogonal to every direction (in the Sigma^-1
+    # metric; Sigma = I here) is left whole: the calibrated lam equals the plain one (both
+    # estimates carry the same bias terms, so they agree to rounding).
+    rng = np.random.default_rng(23)
+    base = rng.standard_normal((400, 4))
+    J = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])  # moves features 0 and 1
+    along = base + np.array([1.0, 0.5, 0.0, 0.0]) + 1e-3 * rng.standard_normal((400, 4))
+    across = base + np.array([0.0, 0.0, 1.0, 0.0]) + 1e-3 * rng.standard_normal((400, 4))
+    fl = np.full(4, 1e-6)
+    assert oracle.calibrated_neyman_pearson(base, along, 5, 0.01, J, fl)["np_cal_lambda"] < 0.05
+    plain = oracle.neyman_pearson(base, across, 5, 0.01, floor=fl)["np_lambda"]
+    cal = oracle.calibrated_neyman_pearson(base, across, 5, 0.01, J, fl)["np_cal_lambda"]
+    assert plain == pytest.approx(5.0, rel=0.15)
+    assert cal == pytest.approx(plain, rel=0.05)
+
+
+def test_a_parameter_that_moves_nothing_does_not_break_the_calibrated_bound():
+    rng = np.random.default_rng(24)
+    base = rng.standard_normal((50, 3))
+    eff = base + np.array([0.0, 1.0, 0.0])
+    J = np.array([[1.0, 0.0], [0.0, 1e-12], [0.0, 0.0]])
+    r = oracle.calibrated_neyman_pearson(base, eff, 5, 0.01, J, np.full(3, 1e-6))
+    assert np.isfinite(r["np_cal_lambda"]) and r["np_cal_lambda"] > 1.0
+
+
 def test_neyman_pearson_needs_more_specimens_than_features():
     with pytest.raises(ValueError, match="specimens"):
         oracle.neyman_pearson(np.zeros((5, 4)), np.ones((5, 4)), 5, 0.01)
