@@ -31,7 +31,7 @@ cases are the expected numbers of labs such tests would see.
 
     python studies/detectability_oracle.py SET_DIR [SET_DIR ...] [--specimens 20]
         [--alpha 0.01] [--permutations 4000] [--workers 2] [--out FILE.jsonl]
-        [--library runs/gap_library/library_quick.joblib | none]
+        [--library runs/gap_library/library_quick.joblib | none] [--plot FILE.png]
 
 SET_DIR: a blind set's output folder (``specs.json``, ``cases/``, ``cases.csv``, and the
 packing pool the set used: seeds 1000 .. 1000 + P - 1 from its ``scores.json``). One JSON line
@@ -185,14 +185,20 @@ def baseline_jacobian(emulator, params: dict, rel_step: float = 0.02) -> np.ndar
 
 
 def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: float,
-                              jacobian: np.ndarray, floor: np.ndarray | None = None) -> dict:
+                              jacobian: np.ndarray, floor: np.ndarray | None = None,
+                              lab: np.ndarray | None = None) -> dict:
     """:func:`neyman_pearson` for the part of the effect's shift that no recalibration of the
     baseline can take up: delta's component orthogonal (in the Sigma^-1 metric) to the columns
     of ``jacobian`` (the baseline's feature derivatives by its parameters, local-linear), i.e.
     the gap that is left once the baseline is fitted to the lab -- what the diagnosis is asked
     to find. lam = k (delta' A delta - tr(A D)/m) (m - q - 2)/(m - 1) with A = Sigma^-1 -
     Sigma^-1 J (J' Sigma^-1 J)^-1 J' Sigma^-1; still generous (the models and the covariance
-    known, the calibration's own noise ignored)."""
+    known, the calibration's own noise ignored).
+
+    With ``lab`` (its k rows of features) also the one-sided p-value of that test on this lab:
+    z = (lab mean - baseline mean)' A delta / sqrt(delta' A delta (1/k + 1/m)), blind to any
+    shift a recalibration makes (A J = 0), so the true parameters need not be known to first
+    order -- what the best test aimed at this effect says of this lab's replicates."""
     from scipy.stats import norm
 
     B = np.asarray(baseline, dtype=float)
@@ -218,8 +224,17 @@ def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, 
     D = np.cov(diff, rowvar=False)
     raw = float(delta @ A @ delta)
     lam = max(0.0, k * (m - q - 2) / (m - 1) * (raw - float(np.trace(A @ D)) / m))
-    return {"np_cal_lambda": lam,
-            "np_cal_power": float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))}
+    out = {"np_cal_lambda": lam,
+           "np_cal_power": float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))}
+    if lab is not None:
+        L = np.asarray(lab, dtype=float)[:, cols]
+        if not np.all(np.isfinite(L)):
+            out["np_cal_lab_p"] = None
+        else:
+            r = L.mean(axis=0) - B.mean(axis=0)
+            scale = np.sqrt(max(raw, 1e-300) * (1.0 / len(L) + 1.0 / m))
+            out["np_cal_lab_p"] = float(norm.sf(float(r @ A @ delta) / scale))
+    return out
 
 
 def oracle_runs(label: dict, effect: str, lab_seeds, pool: int, specimens: int,
@@ -253,16 +268,38 @@ def _rounded(a: np.ndarray) -> list:
     return [[None if not np.isfinite(v) else round(float(v), 5) for v in row] for row in a]
 
 
+def _add_evidence(row: dict, set_dir: Path | None) -> None:
+    """The diagnosis' own view of the lab (full library), where its JSON is on disk: the
+    baseline's emulated misfit p and the true effect's evidence p (its likelihood ratio's)."""
+    if set_dir is None:
+        return
+    path = set_dir / "diagnoses" / f"{row['case']}_full" / "diagnosis.json"
+    if not path.is_file():
+        return
+    d = json.loads(path.read_text())
+    row["baseline_p"] = d.get("baseline", {}).get("p_value")
+    for c in d.get("candidates", []):
+        if c.get("name") == row["effect"]:
+            row["evidence_p_true"] = c.get("evidence_p")
+
+
+def _lab_features(set_dir: Path, name: str) -> np.ndarray:
+    """(k, p) features of a blind set's lab file (curves and fracture offsets)."""
+    from cohesion_sa.gap.synth import read_lab
+
+    curves, fractures = read_lab(Path(set_dir) / "cases" / f"{name}.csv")
+    reps = list(curves)
+    return feature_matrix([curves[r] for r in reps],
+                          None if fractures is None else [fractures[r] for r in reps])
+
+
 def _case_job(job):
     set_dir, name, specimens, pool, permutations, alpha = job
-    from cohesion_sa.gap.synth import DEMRunner, read_lab
+    from cohesion_sa.gap.synth import DEMRunner
 
-    cases = Path(set_dir) / "cases"
-    label = json.loads((cases / f"{name}.json").read_text())
-    curves, fractures = read_lab(cases / f"{name}.csv")
-    reps = list(curves)
-    lab = feature_matrix([curves[r] for r in reps],
-                         None if fractures is None else [fractures[r] for r in reps])
+    label = json.loads((Path(set_dir) / "cases" / f"{name}.json").read_text())
+    lab = _lab_features(Path(set_dir), name)
+    reps = range(len(lab))
     runner = DEMRunner(keep=specimens)  # the effect's runs reuse the baseline's prepared samples
     model = oracle_runs(label, "none", label["packing_seeds"], pool, specimens, runner)
     test = oracle_p_value(lab, model, permutations=permutations, seed=int(label["seed"]))
@@ -326,23 +363,82 @@ def summary(rows: list[dict], alpha: float) -> dict:
                                                                   for r in inlib]))
     if free:
         out["oracle_rejects_effect_free"] = float(np.mean([r["visible"] for r in free]))
+    seen = [r for r in inlib if r.get("np_cal_lab_p") is not None]
+    if seen:
+        out["np_cal_lab_sees"] = int(sum(r["np_cal_lab_p"] < alpha for r in seen))
+        out["np_cal_lab_judged"] = len(seen)
+        for e, b in by_effect.items():
+            rs = [r for r in seen if r["effect"] == e]
+            b["np_cal_lab_sees"] = int(sum(r["np_cal_lab_p"] < alpha for r in rs))
     judged = [r for r in inlib if "verdict_full" in r]
     if judged:
-        def rate(rs, key):
-            return None if not rs else float(np.mean([key(r) for r in rs]))
-        vis = [r for r in judged if r["visible"]]
-        hid = [r for r in judged if not r["visible"]]
-        right = lambda r: r["verdict_full"] == "explained" and r["best_full"] == r["effect"]  # noqa: E731
-        removed = lambda r: r.get("verdict_removed") == "unexplained"  # noqa: E731
+        def right(r):
+            return r["verdict_full"] == "explained" and r["best_full"] == r["effect"]
+
+        def removed(r):
+            return r.get("verdict_removed") == "unexplained"
+
+        def split(test):
+            yes = [r for r in judged if test(r)]
+            no = [r for r in judged if not test(r)]
+            return {"cases": [len(yes), len(no)],
+                    "top1": [None if not g else float(np.mean([right(r) for r in g]))
+                             for g in (yes, no)],
+                    "unexplained_when_removed": [
+                        None if not g else float(np.mean([removed(r) for r in g]))
+                        for g in (yes, no)]}
+        # each split: [labs the test sees, labs it does not]
         out["diagnosis"] = {
-            "top1_where_visible": rate(vis, right), "top1_where_not_visible": rate(hid, right),
-            "unexplained_when_removed_where_visible": rate(vis, removed),
-            "unexplained_when_removed_where_not_visible": rate(hid, removed),
-            "visible_cases": len(vis), "not_visible_cases": len(hid)}
+            "top1": float(np.mean([right(r) for r in judged])),
+            "unexplained_when_removed": float(np.mean([removed(r) for r in judged])),
+            "by_oracle_permutation_test": split(lambda r: r["visible"])}
+        if all(r.get("np_cal_lab_p") is not None for r in judged):
+            out["diagnosis"]["by_best_test_on_the_lab"] = split(
+                lambda r: r["np_cal_lab_p"] < alpha)
     return out
 
 
 DEFAULT_LIBRARY = Path("runs/gap_library/library_quick.joblib")
+
+
+def plot(rows: list[dict], path: Path, alpha: float) -> None:
+    """One panel per effect: each in-library lab's bound (the calibrated Neyman-Pearson power,
+    or the plain one where the calibrated is missing) against its magnitude, marked by what the
+    diagnosis answered (right / wrong name / no gap or unexplained) and by the oracle
+    permutation test (filled: it saw the lab's gap)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    inlib = [r for r in rows if r["effect"] != "none"]
+    effects = sorted({r["effect"] for r in inlib})
+    fig, axes = plt.subplots(1, len(effects), figsize=(3.2 * len(effects), 3.4), sharey=True,
+                             squeeze=False)
+    styles = {"right": ("tab:green", "o"), "wrong": ("tab:red", "X"),
+              "missed": ("tab:grey", "s"), "unknown": ("k", ".")}
+    for ax, e in zip(axes[0], effects, strict=True):
+        for r in (r for r in inlib if r["effect"] == e):
+            v = r.get("verdict_full")
+            kind = ("unknown" if v is None else "right" if v == "explained"
+                    and r.get("best_full") == e else "wrong" if v == "explained" else "missed")
+            color, marker = styles[kind]
+            y = r.get("np_cal_power", r.get("np_power", np.nan))
+            ax.scatter(r["magnitude"], y, c=color if r["visible"] else "none",
+                       edgecolors=color, marker=marker, s=36)
+        ax.axhline(0.9, ls=":", c="k", lw=0.8)
+        ax.set_title(e)
+        ax.set_xlabel("magnitude")
+        ax.set_ylim(-0.03, 1.03)
+    axes[0][0].set_ylabel(f"best test's power at {alpha:g} (gap after recalibration)")
+    handles = [plt.Line2D([], [], ls="", marker=m, c=c, label=k)
+               for k, (c, m) in styles.items() if k != "unknown"]
+    handles.append(plt.Line2D([], [], ls="", marker="o", mfc="none", mec="k",
+                              label="hollow: oracle test saw no gap"))
+    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def _add_calibrated(rows: list[dict], set_dirs: dict, library: Path, alpha: float) -> None:
@@ -361,7 +457,8 @@ def _add_calibrated(rows: list[dict], set_dirs: dict, library: Path, alpha: floa
         J = baseline_jacobian(baseline, label["params"])
         B = np.array(r["baseline_features"], dtype=float)
         E = np.array(r["effect_features"], dtype=float)
-        r.update(calibrated_neyman_pearson(B, E, r["replicates"], alpha, J))
+        r.update(calibrated_neyman_pearson(B, E, r["replicates"], alpha, J,
+                                           lab=_lab_features(set_dirs[r["set"]], r["case"])))
 
 
 def main(argv=None) -> int:
@@ -374,6 +471,7 @@ def main(argv=None) -> int:
     ap.add_argument("--effect-free", type=int, default=None,
                     help="at most this many effect-free cases a set (default: all)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--plot", type=Path, default=None, help="PNG of the bounds by case")
     ap.add_argument("--library", type=Path, default=DEFAULT_LIBRARY,
                     help="the emulator library whose baseline gives the recalibration's "
                          "directions (calibrated_neyman_pearson); 'none': leave it out")
@@ -422,11 +520,14 @@ def main(argv=None) -> int:
     if str(a.library) != "none":
         _add_calibrated(rows, set_dirs, a.library, a.alpha)
     for r in rows:
+        _add_evidence(r, set_dirs.get(r["set"]))
         v = verdicts.get(r["set"], {})
         if (r["case"], "full") in v:
             r["verdict_full"], r["best_full"], r["predicted_power"] = v[(r["case"], "full")]
         if (r["case"], "removed") in v:
             r["verdict_removed"], r["best_removed"], _ = v[(r["case"], "removed")]
+    if a.plot is not None:
+        plot(rows, a.plot, a.alpha)
     print(json.dumps(summary(rows, a.alpha)))
     return 0
 

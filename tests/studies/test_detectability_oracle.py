@@ -127,6 +127,29 @@ def test_the_calibrated_bound_removes_what_a_recalibration_takes_up():
     assert cal == pytest.approx(plain, rel=0.05)
 
 
+def test_the_lab_p_value_sees_the_effect_and_ignores_a_recalibration():
+    # Sigma = I, J moves feature 0, the effect moves feature 2 by 1.5 sd. A lab of 5 made by
+    # the effect: z = 1.5 sqrt(5) / sqrt(1 + 5/400) ~ 3.3, p ~ 5e-4 (give or take the lab's own
+    # noise: its sd in z is 1, so p < 0.05 in ~99 % of labs; the seed fixes one). The same lab
+    # moved along J as far as a recalibration could (5 sd of feature 0): p unchanged, since the
+    # statistic is blind to that span. A lab of the baseline: p not small.
+    rng = np.random.default_rng(25)
+    base = rng.standard_normal((400, 4))
+    eff = base + np.array([0.0, 0.0, 1.5, 0.0])
+    J = np.array([[1.0], [0.0], [0.0], [0.0]])
+    fl = np.full(4, 1e-6)
+    lab = rng.standard_normal((5, 4)) + np.array([0.0, 0.0, 1.5, 0.0])
+    p = oracle.calibrated_neyman_pearson(base, eff, 5, 0.01, J, fl, lab=lab)["np_cal_lab_p"]
+    moved = lab + np.array([5.0, 0.0, 0.0, 0.0])
+    p_moved = oracle.calibrated_neyman_pearson(base, eff, 5, 0.01, J, fl,
+                                               lab=moved)["np_cal_lab_p"]
+    null = rng.standard_normal((5, 4))
+    p_null = oracle.calibrated_neyman_pearson(base, eff, 5, 0.01, J, fl, lab=null)["np_cal_lab_p"]
+    assert p < 0.05
+    assert p_moved == pytest.approx(p, rel=1e-9)
+    assert p_null > 0.05
+
+
 def test_a_parameter_that_moves_nothing_does_not_break_the_calibrated_bound():
     rng = np.random.default_rng(24)
     base = rng.standard_normal((50, 3))
@@ -157,5 +180,7 @@ def test_the_summary_bounds_both_scores_by_the_visible_share():
     assert s["by_effect"]["residual"] == {"cases": 2, "visible": 1, "median_oracle_p": 0.2505}
     assert s["oracle_rejects_effect_free"] == 0.0
     d = s["diagnosis"]
-    assert d["top1_where_visible"] == 0.5 and d["top1_where_not_visible"] == 0.0
-    assert d["unexplained_when_removed_where_visible"] == 1.0
+    assert d["top1"] == pytest.approx(1 / 3)
+    split = d["by_oracle_permutation_test"]
+    assert split["cases"] == [2, 1]
+    assert split["top1"] == [0.5, 0.0] and split["unexplained_when_removed"] == [1.0, 0.0]
