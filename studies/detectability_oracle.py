@@ -430,7 +430,7 @@ def plot(rows: list[dict], path: Path, alpha: float) -> None:
         ax.set_title(e)
         ax.set_xlabel("magnitude")
         ax.set_ylim(-0.03, 1.03)
-    axes[0][0].set_ylabel(f"best test's power at {alpha:g} (gap after recalibration)")
+    axes[0][0].set_ylabel(f"best test's power at {alpha:g}\n(the gap after recalibration)")
     handles = [plt.Line2D([], [], ls="", marker=m, c=c, label=k)
                for k, (c, m) in styles.items() if k != "unknown"]
     handles.append(plt.Line2D([], [], ls="", marker="o", mfc="none", mec="k",
