@@ -1,0 +1,233 @@
+"""A DEM test aimed at each candidate effect: the gap an omnibus misfit is too blunt to see.
+
+The diagnosis detects a gap by the baseline's misfit over all its features at once (a test
+with as many degrees of freedom as features) and by each candidate's likelihood ratio on the
+emulators. An effect that moves the features along one direction of its own is seen far more
+often by a test aimed at that direction: on the blind sets 2068-2076 (K = 5) the best such test,
+the effect and the baseline known, sees 128 of 144 in-library labs at 1 %, an omnibus test
+at the true parameters 104 (studies/detectability_oracle.py, docs/STATUS.md #6 session 30);
+bond viscosity and residual cohesion are where the two part.
+
+Here the directions come from the DEM itself, at the point the diagnosis calibrated the
+baseline to: the baseline and each candidate (at a reference magnitude,
+:func:`reference_magnitude`) run on the same packings, so delta_c = mean(candidate - baseline)
+over the packings is the candidate's direction with the packings' scatter paired away. The lab's
+residual r = lab mean - baseline runs' mean is then read along each direction, after taking out
+what a recalibration of the baseline moves (the baseline emulator's derivatives J by its
+parameters at the calibrated point):
+
+    z_c = r' w_c / sqrt(w_c' Sigma w_c (1/k + 1/m)),   w_c = A delta_c,
+    A = Sigma_w^-1 - Sigma_w^-1 J (J' Sigma_w^-1 J)^-1 J' Sigma_w^-1,
+
+Sigma the DEM's specimen covariance (pooled over all the runs, each model about its own mean,
+plus :data:`cohesion_sa.gap.features.SD_FLOOR` squared on its diagonal), Sigma_w its diagonal
+(:data:`SHRINK`), for the weights only. Under "no gap" each z_c is ~t with m - 1 degrees of
+freedom (m packings: every model's runs share the packings' scatter, so the pooled covariance
+has about as many as one model's; A J = 0: a small recalibration error does not move z); a gap
+is seen when the largest passes the Bonferroni point of ``level`` over the candidates, and that
+candidate is the one the test points to. One-sided: an effect is a direction, not its reverse.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import norm
+from scipy.stats import t as student_t
+
+from .features import SD_FLOOR
+
+DIRECTED_LEVEL = 0.01
+"""Family-wise level of the directed test over the candidates (Bonferroni): the diagnosis' gap
+level."""
+
+SHRINK = 1.0
+"""Weight of its diagonal in the covariance the directed test's weights are built from: 1, the
+diagonal alone. An inverse of a covariance estimated from a few runs overweights its smallest
+directions, and the weighted sum's variance, estimated from the same runs, then falls short:
+on unit Gaussian features (5 features, 20 runs) z's sd was 1.16 with weights from a covariance
+shrunk halfway, 1.07 from the diagonal -- the t distribution's 1.06 with 19 degrees of freedom
+(tests/cohesion_sa/test_directed.py)."""
+
+REFERENCE_FRACTION = 0.5
+"""A candidate's direction is measured at this fraction of its effect parameter's range."""
+
+
+def reference_magnitude(space) -> float:
+    """The effect parameter's value (the last of the candidate's space) at which its direction
+    is measured: :data:`REFERENCE_FRACTION` of the way from its low to its high bound."""
+    p = space.parameters[-1]
+    return float(p.low + REFERENCE_FRACTION * (p.high - p.low))
+
+
+def recalibration_metric(S: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """A = S^-1 - S^-1 J (J' S^-1 J)^-1 J' S^-1: the S^-1 metric blind to the span of J's
+    columns. A column that moves nothing (its S^-1 length below 1e-3 of the longest) spans
+    nothing and is dropped, so the solve stays regular."""
+    S = np.asarray(S, dtype=float)
+    J = np.asarray(J, dtype=float)
+    Si = np.linalg.inv(S)
+    if J.size == 0:
+        return Si
+    lengths = np.sqrt(np.einsum("pc,pq,qc->c", J, Si, J))
+    keep = lengths > 1e-3 * max(float(lengths.max()), 1e-300)
+    if not keep.any():
+        return Si
+    J = J[:, keep] / lengths[keep]
+    G = Si @ J
+    return Si - G @ np.linalg.solve(J.T @ G, G.T)
+
+
+def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.ndarray],
+               jacobian: np.ndarray, floor: np.ndarray | None = None) -> dict[str, float]:
+    """z_c of the module text for each candidate of ``effects`` ((m, p) features of the
+    candidate on the same m packings as ``baseline``, row for row); ``lab`` (k, p);
+    ``jacobian`` (p, n); ``floor`` the features' smallest standard deviations (default
+    :data:`SD_FLOOR`). Judged on the features finite in every row of every array; NaN for a
+    candidate that moves none of them."""
+    lab = np.asarray(lab, dtype=float)
+    B = np.asarray(baseline, dtype=float)
+    Es = {c: np.asarray(E, dtype=float) for c, E in effects.items()}
+    if lab.ndim != 2 or B.ndim != 2 or lab.shape[1] != B.shape[1]:
+        raise ValueError(f"lab {lab.shape} and baseline {B.shape}: need (k, p) and (m, p)")
+    for c, E in Es.items():
+        if E.shape != B.shape:
+            raise ValueError(f"{c}: features {E.shape}, baseline {B.shape}; the candidate's "
+                             "runs must be on the baseline's packings, row for row")
+    k, m = len(lab), len(B)
+    if k < 2 or m < 2:
+        raise ValueError(f"lab has {k} rows and baseline {m}; need at least 2 each")
+    fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, dtype=float)
+    cols = np.all(np.isfinite(lab), axis=0) & np.all(np.isfinite(B), axis=0)
+    for E in Es.values():
+        cols &= np.all(np.isfinite(E), axis=0)
+    if not cols.any():
+        raise ValueError("no feature is finite in every run and replicate")
+    groups = [B[:, cols]] + [E[:, cols] for E in Es.values()]
+    centred = np.vstack([g - g.mean(axis=0) for g in groups])
+    dof = sum(len(g) - 1 for g in groups)
+    S = centred.T @ centred / dof + np.diag(fl[cols] ** 2)
+    # the weights from the covariance shrunk to its diagonal (SHRINK), the variance of the
+    # weighted sum from the full one (w' S w is an unbiased variance of a sum for fixed weights)
+    S_w = SHRINK * np.diag(np.diag(S)) + (1.0 - SHRINK) * S
+    A = recalibration_metric(S_w, np.asarray(jacobian, dtype=float)[cols])
+    r = lab[:, cols].mean(axis=0) - B[:, cols].mean(axis=0)
+    out = {}
+    for c, E in Es.items():
+        w = A @ (E[:, cols] - B[:, cols]).mean(axis=0)
+        s2 = float(w @ S @ w)
+        out[c] = (float(r @ w / np.sqrt(s2 * (1.0 / k + 1.0 / m)))
+                  if s2 > 1e-24 * max(float(np.max(np.diag(S))), 1e-300) * float(w @ w) and
+                  float(w @ w) > 0 else float("nan"))
+    return out
+
+
+def z_threshold(n_candidates: int, level: float = DIRECTED_LEVEL,
+                dof: int | None = None) -> float:
+    """The one-sided Bonferroni point: the largest of n z's, each N(0, 1) (``dof`` None) or t
+    with ``dof`` degrees of freedom, passes it with probability at most ``level`` under "no
+    gap", dependent or not."""
+    if not (isinstance(n_candidates, int) and n_candidates >= 1):
+        raise ValueError(f"n_candidates = {n_candidates!r}; allowed: an integer >= 1")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level = {level!r}; allowed: a number in (0, 1)")
+    if dof is None:
+        return float(norm.isf(level / n_candidates))
+    if not (isinstance(dof, int | np.integer) and dof >= 1):
+        raise ValueError(f"dof = {dof!r}; allowed: an integer >= 1")
+    return float(student_t.isf(level / n_candidates, int(dof)))
+
+
+@dataclass(frozen=True)
+class DirectedDetection:
+    """The directed test of one lab: each candidate's z, the threshold, whether a gap is seen
+    and the candidate the test points to (None: none passes)."""
+
+    z: dict
+    threshold: float
+    magnitudes: dict
+    seeds: tuple
+
+    @property
+    def pointed(self) -> str | None:
+        finite = {c: v for c, v in self.z.items() if np.isfinite(v)}
+        if not finite:
+            return None
+        best = max(finite, key=finite.get)
+        return best if finite[best] > self.threshold else None
+
+    @property
+    def seen(self) -> bool:
+        return self.pointed is not None
+
+    def to_dict(self) -> dict:
+        return {"z": dict(self.z), "threshold": self.threshold, "seen": self.seen,
+                "pointed": self.pointed, "magnitudes": dict(self.magnitudes),
+                "seeds": list(self.seeds)}
+
+
+def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
+                       candidate_features: Mapping[str, np.ndarray], jacobian: np.ndarray,
+                       magnitudes: Mapping[str, float], seeds: Sequence[int],
+                       level: float = DIRECTED_LEVEL) -> DirectedDetection:
+    """:func:`directed_z` and its Bonferroni decision over the candidates given."""
+    z = directed_z(lab_features, baseline_features, candidate_features, jacobian)
+    dof = len(np.asarray(baseline_features)) - 1
+    return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds))
+
+
+def baseline_jacobian(emulator, params: Mapping[str, float], rel_step: float = 0.02) -> np.ndarray:
+    """(p, n) derivatives of a feature emulator's mean features by its n parameters at
+    ``params`` (central differences, steps of ``rel_step`` of each parameter's range in design
+    coordinates -- NS's log scale included): the directions in which a recalibration of the
+    baseline moves a lab's features."""
+    space = emulator.space
+    u0 = space.to_design(np.array([[float(params[q.name]) for q in space.parameters]]))
+    lo, hi = space.design_bounds.T
+    cols = []
+    for c in range(len(space.parameters)):
+        h = rel_step * (hi[c] - lo[c])
+        up, dn = u0.copy(), u0.copy()
+        up[0, c] += h
+        dn[0, c] -= h
+        fu = emulator.predict_features(space.to_physical(up))[0][0]
+        fd = emulator.predict_features(space.to_physical(dn))[0][0]
+        cols.append((fu - fd) / (2.0 * h))
+    return np.column_stack(cols)
+
+
+def dem_features(config: str, store=None):
+    """``features_of(effect, params, seeds) -> (m, p)``: the features of DEM runs (through
+    ``store`` when given: runs already there are reused)."""
+    def features_of(effect, params, seeds):
+        from .features import feature_matrix
+        from .pipeline import _dem_runs
+
+        curves, fractures = _dem_runs(config, effect, params, seeds, store)
+        return feature_matrix(curves, fractures)
+    return features_of
+
+
+def run_directed(lab_features: np.ndarray, baseline_params: Mapping[str, float],
+                 seeds: Sequence[int], candidates: Sequence[str], baseline_emulator,
+                 features_of, level: float = DIRECTED_LEVEL) -> DirectedDetection:
+    """The directed test of a lab at the baseline's calibrated point ``baseline_params``: the
+    baseline and each candidate (at :func:`reference_magnitude`, the baseline's parameters
+    otherwise) evaluated by ``features_of(effect, params, seeds)`` (None: the baseline) on the
+    packings ``seeds``, the recalibration's directions from ``baseline_emulator``."""
+    from .pipeline import _space
+
+    if not candidates:
+        raise ValueError("candidates: none given; the directed test aims at at least one")
+    seeds = tuple(int(s) for s in seeds)
+    base_params = {k: float(v) for k, v in baseline_params.items()}
+    B = features_of(None, base_params, seeds)
+    feats, mags = {}, {}
+    for c in candidates:
+        space = _space(c)
+        mags[c] = reference_magnitude(space)
+        feats[c] = features_of(c, {**base_params, space.parameters[-1].name: mags[c]}, seeds)
+    J = baseline_jacobian(baseline_emulator, base_params)
+    return directed_detection(lab_features, B, feats, J, mags, seeds, level)

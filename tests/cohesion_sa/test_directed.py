@@ -1,0 +1,145 @@
+"""The directed test (cohesion_sa.gap.directed) on Gaussian features with known answers: its
+level under "no gap", the candidate it points to, its blindness to a recalibration, its
+refusals; and run_directed's wiring with a stand-in for the DEM."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cohesion_sa.gap import directed as dt
+
+P = 5
+FLOOR = np.full(P, 1e-6)  # far below the unit scatter: the floor plays no part
+# three candidates' directions (unit-variance features) and one parameter's (feature 0)
+DIRS = {"a": np.array([0.0, 1.0, 0.0, 0.0, 0.0]),
+        "b": np.array([0.0, 0.0, 1.0, 0.5, 0.0]),
+        "c": np.array([0.0, 0.0, 0.0, 0.0, 1.0])}
+J = np.array([[1.0], [0.0], [0.0], [0.0], [0.0]])
+
+
+def runs(rng, m=20, scale=1.0):
+    """Baseline runs and each candidate's on the same packings (the packing's draw shared, a
+    little scatter of the effect's own)."""
+    B = rng.standard_normal((m, P))
+    return B, {c: B + scale * d + 0.05 * rng.standard_normal((m, P)) for c, d in DIRS.items()}
+
+
+def test_no_gap_is_seen_at_most_at_its_level():
+    # Under "no gap" each z is ~t(19) (20 runs) and the largest of three passes the Bonferroni
+    # point of 5 % at most 5 % of the time (a little less, the three being nearly independent:
+    # 1 - (1 - 0.05/3)^3 = 4.9 %). 400 labs: 20 expected, binomial sd 4.4; the bound is
+    # 20 + 3 sd. (Against the normal's point the same labs pass 7.4 % of the time.)
+    rng = np.random.default_rng(31)
+    thr = dt.z_threshold(3, 0.05, dof=19)
+    seen = 0
+    for _ in range(400):
+        B, E = runs(rng)
+        lab = rng.standard_normal((5, P))
+        z = dt.directed_z(lab, B, E, J, FLOOR)
+        seen += max(z.values()) > thr
+    assert seen <= 33
+
+
+@pytest.mark.parametrize("effect", sorted(DIRS))
+def test_a_lab_with_an_effect_points_to_it(effect):
+    # the lab's five replicates moved 3.5 sd along the effect's direction: its z ~ 3.5 sqrt(5)
+    # / sqrt(1 + 5/20) = 7.0 (sd ~1) against ~0 for the others (b's direction shares no feature
+    # with a's or c's), and the threshold 2.9 (t(19), 1 % over three): 20 labs, each must point
+    # to the effect (a miss needs a 4-sd draw)
+    rng = np.random.default_rng(32)
+    for _ in range(20):
+        B, E = runs(rng)
+        lab = rng.standard_normal((5, P)) + 3.5 * DIRS[effect] / np.linalg.norm(DIRS[effect])
+        det = dt.directed_detection(lab, B, E, J, {c: 1.0 for c in DIRS}, range(20))
+        assert det.pointed == effect and det.seen
+
+
+def test_a_recalibration_does_not_move_it():
+    # a lab moved along J (what refitting the parameter does) keeps every z, to rounding
+    rng = np.random.default_rng(33)
+    B, E = runs(rng)
+    lab = rng.standard_normal((5, P)) + DIRS["a"]
+    z0 = dt.directed_z(lab, B, E, J, FLOOR)
+    z1 = dt.directed_z(lab + 3.0 * J[:, 0], B, E, J, FLOOR)
+    for c in DIRS:
+        assert z1[c] == pytest.approx(z0[c], abs=1e-9)
+
+
+def test_a_direction_inside_the_recalibration_span_is_not_a_test():
+    # a candidate that moves only what the parameter moves is absorbed: no z (NaN), and it is
+    # never pointed to
+    rng = np.random.default_rng(34)
+    B = rng.standard_normal((20, P))
+    E = {"absorbed": B + J[:, 0], "real": B + DIRS["c"]}
+    lab = rng.standard_normal((5, P)) + 2.0 * J[:, 0]
+    z = dt.directed_z(lab, B, E, J, FLOOR)
+    assert np.isnan(z["absorbed"]) and np.isfinite(z["real"])
+
+
+def test_the_metric_is_blind_to_its_span_and_keeps_the_rest():
+    rng = np.random.default_rng(35)
+    M = rng.standard_normal((P, P))
+    S = M @ M.T + P * np.eye(P)
+    Jr = rng.standard_normal((P, 2))
+    A = dt.recalibration_metric(S, Jr)
+    assert np.allclose(A @ Jr, 0.0, atol=1e-10)
+    assert np.allclose(A @ S @ A, A, atol=1e-10)  # a projector in the S metric
+    assert np.allclose(dt.recalibration_metric(S, np.zeros((P, 1))), np.linalg.inv(S))
+
+
+def test_bad_input_is_refused():
+    rng = np.random.default_rng(36)
+    B, E = runs(rng)
+    with pytest.raises(ValueError, match="row for row"):
+        dt.directed_z(np.zeros((5, P)), B, {"a": B[:10]}, J)
+    with pytest.raises(ValueError, match="need"):
+        dt.directed_z(np.zeros((5, P - 1)), B, E, J)
+    with pytest.raises(ValueError, match="n_candidates"):
+        dt.z_threshold(0)
+    with pytest.raises(ValueError, match="level"):
+        dt.z_threshold(3, 1.5)
+    with pytest.raises(ValueError, match="dof"):
+        dt.z_threshold(3, 0.01, dof=0)
+
+
+def test_run_directed_runs_each_candidate_on_the_baselines_packings_at_its_reference():
+    # a stand-in for the DEM: features linear in the parameters plus a packing's draw (the same
+    # for every model on one packing); viscosity moves feature 1 by its damping. The lab has the
+    # effect at damping 1.5; the candidates are run at their reference magnitudes (half their
+    # range: viscosity 1.0, residual 0.25) on the seeds given, and the test points to viscosity.
+    calls = []
+    draws = {s: np.random.default_rng(s).standard_normal(7) * 0.1 for s in range(100)}
+
+    def features_of(effect, params, seeds):
+        calls.append((effect, dict(params), tuple(seeds)))
+        shift = np.zeros(7)
+        if effect == "viscosity":
+            shift[1] = 0.3 * params["bond_damping"]
+        if effect == "residual":
+            shift[4] = 0.3 * params["residual_fraction"]
+        return np.array([draws[s] + shift for s in seeds])
+
+    class Emulator:  # the baseline's features move with NSL along feature 0 only
+        from cohesion_sa.gap.pipeline import _space
+        space = _space(None)
+
+        def predict_features(self, X):
+            X = np.atleast_2d(X)
+            F = np.zeros((len(X), 7))
+            F[:, 0] = X[:, 2] / 1000.0
+            return F, np.ones_like(F)
+
+    lab = np.array([draws[50 + r] + np.array([0, 0.45, 0, 0, 0, 0, 0]) for r in range(5)])
+    base = {"YM": 40.0, "NS": 1e9, "NSL": 500.0, "TS": 1e9, "TSL": 500.0}
+    det = dt.run_directed(lab, base, range(8, 18), ["viscosity", "residual"], Emulator(),
+                          features_of)
+    assert [c[0] for c in calls] == [None, "viscosity", "residual"]
+    assert all(c[2] == tuple(range(8, 18)) for c in calls)
+    assert calls[1][1]["bond_damping"] == pytest.approx(1.0)
+    assert calls[2][1]["residual_fraction"] == pytest.approx(0.25)
+    assert det.magnitudes == {"viscosity": 1.0, "residual": 0.25}
+    assert det.pointed == "viscosity"
+    assert det.to_dict()["seen"] is True
+    with pytest.raises(ValueError, match="candidates"):
+        dt.run_directed(lab, base, range(8, 18), [], Emulator(), features_of)
