@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cohesion_sa.gap.directed import baseline_jacobian, recalibration_metric
 from cohesion_sa.gap.features import FEATURES, SD_FLOOR, feature_matrix
 
 POOL_BASE = 1000  # blind_check's pool seeds start here
@@ -121,6 +122,47 @@ def oracle_p_value(lab: np.ndarray, model: np.ndarray, *, permutations: int = 40
             "columns": int(cols.sum())}
 
 
+def _paired_power(baseline, effect, k, alpha, jacobian=None, floor=None, lab=None):
+    """(lam, plug-in delta' A delta, the lab's p or None) of the Neyman-Pearson test of
+    :func:`neyman_pearson` (``jacobian`` None) or :func:`calibrated_neyman_pearson`."""
+    from scipy.stats import norm
+
+    B = np.asarray(baseline, dtype=float)
+    E = np.asarray(effect, dtype=float)
+    if B.shape != E.shape or B.ndim != 2:
+        raise ValueError(f"baseline {B.shape} and effect {E.shape}: need two (m, p) arrays "
+                         "of one shape (the same packings)")
+    m = len(B)
+    cols = np.all(np.isfinite(B), axis=0) & np.all(np.isfinite(E), axis=0)
+    q = int(cols.sum())
+    if m < q + 3:
+        raise ValueError(f"{m} specimens for {q} features: need at least {q + 3}")
+    fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, float)
+    B, E = B[:, cols], E[:, cols]
+    S = np.cov(B, rowvar=False) + np.diag(fl[cols] ** 2)
+    J = np.zeros((q, 0)) if jacobian is None else np.asarray(jacobian, float)[cols]
+    A = recalibration_metric(S, J)
+    diff = E - B
+    delta = diff.mean(axis=0)
+    raw = float(delta @ A @ delta)
+    D = np.cov(diff, rowvar=False)
+    lam = max(0.0, k * (m - q - 2) / (m - 1) * (raw - float(np.trace(A @ D)) / m))
+    lab_p = None
+    if lab is not None:
+        L = np.asarray(lab, dtype=float)[:, cols]
+        if np.all(np.isfinite(L)):
+            r = L.mean(axis=0) - B.mean(axis=0)
+            scale = np.sqrt(max(raw, 1e-300) * (1.0 / len(L) + 1.0 / m))
+            lab_p = float(norm.sf(float(r @ A @ delta) / scale))
+    return lam, raw, lab_p
+
+
+def _power(lam: float, alpha: float) -> float:
+    from scipy.stats import norm
+
+    return float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))
+
+
 def neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: float,
                    floor: np.ndarray | None = None) -> dict:
     """The power of the most powerful test of "no effect" against "this effect at this
@@ -138,50 +180,8 @@ def neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: floa
     Gaussian, known-covariance premise is the generous side: no test on these features, and
     no diagnosis (which must also calibrate the baseline and does not know the effect),
     detects more often in expectation."""
-    from scipy.stats import norm
-
-    B = np.asarray(baseline, dtype=float)
-    E = np.asarray(effect, dtype=float)
-    if B.shape != E.shape or B.ndim != 2:
-        raise ValueError(f"baseline {B.shape} and effect {E.shape}: need two (m, p) arrays "
-                         "of one shape (the same packings)")
-    m = len(B)
-    cols = np.all(np.isfinite(B), axis=0) & np.all(np.isfinite(E), axis=0)
-    q = int(cols.sum())
-    if m < q + 3:
-        raise ValueError(f"{m} specimens for {q} features: need at least {q + 3}")
-    fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, float)
-    B, E = B[:, cols], E[:, cols]
-    S = np.cov(B, rowvar=False) + np.diag(fl[cols] ** 2)
-    diff = E - B
-    delta = diff.mean(axis=0)
-    D = np.cov(diff, rowvar=False)
-    Si = np.linalg.inv(S)
-    raw = float(delta @ Si @ delta)
-    lam = max(0.0, k * (m - q - 2) / (m - 1) * (raw - float(np.trace(Si @ D)) / m))
-    power = float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))
-    return {"np_lambda": lam, "np_power": power, "np_lambda_plugin": k * raw}
-
-
-def baseline_jacobian(emulator, params: dict, rel_step: float = 0.02) -> np.ndarray:
-    """(p, n) derivatives of the baseline emulator's mean features by its n parameters at
-    ``params`` (central differences, steps of ``rel_step`` of each parameter's range in design
-    coordinates -- NS's log scale included): the directions in which a recalibration of the
-    baseline moves a lab's features."""
-    space = emulator.space
-    x0 = np.array([[float(params[q.name]) for q in space.parameters]])
-    u0 = space.to_design(x0)
-    lo, hi = space.design_bounds.T
-    J = np.empty((len(FEATURES), len(space.parameters)))
-    for c in range(len(space.parameters)):
-        h = rel_step * (hi[c] - lo[c])
-        up, dn = u0.copy(), u0.copy()
-        up[0, c] += h
-        dn[0, c] -= h
-        fu = emulator.predict_features(space.to_physical(up))[0][0]
-        fd = emulator.predict_features(space.to_physical(dn))[0][0]
-        J[:, c] = (fu - fd) / (2.0 * h)
-    return J
+    lam, raw, _ = _paired_power(baseline, effect, k, alpha, floor=floor)
+    return {"np_lambda": lam, "np_power": _power(lam, alpha), "np_lambda_plugin": k * raw}
 
 
 def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, alpha: float,
@@ -191,49 +191,19 @@ def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, 
     baseline can take up: delta's component orthogonal (in the Sigma^-1 metric) to the columns
     of ``jacobian`` (the baseline's feature derivatives by its parameters, local-linear), i.e.
     the gap that is left once the baseline is fitted to the lab -- what the diagnosis is asked
-    to find. lam = k (delta' A delta - tr(A D)/m) (m - q - 2)/(m - 1) with A = Sigma^-1 -
-    Sigma^-1 J (J' Sigma^-1 J)^-1 J' Sigma^-1; still generous (the models and the covariance
-    known, the calibration's own noise ignored).
+    to find. lam = k (delta' A delta - tr(A D)/m) (m - q - 2)/(m - 1) with A
+    (:func:`cohesion_sa.gap.directed.recalibration_metric`) = Sigma^-1 - Sigma^-1 J (J'
+    Sigma^-1 J)^-1 J' Sigma^-1; still generous (the models and the covariance known, the
+    calibration's own noise ignored).
 
     With ``lab`` (its k rows of features) also the one-sided p-value of that test on this lab:
     z = (lab mean - baseline mean)' A delta / sqrt(delta' A delta (1/k + 1/m)), blind to any
     shift a recalibration makes (A J = 0), so the true parameters need not be known to first
     order -- what the best test aimed at this effect says of this lab's replicates."""
-    from scipy.stats import norm
-
-    B = np.asarray(baseline, dtype=float)
-    E = np.asarray(effect, dtype=float)
-    m = len(B)
-    cols = np.all(np.isfinite(B), axis=0) & np.all(np.isfinite(E), axis=0)
-    q = int(cols.sum())
-    if m < q + 3:
-        raise ValueError(f"{m} specimens for {q} features: need at least {q + 3}")
-    fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, float)
-    B, E, J = B[:, cols], E[:, cols], np.asarray(jacobian, float)[cols]
-    S = np.cov(B, rowvar=False) + np.diag(fl[cols] ** 2)
-    Si = np.linalg.inv(S)
-    # columns scaled to unit length in the Sigma^-1 metric; a parameter that moves no feature
-    # (below 1e-3 of the strongest) spans nothing and is left out, so the solve stays regular
-    norms = np.sqrt(np.einsum("pc,pq,qc->c", J, Si, J))
-    keep = norms > 1e-3 * norms.max()
-    J = J[:, keep] / norms[keep]
-    G = Si @ J
-    A = Si - G @ np.linalg.solve(J.T @ G, G.T)
-    diff = E - B
-    delta = diff.mean(axis=0)
-    D = np.cov(diff, rowvar=False)
-    raw = float(delta @ A @ delta)
-    lam = max(0.0, k * (m - q - 2) / (m - 1) * (raw - float(np.trace(A @ D)) / m))
-    out = {"np_cal_lambda": lam,
-           "np_cal_power": float(norm.cdf(np.sqrt(lam) - norm.ppf(1.0 - alpha)))}
+    lam, _, lab_p = _paired_power(baseline, effect, k, alpha, jacobian, floor, lab)
+    out = {"np_cal_lambda": lam, "np_cal_power": _power(lam, alpha)}
     if lab is not None:
-        L = np.asarray(lab, dtype=float)[:, cols]
-        if not np.all(np.isfinite(L)):
-            out["np_cal_lab_p"] = None
-        else:
-            r = L.mean(axis=0) - B.mean(axis=0)
-            scale = np.sqrt(max(raw, 1e-300) * (1.0 / len(L) + 1.0 / m))
-            out["np_cal_lab_p"] = float(norm.sf(float(r @ A @ delta) / scale))
+        out["np_cal_lab_p"] = lab_p
     return out
 
 
