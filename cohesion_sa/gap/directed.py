@@ -16,16 +16,18 @@ residual r = lab mean - baseline runs' mean is then read along each direction, a
 what a recalibration of the baseline moves (the baseline emulator's derivatives J by its
 parameters at the calibrated point):
 
-    z_c = r' w_c / sqrt(w_c' Sigma w_c (1/k + 1/m)),   w_c = A delta_c,
+    z_c = r' w_c / sqrt(w_c' Sigma_B w_c (1/k + 1/m)),   w_c = A delta_c,
     A = Sigma_w^-1 - Sigma_w^-1 J (J' Sigma_w^-1 J)^-1 J' Sigma_w^-1,
 
-Sigma the DEM's specimen covariance (pooled over all the runs, each model about its own mean,
-plus :data:`cohesion_sa.gap.features.SD_FLOOR` squared on its diagonal), Sigma_w its diagonal
-(:data:`SHRINK`), for the weights only. Under "no gap" each z_c is ~t with m - 1 degrees of
-freedom (m packings: every model's runs share the packings' scatter, so the pooled covariance
-has about as many as one model's; A J = 0: a small recalibration error does not move z); a gap
-is seen when the largest passes the Bonferroni point of ``level`` over the candidates, and that
-candidate is the one the test points to. One-sided: an effect is a direction, not its reverse.
+Sigma_B the baseline runs' specimen covariance (plus :data:`cohesion_sa.gap.features.SD_FLOOR`
+squared on its diagonal): the scatter of a lab under "no gap"; Sigma_w, for the weights only,
+the diagonal of the covariance pooled over all the runs (each model about its own mean;
+:data:`SHRINK`). Under "no gap" each z_c is ~t with m - 1 degrees of freedom (A J = 0: a small
+recalibration error does not move it; on the 54 effect-free labs of the blind sets' replay its
+sd was ~1, against ~0.8 with the variance pooled over the candidates' runs, Weibull's at cov
+0.4 the widest); a gap is seen when the largest passes the Bonferroni point of ``level`` over
+the candidates, and that candidate is the one the test points to. One-sided: an effect is a
+direction, not its reverse.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ diagonal alone. An inverse of a covariance estimated from a few runs overweights
 directions, and the weighted sum's variance, estimated from the same runs, then falls short:
 on unit Gaussian features (5 features, 20 runs) z's sd was 1.16 with weights from a covariance
 shrunk halfway, 1.07 from the diagonal -- the t distribution's 1.06 with 19 degrees of freedom
-(tests/cohesion_sa/test_directed.py)."""
+(the variance then from the same runs' full covariance)."""
 
 REFERENCE_FRACTION = 0.5
 """A candidate's direction is measured at this fraction of its effect parameter's range."""
@@ -107,20 +109,29 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
         raise ValueError("no feature is finite in every run and replicate")
     groups = [B[:, cols]] + [E[:, cols] for E in Es.values()]
     centred = np.vstack([g - g.mean(axis=0) for g in groups])
-    dof = sum(len(g) - 1 for g in groups)
-    S = centred.T @ centred / dof + np.diag(fl[cols] ** 2)
-    # the weights from the covariance shrunk to its diagonal (SHRINK), the variance of the
-    # weighted sum from the full one (w' S w is an unbiased variance of a sum for fixed weights)
-    S_w = SHRINK * np.diag(np.diag(S)) + (1.0 - SHRINK) * S
+    floor = np.diag(fl[cols] ** 2)
+    pooled = centred.T @ centred / sum(len(g) - 1 for g in groups) + floor
+    S_B = np.cov(B[:, cols], rowvar=False) + floor
+    # the weights from the pooled covariance shrunk to its diagonal (SHRINK: the most runs, and
+    # no inverse of a few runs' covariance); the variance of the weighted sum from the
+    # baseline's runs alone (the model a lab is under "no gap"; w' S_B w is an unbiased
+    # variance of a sum for fixed weights, with m - 1 degrees of freedom)
+    S_w = SHRINK * np.diag(np.diag(pooled)) + (1.0 - SHRINK) * pooled
     A = recalibration_metric(S_w, np.asarray(jacobian, dtype=float)[cols])
     r = lab[:, cols].mean(axis=0) - B[:, cols].mean(axis=0)
     out = {}
+    inv_w = np.linalg.inv(S_w)
     for c, E in Es.items():
-        w = A @ (E[:, cols] - B[:, cols]).mean(axis=0)
-        s2 = float(w @ S @ w)
-        out[c] = (float(r @ w / np.sqrt(s2 * (1.0 / k + 1.0 / m)))
-                  if s2 > 1e-24 * max(float(np.max(np.diag(S))), 1e-300) * float(w @ w) and
-                  float(w @ w) > 0 else float("nan"))
+        delta = (E[:, cols] - B[:, cols]).mean(axis=0)
+        w = A @ delta
+        # the share of the direction's length a recalibration leaves (delta' A delta over
+        # delta' S_w^-1 delta): below 1e-9 the direction lies in the recalibration's span and
+        # what is left of it is rounding, not a test
+        length = float(delta @ inv_w @ delta)
+        if length <= 0.0 or float(delta @ A @ delta) <= 1e-9 * length:
+            out[c] = float("nan")
+            continue
+        out[c] = float(r @ w / np.sqrt(float(w @ S_B @ w) * (1.0 / k + 1.0 / m)))
     return out
 
 

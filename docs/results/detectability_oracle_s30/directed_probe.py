@@ -39,7 +39,8 @@ from cohesion_sa.gap.features import SD_FLOOR, feature_matrix  # noqa: E402
 from cohesion_sa.gap.pipeline import EmulatorLibrary, _dem_runs  # noqa: E402
 
 ORACLE = ROOT / "docs/results/detectability_oracle_s30/oracle_k5_m20.jsonl"
-SETS = sorted(list((ROOT / "out/s28").glob("blind_*_k5")) + list((ROOT / "out/s29").glob("blind_*_k5")))
+SETS = sorted(list((ROOT / "out/s28").glob("blind_*_k5"))
+              + list((ROOT / "out/s29").glob("blind_*_k5")))
 STORE = ROOT / "runs/gap_library"
 CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 Z_SEEN = float(norm.isf(0.01 / len(CANDIDATES)))
