@@ -88,6 +88,10 @@ def diagnose(
         "after of an explained answer, the check of a gap only the DEM runs show (which "
         "can turn a 'no gap' into a gap), and the second look before the DEM turns a named "
         "effect down.")] = False,
+    directed: Annotated[bool, typer.Option(
+        "--directed", help="A lab left at 'no gap' also gets a DEM test aimed at each candidate "
+        "(five DEM runs a packing more), reported beside the verdict, which it does not "
+        "change.")] = False,
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,
@@ -120,6 +124,7 @@ def diagnose(
                           out_dir=out or lab.with_suffix(""), store=library.parent,
                           fractures=fractures, use_fractures=not no_fractures,
                           dem_specimens=dem_specimens, refine_runs=not no_refine,
+                          directed=directed,
                           features=([f.strip() for f in features.split(",") if f.strip()]
                                     if features is not None else None))
     if as_json:

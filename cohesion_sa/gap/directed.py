@@ -160,6 +160,7 @@ class DirectedDetection:
     threshold: float
     magnitudes: dict
     seeds: tuple
+    level: float = DIRECTED_LEVEL
 
     @property
     def pointed(self) -> str | None:
@@ -174,9 +175,9 @@ class DirectedDetection:
         return self.pointed is not None
 
     def to_dict(self) -> dict:
-        return {"z": dict(self.z), "threshold": self.threshold, "seen": self.seen,
-                "pointed": self.pointed, "magnitudes": dict(self.magnitudes),
-                "seeds": list(self.seeds)}
+        return {"z": dict(self.z), "threshold": self.threshold, "level": self.level,
+                "seen": self.seen, "pointed": self.pointed,
+                "magnitudes": dict(self.magnitudes), "seeds": list(self.seeds)}
 
 
 def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
@@ -186,7 +187,8 @@ def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
     """:func:`directed_z` and its Bonferroni decision over the candidates given."""
     z = directed_z(lab_features, baseline_features, candidate_features, jacobian)
     dof = len(np.asarray(baseline_features)) - 1
-    return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds))
+    return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds),
+                             level)
 
 
 def baseline_jacobian(emulator, params: Mapping[str, float], rel_step: float = 0.02) -> np.ndarray:
@@ -222,22 +224,20 @@ def dem_features(config: str, store=None):
 
 
 def run_directed(lab_features: np.ndarray, baseline_params: Mapping[str, float],
-                 seeds: Sequence[int], candidates: Sequence[str], baseline_emulator,
+                 seeds: Sequence[int], candidate_spaces: Mapping, baseline_emulator,
                  features_of, level: float = DIRECTED_LEVEL) -> DirectedDetection:
     """The directed test of a lab at the baseline's calibrated point ``baseline_params``: the
-    baseline and each candidate (at :func:`reference_magnitude`, the baseline's parameters
+    baseline and each candidate of ``candidate_spaces`` (name -> its parameter space, the
+    effect parameter last; run at :func:`reference_magnitude`, the baseline's parameters
     otherwise) evaluated by ``features_of(effect, params, seeds)`` (None: the baseline) on the
     packings ``seeds``, the recalibration's directions from ``baseline_emulator``."""
-    from .pipeline import _space
-
-    if not candidates:
+    if not candidate_spaces:
         raise ValueError("candidates: none given; the directed test aims at at least one")
     seeds = tuple(int(s) for s in seeds)
     base_params = {k: float(v) for k, v in baseline_params.items()}
     B = features_of(None, base_params, seeds)
     feats, mags = {}, {}
-    for c in candidates:
-        space = _space(c)
+    for c, space in candidate_spaces.items():
         mags[c] = reference_magnitude(space)
         feats[c] = features_of(c, {**base_params, space.parameters[-1].name: mags[c]}, seeds)
     J = baseline_jacobian(baseline_emulator, base_params)

@@ -769,6 +769,30 @@ def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
     return detected.candidates[0]
 
 
+def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
+                   library: EmulatorLibrary, names: Sequence[str], store=None):
+    """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
+    diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) against each
+    candidate's on the same packings at its reference magnitude (run here, through ``store``).
+    Reported beside the verdict, which it does not change (``diagnose_lab(..., directed=True)``;
+    on the stored blind sets' "no gap" labs it sees gaps that the verdict's tests do not:
+    docs/STATUS.md #6 session 30). None where the diagnosis has a gap, no check ran, or no
+    candidate is asked."""
+    from .directed import dem_features, run_directed
+
+    if (diagnosis.verdict != "no_gap" or confirmation is None
+            or confirmation.baseline_features is None or not names):
+        return None
+    dem = dem_features(library.config, store)
+
+    def features_of(effect, params, seeds):
+        return confirmation.baseline_features if effect is None else dem(effect, params, seeds)
+
+    return run_directed(diagnosis.lab.values, diagnosis.baseline.calibration.params,
+                        confirmation.seeds, {n: library.candidates[n].space for n in names},
+                        library.baseline, features_of)
+
+
 def dem_detected(diagnosis: Diagnosis) -> Diagnosis:
     """The diagnosis re-decided as where the baseline misses the lab (the DEM's finding,
     :func:`dem_detection`): the candidates counted as supported at the closed-testing level
@@ -1373,7 +1397,21 @@ def summary_text(result: dict) -> str:
     runoff = result.get("dem_runoff")
     if runoff:  # first under the verdict: it came before every other DEM rule
         lines.insert(1, runoff_line(runoff))
+    aimed = result.get("dem_directed")
+    if aimed:  # last: a report beside the verdict, not a part of it
+        lines.append(directed_line(aimed))
     return "\n".join(lines)
+
+
+def directed_line(aimed: dict) -> str:
+    """The summary's line of the DEM test aimed at each candidate (:func:`directed_check`)."""
+    zs = ", ".join(f"{c} {z:.1f}" for c, z in aimed["z"].items() if np.isfinite(z))
+    said = (f"it sees a gap pointing to {aimed['pointed']}" if aimed["seen"] else
+            "it sees no gap either")
+    return (f"DEM test aimed at each candidate ({len(aimed['seeds'])} packings, each candidate "
+            f"at its reference magnitude; reported, the verdict stands): z {zs or 'none'} "
+            f"against {aimed['threshold']:.2f} ({aimed['level']:.0%} over the candidates): "
+            f"{said}")
 
 
 def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
@@ -1472,7 +1510,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
                  store=None, fractures=None, use_fractures: bool = True,
                  dem_specimens: int | None = None,
-                 features: Sequence[str] | None = None, refine_runs: bool = True) -> dict:
+                 features: Sequence[str] | None = None, refine_runs: bool = True,
+                 directed: bool = False) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
     twice the lab's replicates, 6 to 24); write the report.
@@ -1490,6 +1529,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     the arbiter's or the detection's "no"), the same refinement of both models decides
     (:func:`second_look_refutes`, :func:`dem_settles` on its runs): ``dem_second_look`` in the
     result, ``first_check`` what the first runs alone decided. False skips all three.
+    ``directed`` (with ``confirm_runs``): a lab left at "no gap" also gets the DEM test aimed at
+    each candidate (:func:`directed_check`, five DEM runs a packing more), reported as
+    ``dem_directed``; the verdict is not changed by it.
     """
     from .synth import read_lab, read_lab_curves
 
@@ -1672,6 +1714,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         result["first_check"] = {"verdict": first_d.verdict, "best": first_d.best}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
+        aimed = directed_check(d, conf, library, names, store) if directed else None
+        if aimed is not None:
+            result["dem_directed"] = aimed.to_dict()
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
     if refined is not None:

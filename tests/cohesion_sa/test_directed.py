@@ -132,8 +132,9 @@ def test_run_directed_runs_each_candidate_on_the_baselines_packings_at_its_refer
 
     lab = np.array([draws[50 + r] + np.array([0, 0.45, 0, 0, 0, 0, 0]) for r in range(5)])
     base = {"YM": 40.0, "NS": 1e9, "NSL": 500.0, "TS": 1e9, "TSL": 500.0}
-    det = dt.run_directed(lab, base, range(8, 18), ["viscosity", "residual"], Emulator(),
-                          features_of)
+    from cohesion_sa.gap.pipeline import _space
+    spaces = {c: _space(c) for c in ("viscosity", "residual")}
+    det = dt.run_directed(lab, base, range(8, 18), spaces, Emulator(), features_of)
     assert [c[0] for c in calls] == [None, "viscosity", "residual"]
     assert all(c[2] == tuple(range(8, 18)) for c in calls)
     assert calls[1][1]["bond_damping"] == pytest.approx(1.0)
@@ -142,4 +143,4 @@ def test_run_directed_runs_each_candidate_on_the_baselines_packings_at_its_refer
     assert det.pointed == "viscosity"
     assert det.to_dict()["seen"] is True
     with pytest.raises(ValueError, match="candidates"):
-        dt.run_directed(lab, base, range(8, 18), [], Emulator(), features_of)
+        dt.run_directed(lab, base, range(8, 18), {}, Emulator(), features_of)

@@ -20,7 +20,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[3]
-SETS = sorted(list((ROOT / "out/s28").glob("blind_*_k5")) + list((ROOT / "out/s29").glob("blind_*_k5")))
+SETS = sorted(list((ROOT / "out/s28").glob("blind_*_k5"))
+              + list((ROOT / "out/s29").glob("blind_*_k5")))
 STORE = ROOT / "runs/gap_library"
 CANDIDATES = ("weibull", "weak_plane", "compliance", "viscosity", "residual")
 FREE_PER_SET = 6
@@ -32,7 +33,7 @@ def job(args):
     import detectability_oracle as oracle
 
     from cohesion_sa.gap.directed import dem_features, run_directed, z_threshold
-    from cohesion_sa.gap.pipeline import EmulatorLibrary
+    from cohesion_sa.gap.pipeline import EmulatorLibrary, _space
 
     set_dir = Path(set_dir)
     d = json.loads((set_dir / "diagnoses" / f"{case}_full" / "diagnosis.json").read_text())
@@ -40,7 +41,8 @@ def job(args):
     lab = oracle._lab_features(set_dir, case)
     emulator = EmulatorLibrary.load(STORE / "library_quick.joblib").baseline
     det = run_directed(lab, d["baseline"]["params"], d["dem_confirmation"]["seeds"],
-                       CANDIDATES, emulator, dem_features("quick", STORE))
+                       {c: _space(c) for c in CANDIDATES}, emulator,
+                       dem_features("quick", STORE))
     out = {"set": set_dir.name, "case": case, "effect": label["effect"],
            "magnitude": label["magnitude"], **det.to_dict()}
     if label["effect"] != "none":

@@ -1386,3 +1386,52 @@ def test_the_clearance_line_says_whether_the_dem_check_confirmed_the_gap():
     line = clearance_line(clear, 0.322)
     assert "did not rule out (p = 0.322, too weak a check to veto it)" in line
     assert line.endswith("not a gap") and "p = 0.233 >= 0.1" in line
+
+
+def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_path, library,
+                                                                         monkeypatch):
+    """``directed=True``: an effect-free lab left at "no gap" gets the DEM test aimed at each
+    candidate -- the baseline's check runs reused, each candidate run on the same packings at
+    half its parameter's range (residual c = 0.2, rounding a = 0.5) -- reported as
+    ``dem_directed`` and in the summary's last line; the verdict and every other record are
+    those of the diagnosis without it. Off by default: no candidate runs at all."""
+    import cohesion_sa.gap.pipeline as pl
+
+    from .test_diagnose import family
+
+    def force(effect, p, u):
+        extra = ({"c": p["c"]} if effect == "residual" else
+                 {"a": p["a"]} if effect == "rounding" else {})
+        return family(u, p["k"], p["F_p"], p["soft"], **extra)
+
+    seen, params = [], []
+    stub = stub_dem(seen, force)
+
+    def runs(config, effect, p, seeds, store=None):
+        params.append((effect, dict(p)))
+        return stub(config, effect, p, seeds, store)
+
+    monkeypatch.setattr(pl, "_dem_runs", runs)
+    case = write_curves(tmp_path / "case.csv", lab(0))
+    lib = EmulatorLibrary.load(library)
+    plain = diagnose_lab(case, lib, confirm_runs=True)
+    assert plain["verdict"] == "no_gap" and "dem_directed" not in plain
+    assert not any(e is not None for e, _ in seen)
+    seen.clear()
+    params.clear()
+    result = diagnose_lab(case, lib, confirm_runs=True, directed=True)
+    aimed = result["dem_directed"]
+    check = tuple(result["dem_confirmation"]["seeds"])
+    assert [(e, s) for e, s in seen if e is not None] == [("residual", check),
+                                                         ("rounding", check)]
+    ran = {e: p for e, p in params if e is not None}
+    assert ran["residual"]["c"] == pytest.approx(0.2) and ran["rounding"]["a"] == pytest.approx(0.5)
+    assert aimed["magnitudes"] == {"residual": pytest.approx(0.2), "rounding": pytest.approx(0.5)}
+    assert set(aimed["z"]) == {"residual", "rounding"} and aimed["seeds"] == list(check)
+    assert aimed["seen"] is (aimed["pointed"] is not None)
+    assert result["summary"].splitlines()[-1].startswith("DEM test aimed at each candidate")
+    keep = {k: v for k, v in result.items() if k not in ("dem_directed", "summary", "seconds")}
+    # compared as JSON text (a record's NaN is unequal to itself as a float)
+    assert (json.dumps(keep, sort_keys=True, default=float) == json.dumps(
+        {k: v for k, v in plain.items() if k not in ("summary", "seconds")}, sort_keys=True,
+        default=float))
