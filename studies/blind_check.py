@@ -243,10 +243,12 @@ def checked_as_now(res: dict) -> bool:
     return seeds is None or list(seeds) == list(confirm_seeds(int(res["replicates"])))
 
 
-def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True):
+def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
+              directed=False):
     """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
     (the true effect left out of the library); ``use_fractures``: with the specimens'
-    fracture positions (the case's ``.fractures.csv``) or from the curves alone."""
+    fracture positions (the case's ``.fractures.csv``) or from the curves alone; ``directed``:
+    a "no gap" also gets the DEM test aimed at each candidate, reported (``--directed``)."""
     from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
 
     out = Path(out_dir) / "diagnoses" / (f"{spec['name']}_{variant}"
@@ -265,10 +267,18 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True)
     # case calibrate the baseline alike and share its runs
     result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
                           effects=effects, confirm_runs=True, out_dir=out,
-                          store=Path(library_path).parent, use_fractures=use_fractures)
+                          store=Path(library_path).parent, use_fractures=use_fractures,
+                          directed=directed)
     result["seconds"] = time.perf_counter() - t0
     done.write_text(json.dumps(result, indent=2, default=float))
     return result
+
+
+def _directed_z_max(res):
+    """The largest z of the directed test of a "no gap" (None where it did not run)."""
+    z = [v for v in ((res.get("dem_directed") or {}).get("z") or {}).values()
+         if v is not None and np.isfinite(v)]
+    return max(z) if z else None
 
 
 def _fracture_z(res):
@@ -329,6 +339,10 @@ def _row(spec, variant, res) -> dict:
         "p_refined_detection": (res.get("dem_detection") or {}).get("p_refined"),
         # the detection tried its top-ranked candidate, none supported (session 29)
         "detection_unsupported": bool((res.get("dem_detection") or {}).get("unsupported")),
+        # the DEM test aimed at each candidate of a "no gap" (--directed, session 30)
+        "directed_pointed": (res.get("dem_directed") or {}).get("pointed"),
+        "directed_z_max": _directed_z_max(res),
+        "directed_threshold": (res.get("dem_directed") or {}).get("threshold"),
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)
@@ -866,6 +880,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
+    ap.add_argument("--directed", action="store_true",
+                    help="a 'no gap' also gets the DEM test aimed at each candidate, reported "
+                         "(directed_* columns of cases.csv); the verdicts are not changed")
     ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
                     help="diagnose with the specimens' fracture positions (default) or from "
                          "the curves alone")
@@ -942,7 +959,8 @@ def main(argv=None) -> dict:
     with ProcessPoolExecutor(args.workers) as pool:
         results = list(pool.map(_diagnose, [j[0] for j in jobs], [out] * len(jobs),
                                 [lib_path] * len(jobs), [j[1] for j in jobs],
-                                [j[2] for j in jobs], [use] * len(jobs)))
+                                [j[2] for j in jobs], [use] * len(jobs),
+                                [args.directed] * len(jobs)))
     diagnose_seconds = time.perf_counter() - t0
     rows = [_row(s, v, r) for (s, v, _), r in zip(jobs, results, strict=True)]
     # each row's power as its diagnosis was judged: with the fracture positions or without
