@@ -244,11 +244,11 @@ def checked_as_now(res: dict) -> bool:
 
 
 def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
-              directed=False):
+              directed="off"):
     """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
     (the true effect left out of the library); ``use_fractures``: with the specimens'
     fracture positions (the case's ``.fractures.csv``) or from the curves alone; ``directed``:
-    a "no gap" also gets the DEM test aimed at each candidate, reported (``--directed``)."""
+    what the DEM test aimed at each candidate does for a "no gap" (``--directed``)."""
     from cohesion_sa.gap.pipeline import EmulatorLibrary, diagnose_lab
 
     out = Path(out_dir) / "diagnoses" / (f"{spec['name']}_{variant}"
@@ -343,6 +343,8 @@ def _row(spec, variant, res) -> dict:
         "directed_pointed": (res.get("dem_directed") or {}).get("pointed"),
         "directed_z_max": _directed_z_max(res),
         "directed_threshold": (res.get("dem_directed") or {}).get("threshold"),
+        "directed_explains": ((res.get("dem_directed") or {}).get("decision") or {}).get(
+            "explains"),
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)
@@ -880,9 +882,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
-    ap.add_argument("--directed", action="store_true",
-                    help="a 'no gap' also gets the DEM test aimed at each candidate, reported "
-                         "(directed_* columns of cases.csv); the verdicts are not changed")
+    ap.add_argument("--directed", choices=("off", "report", "decide"), default="off",
+                    help="a 'no gap' also gets the DEM test aimed at each candidate: reported "
+                         "(directed_* columns of cases.csv) or deciding the verdict")
     ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
                     help="diagnose with the specimens' fracture positions (default) or from "
                          "the curves alone")

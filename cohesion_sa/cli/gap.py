@@ -88,10 +88,11 @@ def diagnose(
         "after of an explained answer, the check of a gap only the DEM runs show (which "
         "can turn a 'no gap' into a gap), and the second look before the DEM turns a named "
         "effect down.")] = False,
-    directed: Annotated[bool, typer.Option(
-        "--directed", help="A lab left at 'no gap' also gets a DEM test aimed at each candidate "
-        "(five DEM runs a packing more), reported beside the verdict, which it does not "
-        "change.")] = False,
+    directed: Annotated[str, typer.Option(
+        "--directed", help="off | report | decide: a lab left at 'no gap' also gets a DEM test "
+        "aimed at each candidate (five DEM runs a packing more), reported beside the verdict "
+        "('report') or deciding it where it sees a gap ('decide': the candidate it points to "
+        "is run and explains the gap or not).")] = "off",
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,

@@ -33,7 +33,7 @@ direction, not its reverse.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.stats import norm
@@ -83,14 +83,21 @@ def recalibration_metric(S: np.ndarray, J: np.ndarray) -> np.ndarray:
 
 
 def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.ndarray],
-               jacobian: np.ndarray, floor: np.ndarray | None = None) -> dict[str, float]:
+               jacobian: np.ndarray, floor: np.ndarray | None = None,
+               reference: np.ndarray | None = None) -> dict[str, float]:
     """z_c of the module text for each candidate of ``effects`` ((m, p) features of the
     candidate on the same m packings as ``baseline``, row for row); ``lab`` (k, p);
     ``jacobian`` (p, n); ``floor`` the features' smallest standard deviations (default
     :data:`SD_FLOOR`). Judged on the features finite in every row of every array; NaN for a
-    candidate that moves none of them."""
+    candidate that moves none of them. ``reference`` ((m_r, p) runs, default the baseline's):
+    the runs the lab is read against, their mean and scatter in the baseline's place, the
+    directions kept -- how far the lab still lies along each direction from, say, a
+    candidate's own runs at its calibrated point."""
     lab = np.asarray(lab, dtype=float)
     B = np.asarray(baseline, dtype=float)
+    R = B if reference is None else np.asarray(reference, dtype=float)
+    if R.ndim != 2 or R.shape[1] != B.shape[1] or len(R) < 2:
+        raise ValueError(f"reference {R.shape}: need (m_r >= 2, {B.shape[1]})")
     Es = {c: np.asarray(E, dtype=float) for c, E in effects.items()}
     if lab.ndim != 2 or B.ndim != 2 or lab.shape[1] != B.shape[1]:
         raise ValueError(f"lab {lab.shape} and baseline {B.shape}: need (k, p) and (m, p)")
@@ -102,7 +109,8 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     if k < 2 or m < 2:
         raise ValueError(f"lab has {k} rows and baseline {m}; need at least 2 each")
     fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, dtype=float)
-    cols = np.all(np.isfinite(lab), axis=0) & np.all(np.isfinite(B), axis=0)
+    cols = (np.all(np.isfinite(lab), axis=0) & np.all(np.isfinite(B), axis=0)
+            & np.all(np.isfinite(R), axis=0))
     for E in Es.values():
         cols &= np.all(np.isfinite(E), axis=0)
     if not cols.any():
@@ -111,14 +119,15 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     centred = np.vstack([g - g.mean(axis=0) for g in groups])
     floor = np.diag(fl[cols] ** 2)
     pooled = centred.T @ centred / sum(len(g) - 1 for g in groups) + floor
-    S_B = np.cov(B[:, cols], rowvar=False) + floor
+    S_B = np.cov(R[:, cols], rowvar=False) + floor
     # the weights from the pooled covariance shrunk to its diagonal (SHRINK: the most runs, and
     # no inverse of a few runs' covariance); the variance of the weighted sum from the
     # baseline's runs alone (the model a lab is under "no gap"; w' S_B w is an unbiased
     # variance of a sum for fixed weights, with m - 1 degrees of freedom)
     S_w = SHRINK * np.diag(np.diag(pooled)) + (1.0 - SHRINK) * pooled
     A = recalibration_metric(S_w, np.asarray(jacobian, dtype=float)[cols])
-    r = lab[:, cols].mean(axis=0) - B[:, cols].mean(axis=0)
+    r = lab[:, cols].mean(axis=0) - R[:, cols].mean(axis=0)
+    m = len(R)
     out = {}
     inv_w = np.linalg.inv(S_w)
     for c, E in Es.items():
@@ -161,6 +170,9 @@ class DirectedDetection:
     magnitudes: dict
     seeds: tuple
     level: float = DIRECTED_LEVEL
+    # what the test was computed from (not in to_dict): the baseline's and the candidates'
+    # features and the recalibration's derivatives, for a reading against other runs
+    runs: dict | None = field(default=None, repr=False, compare=False)
 
     @property
     def pointed(self) -> str | None:
@@ -187,8 +199,37 @@ def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
     """:func:`directed_z` and its Bonferroni decision over the candidates given."""
     z = directed_z(lab_features, baseline_features, candidate_features, jacobian)
     dof = len(np.asarray(baseline_features)) - 1
+    runs = {"baseline": np.asarray(baseline_features, dtype=float),
+            "candidates": {c: np.asarray(E, dtype=float) for c, E in candidate_features.items()},
+            "jacobian": np.asarray(jacobian, dtype=float)}
     return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds),
-                             level)
+                             level, runs)
+
+
+AFTER_LEVEL = 0.05
+"""Two-sided level at which a candidate's own runs at its calibrated point still leave the lab
+along its direction (:func:`directed_after`): within it, the candidate accounts for the gap the
+directed test saw."""
+
+
+def directed_after(detection: DirectedDetection, lab_features: np.ndarray,
+                   candidate: str, candidate_runs: np.ndarray) -> dict:
+    """How far the lab still lies along ``candidate``'s direction from that candidate's own
+    runs (``candidate_runs``, (m, p) features at its calibrated point): z_after
+    (:func:`directed_z` with those runs as the reference) and whether it is within the
+    two-sided :data:`AFTER_LEVEL` point of t(m - 1) -- the candidate's runs account for the
+    gap the test saw along its direction."""
+    runs = detection.runs
+    if runs is None or candidate not in runs["candidates"]:
+        raise ValueError(f"candidate {candidate!r}: the detection holds no runs of it")
+    R = np.asarray(candidate_runs, dtype=float)
+    # every candidate's runs given, so the weights are the detection's (pooled alike)
+    z = directed_z(lab_features, runs["baseline"], runs["candidates"], runs["jacobian"],
+                   reference=R)[candidate]
+    bound = float(student_t.isf(AFTER_LEVEL / 2.0, len(R) - 1))
+    return {"candidate": candidate, "z_before": float(detection.z[candidate]),
+            "z_after": z, "bound": bound, "level": AFTER_LEVEL,
+            "accounts": bool(np.isfinite(z) and abs(z) < bound)}
 
 
 def baseline_jacobian(emulator, params: Mapping[str, float], rel_step: float = 0.02) -> np.ndarray:

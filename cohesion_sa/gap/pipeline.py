@@ -774,7 +774,8 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
     diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) against each
     candidate's on the same packings at its reference magnitude (run here, through ``store``).
-    Reported beside the verdict, which it does not change (``diagnose_lab(..., directed=True)``;
+    Reported beside the verdict (``diagnose_lab(..., directed="report")``; "decide" lets it
+    decide, :func:`directed_decision`;
     on the stored blind sets' "no gap" labs it sees gaps that the verdict's tests do not:
     docs/STATUS.md #6 session 30). None where the diagnosis has a gap, no check ran, or no
     candidate is asked."""
@@ -791,6 +792,38 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     return run_directed(diagnosis.lab.values, diagnosis.baseline.calibration.params,
                         confirmation.seeds, {n: library.candidates[n].space for n in names},
                         library.baseline, features_of)
+
+
+DIRECTED_MODES = ("off", "report", "decide")
+"""What ``diagnose_lab(..., directed=...)`` does with the DEM test aimed at each candidate."""
+
+
+def directed_decision(diagnosis: Diagnosis, confirmation: Confirmation, aimed,
+                      library: EmulatorLibrary, *, seed: int = 0, store=None):
+    """(diagnosis, confirmation, record) once the directed test (:func:`directed_check`) saw a
+    gap the verdict had not: the candidate it points to is run at its calibrated point (the
+    emulators' calibration of it to the lab) on the check's packings beside the baseline's
+    runs (:func:`confirm`), and it explains the gap where its runs fit the lab
+    (``p_after`` >= CLOSE_LEVEL) and leave it along its direction within the two-sided 5 %
+    point (:func:`cohesion_sa.gap.directed.directed_after`): "explained" by it, else
+    "unexplained" (a gap the DEM sees that the candidate it points to does not account for).
+    The omnibus rules (:func:`dem_settles`, the shrink bar) cannot judge it: they read the
+    all-features DEM gap, which is ~0 on the labs this test is for."""
+    from .directed import directed_after
+
+    name = aimed.pointed
+    trial = dataclasses.replace(diagnosis, verdict="explained", best=name)
+    conf = confirm(trial, library.config, seeds=confirmation.seeds,
+                   model_sd=library.baseline.replicate_sd, seed=seed, store=store)
+    after = directed_after(aimed, diagnosis.lab.values, name, conf.extended_features)
+    explains = bool(after["accounts"] and conf.p_after >= CLOSE_LEVEL)
+    record = {**after, "p_after": conf.p_after, "close_level": CLOSE_LEVEL,
+              "explains": explains}
+    if explains:
+        return trial, conf, record
+    conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
+                               p_after=float("nan"), extended_features=None)
+    return dataclasses.replace(diagnosis, verdict="unexplained", best=None), conf, record
 
 
 def dem_detected(diagnosis: Diagnosis) -> Diagnosis:
@@ -1404,14 +1437,25 @@ def summary_text(result: dict) -> str:
 
 
 def directed_line(aimed: dict) -> str:
-    """The summary's line of the DEM test aimed at each candidate (:func:`directed_check`)."""
+    """The summary's line of the DEM test aimed at each candidate (:func:`directed_check`) and,
+    where it decided, of its decision (:func:`directed_decision`)."""
     zs = ", ".join(f"{c} {z:.1f}" for c, z in aimed["z"].items() if np.isfinite(z))
+    dec = aimed.get("decision")
     said = (f"it sees a gap pointing to {aimed['pointed']}" if aimed["seen"] else
             "it sees no gap either")
+    if dec is not None:
+        said += (f"; {dec['candidate']}'s runs at its calibrated point fit the lab (p = "
+                 f"{dec['p_after']:.3g}) and leave it {dec['z_after']:.1f} along its direction"
+                 f" (within +-{dec['bound']:.2f}): it explains the gap" if dec["explains"] else
+                 f"; {dec['candidate']}'s runs at its calibrated point (p = "
+                 f"{dec['p_after']:.3g}, {dec['z_after']:.1f} along its direction, +-"
+                 f"{dec['bound']:.2f} asked) do not account for it: unexplained")
+        how = "the verdict follows it"
+    else:
+        how = "reported, the verdict stands"
     return (f"DEM test aimed at each candidate ({len(aimed['seeds'])} packings, each candidate "
-            f"at its reference magnitude; reported, the verdict stands): z {zs or 'none'} "
-            f"against {aimed['threshold']:.2f} ({aimed['level']:.0%} over the candidates): "
-            f"{said}")
+            f"at its reference magnitude; {how}): z {zs or 'none'} against "
+            f"{aimed['threshold']:.2f} ({aimed['level']:.0%} over the candidates): {said}")
 
 
 def report_markdown(result: dict, diagnosis: Diagnosis) -> str:
@@ -1511,7 +1555,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  store=None, fractures=None, use_fractures: bool = True,
                  dem_specimens: int | None = None,
                  features: Sequence[str] | None = None, refine_runs: bool = True,
-                 directed: bool = False) -> dict:
+                 directed: str = "off") -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
     twice the lab's replicates, 6 to 24); write the report.
@@ -1529,12 +1573,17 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     the arbiter's or the detection's "no"), the same refinement of both models decides
     (:func:`second_look_refutes`, :func:`dem_settles` on its runs): ``dem_second_look`` in the
     result, ``first_check`` what the first runs alone decided. False skips all three.
-    ``directed`` (with ``confirm_runs``): a lab left at "no gap" also gets the DEM test aimed at
-    each candidate (:func:`directed_check`, five DEM runs a packing more), reported as
-    ``dem_directed``; the verdict is not changed by it.
+    ``directed`` (with ``confirm_runs``): "report" -- a lab left at "no gap" also gets the DEM
+    test aimed at each candidate (:func:`directed_check`, five DEM runs a packing more),
+    reported as ``dem_directed``, the verdict unchanged; "decide" -- as "report", and where the
+    test sees a gap the candidate it points to is run at its calibrated point and decides
+    (:func:`directed_decision`: "explained" where its runs account for the gap, else
+    "unexplained"); "off" (the default) -- neither.
     """
     from .synth import read_lab, read_lab_curves
 
+    if directed not in DIRECTED_MODES:
+        raise ValueError(f"directed = {directed!r}; allowed: {', '.join(DIRECTED_MODES)}")
     if dem_specimens is not None and (isinstance(dem_specimens, bool) or not isinstance(
             dem_specimens, int | np.integer) or dem_specimens < 2):
         raise ValueError(f"dem_specimens = {dem_specimens!r}; allowed: an integer >= 2 "
@@ -1677,6 +1726,13 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  "shrink_refined": refined_shrink, "bar": SHRINK_BAR}
         d = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
                                                                        conf.p_before))
+    aimed = (directed_check(d, conf, library, names, store)
+             if directed != "off" and d.verdict == "no_gap" else None)
+    aimed_record = None if aimed is None else aimed.to_dict()
+    if aimed is not None and aimed.seen and directed == "decide":
+        d, conf, aimed_record["decision"] = directed_decision(d, conf, aimed, library,
+                                                              seed=seed, store=store)
+        drawn = conf
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
@@ -1714,9 +1770,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         result["first_check"] = {"verdict": first_d.verdict, "best": first_d.best}
     if d.verdict == "no_gap":
         result["detection_limits"] = detection_limits(d, library, names)
-        aimed = directed_check(d, conf, library, names, store) if directed else None
-        if aimed is not None:
-            result["dem_directed"] = aimed.to_dict()
+    if aimed_record is not None:
+        result["dem_directed"] = aimed_record
+
     if conf is not None:
         result["dem_confirmation"] = conf.to_dict()
     if refined is not None:

@@ -144,3 +144,25 @@ def test_run_directed_runs_each_candidate_on_the_baselines_packings_at_its_refer
     assert det.to_dict()["seen"] is True
     with pytest.raises(ValueError, match="candidates"):
         dt.run_directed(lab, base, range(8, 18), {}, Emulator(), features_of)
+
+
+def test_directed_after_reads_the_lab_against_the_candidates_own_runs():
+    # The lab lies 3.5 sd along a's direction from the baseline: seen, pointing to a. Read
+    # against runs that sit where the lab is (the candidate at the lab's magnitude, the same
+    # packings' scatter) z_after is ~N(0, 1) -- this seed's within the 5 % point of t(19),
+    # 2.09; against the baseline's own runs it is the detection's z again, far outside
+    rng = np.random.default_rng(37)
+    B, E = runs(rng)
+    shift = 3.5 * DIRS["a"]
+    lab = rng.standard_normal((5, P)) + shift
+    det = dt.directed_detection(lab, B, E, J, {c: 1.0 for c in DIRS}, range(20))
+    assert det.pointed == "a"
+    there = B + shift + 0.01 * rng.standard_normal(B.shape)
+    after = dt.directed_after(det, lab, "a", there)
+    assert after["accounts"] and abs(after["z_after"]) < after["bound"]
+    assert after["z_before"] == det.z["a"] > det.threshold
+    assert after["bound"] == pytest.approx(2.093, abs=1e-3)
+    back = dt.directed_after(det, lab, "a", B)
+    assert not back["accounts"] and back["z_after"] == pytest.approx(det.z["a"], rel=1e-12)
+    with pytest.raises(ValueError, match="no runs"):
+        dt.directed_after(det, lab, "absent", there)

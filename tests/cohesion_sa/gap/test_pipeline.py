@@ -1390,7 +1390,7 @@ def test_the_clearance_line_says_whether_the_dem_check_confirmed_the_gap():
 
 def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_path, library,
                                                                          monkeypatch):
-    """``directed=True``: an effect-free lab left at "no gap" gets the DEM test aimed at each
+    """``directed="report"``: an effect-free lab left at "no gap" gets the DEM test aimed at each
     candidate -- the baseline's check runs reused, each candidate run on the same packings at
     half its parameter's range (residual c = 0.2, rounding a = 0.5) -- reported as
     ``dem_directed`` and in the summary's last line; the verdict and every other record are
@@ -1419,7 +1419,7 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert not any(e is not None for e, _ in seen)
     seen.clear()
     params.clear()
-    result = diagnose_lab(case, lib, confirm_runs=True, directed=True)
+    result = diagnose_lab(case, lib, confirm_runs=True, directed="report")
     aimed = result["dem_directed"]
     check = tuple(result["dem_confirmation"]["seeds"])
     assert [(e, s) for e, s in seen if e is not None] == [("residual", check),
@@ -1435,3 +1435,68 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert (json.dumps(keep, sort_keys=True, default=float) == json.dumps(
         {k: v for k, v in plain.items() if k not in ("summary", "seconds")}, sort_keys=True,
         default=float))
+
+
+@pytest.mark.parametrize("accounts", [True, False])
+def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, library, monkeypatch,
+                                                                accounts):
+    """``directed="decide"``: where the test aimed at each candidate sees a gap (here a stand-in
+    detection: the lab lies 4 sd of log_energy along residual's direction from the baseline's
+    runs), the candidate it points to is run at its calibrated point on the check's packings
+    (``confirm`` of the trial "explained"), and decides: runs that sit where the lab is and fit
+    it (p 0.5) -> "explained (residual)"; runs that sit where the baseline's do -> "unexplained".
+    The record carries the decision and the summary says it."""
+    import cohesion_sa.gap.pipeline as pl
+    from cohesion_sa.gap import directed as dt
+    from cohesion_sa.gap.calibrate import LabFeatures
+    from cohesion_sa.gap.synth import read_lab_curves
+
+    from .test_diagnose import family
+
+    case = write_curves(tmp_path / "case.csv", lab(0))
+    values = LabFeatures.from_curves(read_lab_curves(case)).values
+    rng = np.random.default_rng(5)
+    p = values.shape[1]
+    cols = np.all(np.isfinite(values), axis=0)
+    delta = np.zeros(p)
+    delta[4] = 0.05  # log_energy, 5 sd of the runs' 1 % scatter
+    base_runs = values.mean(axis=0) - 4 * delta + 0.01 * rng.standard_normal((10, p))
+    base_runs[:, ~cols] = np.nan
+    cand = {"residual": base_runs + delta, "rounding": base_runs + np.roll(delta, 1)}
+    det = dt.directed_detection(values, base_runs, cand, np.zeros((p, 3)),
+                                {"residual": 0.2, "rounding": 0.5}, range(8, 18))
+    assert det.pointed == "residual"
+    monkeypatch.setattr(pl, "directed_check", lambda *a, **k: det)
+    real_confirm = pl.confirm
+    tried = []
+
+    def confirm(diagnosis, *a, **k):
+        conf = real_confirm(diagnosis, *a, **k)
+        if diagnosis.best is None:
+            return conf
+        tried.append((diagnosis.verdict, diagnosis.best, tuple(k["seeds"])))
+        where = values.mean(axis=0) if accounts else base_runs.mean(axis=0)
+        runs = where + 0.01 * rng.standard_normal((10, p))
+        return pl.Confirmation(conf.seeds, conf.baseline_curves, conf.gap_before,
+                               conf.baseline_curves, 0.1, conf.p_before, 0.5,
+                               conf.baseline_features, runs)
+
+    seen = []
+    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, lambda e, q, u: family(
+        u, q["k"], q["F_p"], q["soft"])))
+    monkeypatch.setattr(pl, "confirm", confirm)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          directed="decide")
+    check = tuple(result["dem_confirmation"]["seeds"])
+    assert tried == [("explained", "residual", check)]
+    dec = result["dem_directed"]["decision"]
+    assert dec["candidate"] == "residual" and dec["explains"] is accounts
+    assert dec["p_after"] == 0.5
+    if accounts:
+        assert (result["verdict"], result["best"]) == ("explained", "residual")
+        assert "it explains the gap" in result["summary"].splitlines()[-1]
+    else:
+        assert (result["verdict"], result["best"]) == ("unexplained", None)
+        assert "do not account for it: unexplained" in result["summary"].splitlines()[-1]
+    with pytest.raises(ValueError, match="directed"):
+        diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True, directed="yes")
