@@ -73,13 +73,16 @@ def recalibration_metric(S: np.ndarray, J: np.ndarray) -> np.ndarray:
     Si = np.linalg.inv(S)
     if J.size == 0:
         return Si
+    if not np.all(np.isfinite(J)):
+        raise ValueError("jacobian: not finite; leave out the features it has no value for")
     lengths = np.sqrt(np.einsum("pc,pq,qc->c", J, Si, J))
     keep = lengths > 1e-3 * max(float(lengths.max()), 1e-300)
     if not keep.any():
         return Si
     J = J[:, keep] / lengths[keep]
     G = Si @ J
-    return Si - G @ np.linalg.solve(J.T @ G, G.T)
+    # least squares: two parameters that move the features alike leave J' S^-1 J singular
+    return Si - G @ np.linalg.lstsq(J.T @ G, G.T, rcond=None)[0]
 
 
 def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.ndarray],
@@ -88,8 +91,9 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     """z_c of the module text for each candidate of ``effects`` ((m, p) features of the
     candidate on the same m packings as ``baseline``, row for row); ``lab`` (k, p);
     ``jacobian`` (p, n); ``floor`` the features' smallest standard deviations (default
-    :data:`SD_FLOOR`). Judged on the features finite in every row of every array; NaN for a
-    candidate that moves none of them. ``reference`` ((m_r, p) runs, default the baseline's):
+    :data:`SD_FLOOR`). Judged on the features finite in every row of every array and in the
+    jacobian; NaN for a candidate that moves none of them, or only what a recalibration
+    moves. ``reference`` ((m_r, p) runs, default the baseline's):
     the runs the lab is read against, their mean and scatter in the baseline's place, the
     directions kept -- how far the lab still lies along each direction from, say, a
     candidate's own runs at its calibrated point."""
@@ -109,8 +113,9 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     if k < 2 or m < 2:
         raise ValueError(f"lab has {k} rows and baseline {m}; need at least 2 each")
     fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, dtype=float)
+    J = np.asarray(jacobian, dtype=float)
     cols = (np.all(np.isfinite(lab), axis=0) & np.all(np.isfinite(B), axis=0)
-            & np.all(np.isfinite(R), axis=0))
+            & np.all(np.isfinite(R), axis=0) & np.all(np.isfinite(J), axis=1))
     for E in Es.values():
         cols &= np.all(np.isfinite(E), axis=0)
     if not cols.any():
@@ -125,7 +130,7 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     # baseline's runs alone (the model a lab is under "no gap"; w' S_B w is an unbiased
     # variance of a sum for fixed weights, with m - 1 degrees of freedom)
     S_w = SHRINK * np.diag(np.diag(pooled)) + (1.0 - SHRINK) * pooled
-    A = recalibration_metric(S_w, np.asarray(jacobian, dtype=float)[cols])
+    A = recalibration_metric(S_w, J[cols])
     r = lab[:, cols].mean(axis=0) - R[:, cols].mean(axis=0)
     m = len(R)
     out = {}
@@ -212,6 +217,15 @@ along its direction (:func:`directed_after`): within it, the candidate accounts 
 directed test saw."""
 
 
+def _columns(lab, runs) -> np.ndarray:
+    """The features the detection read (finite in the lab, every run and the jacobian)."""
+    cols = np.all(np.isfinite(np.asarray(lab, dtype=float)), axis=0)
+    cols &= np.all(np.isfinite(runs["baseline"]), axis=0)
+    for E in runs["candidates"].values():
+        cols &= np.all(np.isfinite(E), axis=0)
+    return cols & np.all(np.isfinite(runs["jacobian"]), axis=1)
+
+
 def directed_after(detection: DirectedDetection, lab_features: np.ndarray,
                    candidate: str, candidate_runs: np.ndarray) -> dict:
     """How far the lab still lies along ``candidate``'s direction from that candidate's own
@@ -223,10 +237,16 @@ def directed_after(detection: DirectedDetection, lab_features: np.ndarray,
     if runs is None or candidate not in runs["candidates"]:
         raise ValueError(f"candidate {candidate!r}: the detection holds no runs of it")
     R = np.asarray(candidate_runs, dtype=float)
+    used = _columns(lab_features, runs)
+    bound = float(student_t.isf(AFTER_LEVEL / 2.0, len(R) - 1))
+    if R.ndim != 2 or R.shape[1] != used.size or not np.all(np.isfinite(R[:, used])):
+        # runs that lack a feature the detection read cannot be read on its columns
+        return {"candidate": candidate, "z_before": float(detection.z[candidate]),
+                "z_after": float("nan"), "bound": bound, "level": AFTER_LEVEL,
+                "accounts": False}
     # every candidate's runs given, so the weights are the detection's (pooled alike)
     z = directed_z(lab_features, runs["baseline"], runs["candidates"], runs["jacobian"],
                    reference=R)[candidate]
-    bound = float(student_t.isf(AFTER_LEVEL / 2.0, len(R) - 1))
     return {"candidate": candidate, "z_before": float(detection.z[candidate]),
             "z_after": z, "bound": bound, "level": AFTER_LEVEL,
             "accounts": bool(np.isfinite(z) and abs(z) < bound)}

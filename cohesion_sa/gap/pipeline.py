@@ -789,7 +789,11 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     def features_of(effect, params, seeds):
         return confirmation.baseline_features if effect is None else dem(effect, params, seeds)
 
-    return run_directed(diagnosis.lab.values, diagnosis.baseline.calibration.params,
+    # the features the diagnosis judges only (a feature left out, or one its emulators do not
+    # give, is not read here either)
+    mask = diagnosis.baseline.calibration.mask
+    values = np.where(mask, diagnosis.lab.values, np.nan)
+    return run_directed(values, diagnosis.baseline.calibration.params,
                         confirmation.seeds, {n: library.candidates[n].space for n in names},
                         library.baseline, features_of)
 
@@ -815,7 +819,11 @@ def directed_decision(diagnosis: Diagnosis, confirmation: Confirmation, aimed,
     trial = dataclasses.replace(diagnosis, verdict="explained", best=name)
     conf = confirm(trial, library.config, seeds=confirmation.seeds,
                    model_sd=library.baseline.replicate_sd, seed=seed, store=store)
-    after = directed_after(aimed, diagnosis.lab.values, name, conf.extended_features)
+    values = np.where(diagnosis.baseline.calibration.mask, diagnosis.lab.values, np.nan)
+    after = (directed_after(aimed, values, name, conf.extended_features)
+             if conf.extended_features is not None else
+             {"candidate": name, "z_before": float(aimed.z[name]), "z_after": float("nan"),
+              "bound": float("nan"), "level": None, "accounts": False})
     explains = bool(after["accounts"] and conf.p_after >= CLOSE_LEVEL)
     record = {**after, "p_after": conf.p_after, "close_level": CLOSE_LEVEL,
               "explains": explains}
@@ -1781,7 +1789,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        set_aside = ((cleared["emulated_best"], "no gap by the refined DEM")
+        set_aside = (None if (aimed_record or {}).get("decision") else
+                     (cleared["emulated_best"], "no gap by the refined DEM")
                      if cleared is not None else
                      (short["emulated_best"], "closes too little of the gap")
                      if short is not None else

@@ -166,3 +166,30 @@ def test_directed_after_reads_the_lab_against_the_candidates_own_runs():
     assert not back["accounts"] and back["z_after"] == pytest.approx(det.z["a"], rel=1e-12)
     with pytest.raises(ValueError, match="no runs"):
         dt.directed_after(det, lab, "absent", there)
+
+
+def test_a_feature_the_jacobian_lacks_is_left_out_not_unprojected():
+    # a NaN row of J (an emulator without that feature) drops the feature; the rest stays
+    # blind to the recalibration: moving the lab along J's finite part leaves z as it was
+    rng = np.random.default_rng(38)
+    B, E = runs(rng)
+    lab = rng.standard_normal((5, P)) + DIRS["b"]
+    Jn = J.copy()
+    Jn[4, 0] = np.nan
+    z0 = dt.directed_z(lab, B, E, Jn, FLOOR)
+    z1 = dt.directed_z(lab + 3.0 * np.nan_to_num(Jn[:, 0]), B, E, Jn, FLOOR)
+    for c in ("a", "b"):
+        assert z1[c] == pytest.approx(z0[c], abs=1e-9)
+    with pytest.raises(ValueError, match="jacobian"):
+        dt.recalibration_metric(np.eye(P), Jn)
+
+
+def test_runs_without_a_feature_the_detection_read_do_not_account():
+    rng = np.random.default_rng(39)
+    B, E = runs(rng)
+    lab = rng.standard_normal((5, P)) + 3.5 * DIRS["a"]
+    det = dt.directed_detection(lab, B, E, J, {c: 1.0 for c in DIRS}, range(20))
+    there = B + 3.5 * DIRS["a"]
+    there[:, 3] = np.nan
+    after = dt.directed_after(det, lab, "a", there)
+    assert after["accounts"] is False and np.isnan(after["z_after"])

@@ -1428,7 +1428,9 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert ran["residual"]["c"] == pytest.approx(0.2) and ran["rounding"]["a"] == pytest.approx(0.5)
     assert aimed["magnitudes"] == {"residual": pytest.approx(0.2), "rounding": pytest.approx(0.5)}
     assert set(aimed["z"]) == {"residual", "rounding"} and aimed["seeds"] == list(check)
-    assert aimed["seen"] is (aimed["pointed"] is not None)
+    # the stub's runs are the lab's own family without noise: no direction stands out
+    assert aimed["seen"] is False and aimed["pointed"] is None
+    assert all(abs(z) < aimed["threshold"] for z in aimed["z"].values() if np.isfinite(z))
     assert result["summary"].splitlines()[-1].startswith("DEM test aimed at each candidate")
     keep = {k: v for k, v in result.items() if k not in ("dem_directed", "summary", "seconds")}
     # compared as JSON text (a record's NaN is unequal to itself as a float)
@@ -1437,15 +1439,18 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
         default=float))
 
 
-@pytest.mark.parametrize("accounts", [True, False])
+@pytest.mark.parametrize("accounts, p_after, explains", [(True, 0.5, True),
+                                                         (False, 0.5, False),
+                                                         (True, 0.01, False)])
 def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, library, monkeypatch,
-                                                                accounts):
+                                                                accounts, p_after, explains):
     """``directed="decide"``: where the test aimed at each candidate sees a gap (here a stand-in
     detection: the lab lies 4 sd of log_energy along residual's direction from the baseline's
     runs), the candidate it points to is run at its calibrated point on the check's packings
     (``confirm`` of the trial "explained"), and decides: runs that sit where the lab is and fit
-    it (p 0.5) -> "explained (residual)"; runs that sit where the baseline's do -> "unexplained".
-    The record carries the decision and the summary says it."""
+    it (p 0.5) -> "explained (residual)"; runs that sit where the baseline's do, or that sit
+    where the lab is but miss it overall (p 0.01) -> "unexplained". The record carries the
+    decision and the summary says it."""
     import cohesion_sa.gap.pipeline as pl
     from cohesion_sa.gap import directed as dt
     from cohesion_sa.gap.calibrate import LabFeatures
@@ -1478,7 +1483,7 @@ def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, librar
         where = values.mean(axis=0) if accounts else base_runs.mean(axis=0)
         runs = where + 0.01 * rng.standard_normal((10, p))
         return pl.Confirmation(conf.seeds, conf.baseline_curves, conf.gap_before,
-                               conf.baseline_curves, 0.1, conf.p_before, 0.5,
+                               conf.baseline_curves, 0.1, conf.p_before, p_after,
                                conf.baseline_features, runs)
 
     seen = []
@@ -1490,9 +1495,9 @@ def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, librar
     check = tuple(result["dem_confirmation"]["seeds"])
     assert tried == [("explained", "residual", check)]
     dec = result["dem_directed"]["decision"]
-    assert dec["candidate"] == "residual" and dec["explains"] is accounts
-    assert dec["p_after"] == 0.5
-    if accounts:
+    assert dec["candidate"] == "residual" and dec["accounts"] is accounts
+    assert dec["explains"] is explains and dec["p_after"] == p_after
+    if explains:
         assert (result["verdict"], result["best"]) == ("explained", "residual")
         assert "it explains the gap" in result["summary"].splitlines()[-1]
     else:
