@@ -85,6 +85,15 @@ def recalibration_metric(S: np.ndarray, J: np.ndarray) -> np.ndarray:
     return Si - G @ np.linalg.lstsq(J.T @ G, G.T, rcond=None)[0]
 
 
+def _columns(lab, baseline, candidates: Mapping, jacobian) -> np.ndarray:
+    """The features the test reads: finite in the lab, in every run and in the jacobian."""
+    cols = (np.all(np.isfinite(np.asarray(lab, dtype=float)), axis=0)
+            & np.all(np.isfinite(baseline), axis=0) & np.all(np.isfinite(jacobian), axis=1))
+    for E in candidates.values():
+        cols &= np.all(np.isfinite(E), axis=0)
+    return cols
+
+
 def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.ndarray],
                jacobian: np.ndarray, floor: np.ndarray | None = None,
                reference: np.ndarray | None = None) -> dict[str, float]:
@@ -114,10 +123,7 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
         raise ValueError(f"lab has {k} rows and baseline {m}; need at least 2 each")
     fl = SD_FLOOR[: B.shape[1]] if floor is None else np.asarray(floor, dtype=float)
     J = np.asarray(jacobian, dtype=float)
-    cols = (np.all(np.isfinite(lab), axis=0) & np.all(np.isfinite(B), axis=0)
-            & np.all(np.isfinite(R), axis=0) & np.all(np.isfinite(J), axis=1))
-    for E in Es.values():
-        cols &= np.all(np.isfinite(E), axis=0)
+    cols = _columns(lab, B, Es, J) & np.all(np.isfinite(R), axis=0)
     if not cols.any():
         raise ValueError("no feature is finite in every run and replicate")
     groups = [B[:, cols]] + [E[:, cols] for E in Es.values()]
@@ -217,29 +223,23 @@ along its direction (:func:`directed_after`): within it, the candidate accounts 
 directed test saw."""
 
 
-def _columns(lab, runs) -> np.ndarray:
-    """The features the detection read (finite in the lab, every run and the jacobian)."""
-    cols = np.all(np.isfinite(np.asarray(lab, dtype=float)), axis=0)
-    cols &= np.all(np.isfinite(runs["baseline"]), axis=0)
-    for E in runs["candidates"].values():
-        cols &= np.all(np.isfinite(E), axis=0)
-    return cols & np.all(np.isfinite(runs["jacobian"]), axis=1)
-
-
 def directed_after(detection: DirectedDetection, lab_features: np.ndarray,
                    candidate: str, candidate_runs: np.ndarray) -> dict:
     """How far the lab still lies along ``candidate``'s direction from that candidate's own
-    runs (``candidate_runs``, (m, p) features at its calibrated point): z_after
+    runs (``candidate_runs``, (m, p) features at its calibrated point; None: no runs, which
+    account for nothing): z_after
     (:func:`directed_z` with those runs as the reference) and whether it is within the
     two-sided :data:`AFTER_LEVEL` point of t(m - 1) -- the candidate's runs account for the
     gap the test saw along its direction."""
     runs = detection.runs
     if runs is None or candidate not in runs["candidates"]:
         raise ValueError(f"candidate {candidate!r}: the detection holds no runs of it")
-    R = np.asarray(candidate_runs, dtype=float)
-    used = _columns(lab_features, runs)
-    bound = float(student_t.isf(AFTER_LEVEL / 2.0, len(R) - 1))
-    if R.ndim != 2 or R.shape[1] != used.size or not np.all(np.isfinite(R[:, used])):
+    R = None if candidate_runs is None else np.asarray(candidate_runs, dtype=float)
+    used = _columns(lab_features, runs["baseline"], runs["candidates"], runs["jacobian"])
+    bound = (float("nan") if R is None or len(R) < 2 else
+             float(student_t.isf(AFTER_LEVEL / 2.0, len(R) - 1)))
+    if (R is None or R.ndim != 2 or R.shape[1] != used.size
+            or not np.all(np.isfinite(R[:, used]))):
         # runs that lack a feature the detection read cannot be read on its columns
         return {"candidate": candidate, "z_before": float(detection.z[candidate]),
                 "z_after": float("nan"), "bound": bound, "level": AFTER_LEVEL,

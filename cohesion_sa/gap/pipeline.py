@@ -769,6 +769,12 @@ def detection_candidate(detected: Diagnosis) -> CandidateResult | None:
     return detected.candidates[0]
 
 
+def _judged_lab(diagnosis: Diagnosis) -> np.ndarray:
+    """The lab's features with those the diagnosis does not judge (left out by ``features=``,
+    or not given by its emulators) set to NaN, so the directed test does not read them."""
+    return np.where(diagnosis.baseline.calibration.mask, diagnosis.lab.values, np.nan)
+
+
 def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
                    library: EmulatorLibrary, names: Sequence[str], store=None):
     """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
@@ -789,11 +795,7 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     def features_of(effect, params, seeds):
         return confirmation.baseline_features if effect is None else dem(effect, params, seeds)
 
-    # the features the diagnosis judges only (a feature left out, or one its emulators do not
-    # give, is not read here either)
-    mask = diagnosis.baseline.calibration.mask
-    values = np.where(mask, diagnosis.lab.values, np.nan)
-    return run_directed(values, diagnosis.baseline.calibration.params,
+    return run_directed(_judged_lab(diagnosis), diagnosis.baseline.calibration.params,
                         confirmation.seeds, {n: library.candidates[n].space for n in names},
                         library.baseline, features_of)
 
@@ -819,11 +821,7 @@ def directed_decision(diagnosis: Diagnosis, confirmation: Confirmation, aimed,
     trial = dataclasses.replace(diagnosis, verdict="explained", best=name)
     conf = confirm(trial, library.config, seeds=confirmation.seeds,
                    model_sd=library.baseline.replicate_sd, seed=seed, store=store)
-    values = np.where(diagnosis.baseline.calibration.mask, diagnosis.lab.values, np.nan)
-    after = (directed_after(aimed, values, name, conf.extended_features)
-             if conf.extended_features is not None else
-             {"candidate": name, "z_before": float(aimed.z[name]), "z_after": float("nan"),
-              "bound": float("nan"), "level": None, "accounts": False})
+    after = directed_after(aimed, _judged_lab(diagnosis), name, conf.extended_features)
     explains = bool(after["accounts"] and conf.p_after >= CLOSE_LEVEL)
     record = {**after, "p_after": conf.p_after, "close_level": CLOSE_LEVEL,
               "explains": explains}

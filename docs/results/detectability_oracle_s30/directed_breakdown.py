@@ -20,13 +20,8 @@ from scipy.stats import t as student_t
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import directed_variants as dv  # noqa: E402
 
-from cohesion_sa.gap.directed import (  # noqa: E402
-    baseline_jacobian,
-    dem_features,
-    directed_z,
-    reference_magnitude,
-)
-from cohesion_sa.gap.pipeline import EmulatorLibrary, _space  # noqa: E402
+from cohesion_sa.gap.directed import dem_features, directed_z  # noqa: E402
+from cohesion_sa.gap.pipeline import EmulatorLibrary  # noqa: E402
 
 
 def main():
@@ -37,18 +32,7 @@ def main():
     thr4 = float(student_t.isf(0.01 / 4, 9))
     full, removed, seen_labs = collections.Counter(), collections.Counter(), []
     for r in rows:
-        s = dv.SETS[r["set"]]
-        d = json.loads((s / "diagnoses" / f"{r['case']}_full" / "diagnosis.json").read_text())
-        base = {k: float(v) for k, v in d["baseline"]["params"].items()}
-        seeds = tuple(r["seeds"])
-        B = features_of(None, base, seeds)
-        feats = {}
-        for c in r["z"]:
-            sp = _space(c)
-            feats[c] = features_of(c, {**base, sp.parameters[-1].name: reference_magnitude(sp)},
-                                   seeds)
-        z = directed_z(dv.oracle._lab_features(s, r["case"]), B, feats,
-                       baseline_jacobian(emulator, base))
+        z = directed_z(*dv.replay_runs(r, emulator, features_of))
         z = {c: v for c, v in z.items() if np.isfinite(v)}
         best = max(z, key=z.get)
         if r["effect"] == "none":

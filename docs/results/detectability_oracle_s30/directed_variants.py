@@ -64,24 +64,29 @@ def z_both(lab, B, feats, J):
     return out
 
 
+def replay_runs(r: dict, emulator, features_of):
+    """(lab, baseline runs, candidates' runs, jacobian) of one replay row, the runs read back
+    from the store at the stored diagnosis' calibrated point."""
+    s = SETS[r["set"]]
+    d = json.loads((s / "diagnoses" / f"{r['case']}_full" / "diagnosis.json").read_text())
+    base = {k: float(v) for k, v in d["baseline"]["params"].items()}
+    seeds = tuple(r["seeds"])
+    feats = {}
+    for c in r["z"]:
+        sp = _space(c)
+        feats[c] = features_of(c, {**base, sp.parameters[-1].name: reference_magnitude(sp)},
+                               seeds)
+    return (oracle._lab_features(s, r["case"]), features_of(None, base, seeds), feats,
+            baseline_jacobian(emulator, base))
+
+
 def main():
     rows = [json.loads(line) for line in REPLAY.read_text().splitlines()]
     emulator = EmulatorLibrary.load(STORE / "library_quick.joblib").baseline
     features_of = dem_features("quick", STORE)
     results = []
     for r in rows:
-        s = SETS[r["set"]]
-        d = json.loads((s / "diagnoses" / f"{r['case']}_full" / "diagnosis.json").read_text())
-        base = {k: float(v) for k, v in d["baseline"]["params"].items()}
-        seeds = tuple(r["seeds"])
-        B = features_of(None, base, seeds)
-        feats = {}
-        for c in r["z"]:
-            sp = _space(c)
-            feats[c] = features_of(c, {**base, sp.parameters[-1].name: reference_magnitude(sp)},
-                                   seeds)
-        J = baseline_jacobian(emulator, base)
-        lab = oracle._lab_features(s, r["case"])
+        lab, B, feats, J = replay_runs(r, emulator, features_of)
         z = z_both(lab, B, feats, J)
         # the module as it stands now is the "baseline" variant
         now = directed_z(lab, B, feats, J)
