@@ -345,6 +345,9 @@ def _row(spec, variant, res) -> dict:
         "directed_threshold": (res.get("dem_directed") or {}).get("threshold"),
         "directed_explains": ((res.get("dem_directed") or {}).get("decision") or {}).get(
             "explains"),
+        # what the check's packings alone pointed to (the ten-packing test of session 30)
+        "directed_block_pointed": ((res.get("dem_directed") or {}).get("check_block")
+                                   or {}).get("pointed"),
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)

@@ -53,6 +53,13 @@ on unit Gaussian features (5 features, 20 runs) z's sd was 1.16 with weights fro
 shrunk halfway, 1.07 from the diagonal -- the t distribution's 1.06 with 19 degrees of freedom
 (the variance then from the same runs' full covariance)."""
 
+DIRECTED_PACKINGS = 20
+"""Packings the directed test runs the baseline and each candidate on: the DEM check's block
+and the next ones. Its Bonferroni point over five candidates at 1 % is that of t(m - 1):
+3.83 for the check's ten packings alone, 3.17 for twenty (and the baseline's mean half as
+noisy), so a lab lying 3.2-3.8 sd along a candidate's direction is seen; each extra packing
+costs one run of the baseline and one of each candidate."""
+
 REFERENCE_FRACTION = 0.5
 """A candidate's direction is measured at this fraction of its effect parameter's range."""
 
@@ -215,6 +222,25 @@ def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
             "jacobian": np.asarray(jacobian, dtype=float)}
     return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds),
                              level, runs)
+
+
+def first_block(detection: DirectedDetection, lab_features: np.ndarray, m: int) -> dict:
+    """The same test on the first ``m`` of its packings alone (the DEM check's block): each
+    candidate's z, the Bonferroni point of t(m - 1) at the detection's level, the candidate
+    it would point to -- what a test of ``m`` packings would have said of the same lab."""
+    runs = detection.runs
+    if runs is None:
+        raise ValueError("the detection holds no runs to read a block of")
+    n = len(runs["baseline"])
+    if not (isinstance(m, int | np.integer) and 2 <= m <= n):
+        raise ValueError(f"m = {m!r}; allowed: an integer from 2 to the test's {n} packings")
+    z = directed_z(lab_features, runs["baseline"][:m],
+                   {c: E[:m] for c, E in runs["candidates"].items()}, runs["jacobian"])
+    thr = z_threshold(len(z), detection.level, int(m) - 1)
+    finite = {c: v for c, v in z.items() if np.isfinite(v)}
+    best = max(finite, key=finite.get) if finite else None
+    return {"packings": int(m), "z": z, "threshold": thr,
+            "pointed": best if best is not None and finite[best] > thr else None}
 
 
 AFTER_LEVEL = 0.05

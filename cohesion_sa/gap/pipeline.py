@@ -775,10 +775,26 @@ def _judged_lab(diagnosis: Diagnosis) -> np.ndarray:
     return np.where(diagnosis.baseline.calibration.mask, diagnosis.lab.values, np.nan)
 
 
+def directed_seeds(check_seeds: Sequence[int], packings: int | None = None) -> tuple:
+    """The packings of the directed test: the DEM check's (``check_seeds``) and, up to
+    ``packings`` (default :data:`cohesion_sa.gap.directed.DIRECTED_PACKINGS`), the ones after
+    its last; never fewer than the check's."""
+    from .directed import DIRECTED_PACKINGS
+
+    check = tuple(int(s) for s in check_seeds)
+    want = DIRECTED_PACKINGS if packings is None else packings
+    if not (isinstance(want, int) and want >= 2):
+        raise ValueError(f"packings = {want!r}; allowed: an integer >= 2")
+    extra = max(want - len(check), 0)
+    return check + tuple(range(max(check) + 1, max(check) + 1 + extra))
+
+
 def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
-                   library: EmulatorLibrary, names: Sequence[str], store=None):
+                   library: EmulatorLibrary, names: Sequence[str], store=None,
+                   packings: int | None = None):
     """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
-    diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) against each
+    diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) and its runs on
+    the packings after them (:func:`directed_seeds`, ``packings`` in all) against each
     candidate's on the same packings at its reference magnitude (run here, through ``store``).
     Reported beside the verdict (``diagnose_lab(..., directed="report")``; "decide" lets it
     decide, :func:`directed_decision`;
@@ -791,12 +807,19 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
             or confirmation.baseline_features is None or not names):
         return None
     dem = dem_features(library.config, store)
+    check = tuple(int(s) for s in confirmation.seeds)
+    seeds = directed_seeds(check, packings)
 
-    def features_of(effect, params, seeds):
-        return confirmation.baseline_features if effect is None else dem(effect, params, seeds)
+    def features_of(effect, params, run_seeds):
+        if effect is not None:
+            return dem(effect, params, run_seeds)
+        # the baseline's check runs are reused; it runs on the packings after them only
+        extra = tuple(run_seeds)[len(check):]
+        B = np.asarray(confirmation.baseline_features, dtype=float)
+        return np.vstack([B, dem(None, params, extra)]) if extra else B
 
     return run_directed(_judged_lab(diagnosis), diagnosis.baseline.calibration.params,
-                        confirmation.seeds, {n: library.candidates[n].space for n in names},
+                        seeds, {n: library.candidates[n].space for n in names},
                         library.baseline, features_of)
 
 
@@ -1735,6 +1758,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     aimed = (directed_check(d, conf, library, names, store)
              if directed != "off" and d.verdict == "no_gap" else None)
     aimed_record = None if aimed is None else aimed.to_dict()
+    if aimed is not None and len(aimed.seeds) > len(conf.seeds):
+        # what the check's packings alone would have said (session 30's test), for the record
+        from .directed import first_block
+
+        aimed_record["check_block"] = first_block(aimed, _judged_lab(d), len(conf.seeds))
     if aimed is not None and aimed.seen and directed == "decide":
         d, conf, aimed_record["decision"] = directed_decision(d, conf, aimed, library,
                                                               seed=seed, store=store)

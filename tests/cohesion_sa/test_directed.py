@@ -193,3 +193,22 @@ def test_runs_without_a_feature_the_detection_read_do_not_account():
     there[:, 3] = np.nan
     after = dt.directed_after(det, lab, "a", there)
     assert after["accounts"] is False and np.isnan(after["z_after"])
+
+
+def test_the_first_block_reads_the_same_lab_on_fewer_packings():
+    # the first 10 of 20 packings: the z's of directed_z on those rows, t(9)'s point (above
+    # t(19)'s), the candidate pointed to as the full test's where both see the lab
+    rng = np.random.default_rng(37)
+    B, E = runs(rng)
+    lab = rng.standard_normal((5, P)) + 3.5 * DIRS["c"]
+    det = dt.directed_detection(lab, B, E, J, {c: 1.0 for c in DIRS}, range(20))
+    block = dt.first_block(det, lab, 10)
+    want = dt.directed_z(lab, B[:10], {c: v[:10] for c, v in E.items()}, J)
+    assert block["z"] == pytest.approx(want) and block["packings"] == 10
+    assert block["threshold"] == pytest.approx(dt.z_threshold(3, dt.DIRECTED_LEVEL, 9))
+    assert block["threshold"] > det.threshold
+    assert block["pointed"] == det.pointed == "c"
+    with pytest.raises(ValueError, match="m = 1"):
+        dt.first_block(det, lab, 1)
+    with pytest.raises(ValueError, match="m = 21"):
+        dt.first_block(det, lab, 21)

@@ -1422,12 +1422,21 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     result = diagnose_lab(case, lib, confirm_runs=True, directed="report")
     aimed = result["dem_directed"]
     check = tuple(result["dem_confirmation"]["seeds"])
-    assert [(e, s) for e, s in seen if e is not None] == [("residual", check),
-                                                         ("rounding", check)]
+    # the check's packings and the ones after them, DIRECTED_PACKINGS in all: the baseline runs
+    # on the new ones only (its check runs reused), each candidate on all
+    packs = pl.directed_seeds(check)
+    assert len(packs) == 20 and packs[: len(check)] == check
+    assert [(e, s) for e, s in seen if e is not None] == [("residual", packs),
+                                                         ("rounding", packs)]
+    assert [s for e, s in seen if e is None][-1] == packs[len(check):]
     ran = {e: p for e, p in params if e is not None}
     assert ran["residual"]["c"] == pytest.approx(0.2) and ran["rounding"]["a"] == pytest.approx(0.5)
     assert aimed["magnitudes"] == {"residual": pytest.approx(0.2), "rounding": pytest.approx(0.5)}
-    assert set(aimed["z"]) == {"residual", "rounding"} and aimed["seeds"] == list(check)
+    assert set(aimed["z"]) == {"residual", "rounding"} and aimed["seeds"] == list(packs)
+    # beside it, what the check's packings alone say (session 30's ten-packing test)
+    block = aimed["check_block"]
+    assert block["packings"] == len(check) and block["threshold"] > aimed["threshold"]
+    assert set(block["z"]) == {"residual", "rounding"}
     # the stub's runs are the lab's own family without noise: no direction stands out
     assert aimed["seen"] is False and aimed["pointed"] is None
     assert all(abs(z) < aimed["threshold"] for z in aimed["z"].values() if np.isfinite(z))
@@ -1437,6 +1446,21 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert (json.dumps(keep, sort_keys=True, default=float) == json.dumps(
         {k: v for k, v in plain.items() if k not in ("summary", "seconds")}, sort_keys=True,
         default=float))
+
+
+def test_the_directed_tests_packings_follow_the_checks():
+    """The directed test's packings: the check's, then the ones after its last, up to the
+    number asked; a check with as many or more is kept as it is; fewer than two refused."""
+    from cohesion_sa.gap.directed import DIRECTED_PACKINGS
+    from cohesion_sa.gap.pipeline import directed_seeds
+
+    check = tuple(range(8, 18))
+    assert directed_seeds(check) == tuple(range(8, 8 + DIRECTED_PACKINGS))
+    assert directed_seeds(check, 12) == tuple(range(8, 20))
+    assert directed_seeds(check, 10) == check and directed_seeds(check, 4) == check
+    assert directed_seeds((3, 9, 5), 5) == (3, 9, 5, 10, 11)
+    with pytest.raises(ValueError, match="packings = 1"):
+        directed_seeds(check, 1)
 
 
 @pytest.mark.parametrize("accounts, p_after, explains", [(True, 0.5, True),
