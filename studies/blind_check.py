@@ -428,7 +428,8 @@ def score(rows, first_check: bool = False) -> dict:
                                    "if_cleared_by_refined_baseline":
                                        refined_clearance_scores(rows),
                                    "if_cleared_by_refined_baseline_any_p":
-                                       refined_clearance_scores(rows, marginal_only=False)}),
+                                       refined_clearance_scores(rows, marginal_only=False),
+                                   "directed": directed_scores(rows)}),
     }
 
 
@@ -492,6 +493,35 @@ def refined_clearance_scores(rows, marginal_only: bool = True) -> dict:
     return _headline_scores(swapped) | {
         "cleared": [f"{r['case']}:{r['variant']}:{r['effect']}:explained:{r['best']}->no_gap"
                     for r in cleared]}
+
+
+def directed_scores(rows) -> dict:
+    """What the directed test's decisions (``--directed decide``) did to the scores: top-1, no
+    false alarm and "unexplained when removed" with each answer it gave taken back to the "no
+    gap" it turned (``off``), the answers it changed; and as the DEM check's packings alone
+    would have decided (``check_block``, where the test ran on more): an answer stands where
+    the block pointed to the same candidate, goes back to "no gap" where the block saw
+    nothing, and is counted ``unknown`` (left as run) where the block would have pointed
+    elsewhere or seen what the whole test did not -- those need their own runs."""
+    decided = [r for r in rows if r.get("directed_explains") is not None]
+    ids = {id(r) for r in decided}
+    off = [{**r, "verdict": "no_gap", "best": None} if id(r) in ids else r for r in rows]
+    block, unknown = [], []
+    for r in rows:
+        if r.get("directed_z_max") is None:
+            block.append(r)
+            continue
+        bp, pointed = r.get("directed_block_pointed"), r.get("directed_pointed")
+        if id(r) in ids and bp is None:
+            block.append({**r, "verdict": "no_gap", "best": None})
+        else:
+            if bp is not None and bp != pointed:
+                unknown.append(f"{r['case']}:{r['variant']}:{r['effect']}:{pointed}|{bp}")
+            block.append(r)
+    return {"decided": [f"{r['case']}:{r['variant']}:{r['effect']}:no_gap->{r['verdict']}"
+                        + (f":{r['best']}" if r["best"] else "") for r in decided],
+            "off": _headline_scores(off),
+            "check_block": _headline_scores(block) | {"unknown": unknown}}
 
 
 VETO_LEVELS = (None, 0.1, 0.2)
@@ -708,6 +738,12 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         res.pop("dem_shrink_bar")
     if res.get("dem_refined") and (ev != "explained" or eb != refined_for):
         res.pop("dem_refined")
+    # the directed test's decision (pipeline.directed_decision, --directed decide, session 31):
+    # it decided the "no gap" the rules above left, so it decides wherever they leave one
+    decision = (res.get("dem_directed") or {}).get("decision")
+    if decision is not None and ev == "no_gap":
+        ev, eb = (("explained", decision["candidate"]) if decision["explains"]
+                  else ("unexplained", None))
     res["verdict"], res["best"] = ev, eb
     return res
 
@@ -838,7 +874,7 @@ def rescore(out_dirs) -> dict:
             "median_shrink_refined",
             "gap_detected", "top1_accuracy_identifiable", "unexplained_when_removed_identifiable",
             "detectable_share", "first_check", "if_cleared_by_refined_baseline",
-            "if_cleared_by_refined_baseline_any_p")
+            "if_cleared_by_refined_baseline_any_p", "directed")
     out, pooled = {}, []
     for d in map(Path, out_dirs):
         specs_file = d / "specs.json"

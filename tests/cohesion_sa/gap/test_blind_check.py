@@ -607,3 +607,60 @@ def test_the_rescorings_overrule_keeps_the_rules_the_record_names():
     fresh = {}
     blind._note_overrule(fresh, "veto", "weibull")
     assert fresh["dem_overrule"] == {"rule": "veto", "candidate": "weibull"}
+
+
+@pytest.mark.parametrize("explains", [True, False])
+def test_rescoring_keeps_the_directed_tests_decision_of_a_no_gap(explains):
+    """A "no gap" the directed test decided (``--directed decide``): rescored at the diagnosis'
+    own levels the rules leave "no gap" again, so the decision stands ("explained (residual)"
+    where residual's runs accounted for the gap, else "unexplained"); at a level where the
+    rules give a gap of their own (no veto: the emulated "weibull"), the decision has nothing
+    to decide."""
+    r = _result("explained" if explains else "unexplained", "residual" if explains else None,
+                0.001, 0.15, 0.5, veto={"emulated_verdict": "explained",
+                                        "emulated_best": "weibull"})
+    r["dem_directed"] = {"pointed": "residual", "z": {"residual": 4.2},
+                         "decision": {"candidate": "residual", "explains": explains}}
+    out = blind.at_levels(r, 0.1)
+    assert (out["verdict"], out["best"]) == (("explained", "residual") if explains
+                                             else ("unexplained", None))
+    assert (blind.at_levels(r, None)["verdict"], blind.at_levels(r, None)["best"]) == (
+        "explained", "weibull")
+
+
+def test_the_directed_side_scores_take_its_decisions_back_and_read_the_checks_block():
+    """``directed``: with every decision taken back to "no gap" (``off``) the effect-free
+    false alarm and the right answer it gave are gone; as the check's block alone would have
+    decided, an answer stands where the block pointed alike, falls where it saw nothing, and a
+    block pointing elsewhere is counted unknown."""
+    def row(case, variant, effect, verdict, best, pointed, block, explains):
+        return {**_row(case, variant, effect, verdict, best, best),
+                "directed_z_max": None if pointed is None and block is None else 4.0,
+                "directed_pointed": pointed, "directed_block_pointed": block,
+                "directed_explains": explains}
+
+    rows = [
+        row("a", "full", "none", "explained", "viscosity", "viscosity", None, True),
+        row("b", "full", "none", "no_gap", None, None, None, None),
+        row("c", "full", "residual", "explained", "residual", "residual", "residual", True),
+        row("d", "full", "viscosity", "unexplained", None, "residual", "viscosity", False),
+        row("e", "full", "viscosity", "explained", "viscosity", None, None, None),
+        row("c", "removed", "residual", "unexplained", None, "viscosity", None, False),
+        row("d", "removed", "viscosity", "no_gap", None, None, "residual", None),
+        row("e", "removed", "viscosity", "unexplained", None, None, None, None),
+    ]
+    s = blind.score(rows)
+    assert s["top1_accuracy"] == pytest.approx(2 / 3) and s["no_false_alarm"] == 0.5
+    assert s["unexplained_when_removed"] == pytest.approx(2 / 3)
+    d = s["directed"]
+    assert d["decided"] == ["a:full:none:no_gap->explained:viscosity",
+                            "c:full:residual:no_gap->explained:residual",
+                            "d:full:viscosity:no_gap->unexplained",
+                            "c:removed:residual:no_gap->unexplained"]
+    assert d["off"] == {"top1_accuracy": pytest.approx(1 / 3), "no_false_alarm": 1.0,
+                        "unexplained_when_removed": pytest.approx(1 / 3)}
+    block = d["check_block"]
+    assert block["no_false_alarm"] == 1.0 and block["top1_accuracy"] == pytest.approx(2 / 3)
+    assert block["unexplained_when_removed"] == pytest.approx(1 / 3)
+    assert block["unknown"] == ["d:full:viscosity:residual|viscosity",
+                                "d:removed:viscosity:None|residual"]
