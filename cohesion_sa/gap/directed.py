@@ -56,9 +56,9 @@ shrunk halfway, 1.07 from the diagonal -- the t distribution's 1.06 with 19 degr
 DIRECTED_PACKINGS = 20
 """Packings the directed test runs the baseline and each candidate on: the DEM check's block
 and the next ones. Its Bonferroni point over five candidates at 1 % is that of t(m - 1):
-3.83 for the check's ten packings alone, 3.17 for twenty (and the baseline's mean half as
-noisy), so a lab lying 3.2-3.8 sd along a candidate's direction is seen; each extra packing
-costs one run of the baseline and one of each candidate."""
+3.83 for the check's ten packings alone, 3.27 for twenty (and the variance of the baseline's
+mean halved), so a lab lying 3.3-3.8 sd along a candidate's direction is seen; each extra
+packing costs one run of the baseline and one of each candidate."""
 
 REFERENCE_FRACTION = 0.5
 """A candidate's direction is measured at this fraction of its effect parameter's range."""
