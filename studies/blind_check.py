@@ -274,6 +274,15 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
     return result
 
 
+def _directed_block_pointed(res):
+    """The candidate the directed test's first block (the DEM check's packings) pointed to:
+    its ``check_block`` record, or the test's own where it ran on the check's packings alone
+    (no block recorded); None where it did not run or saw nothing."""
+    aimed = res.get("dem_directed") or {}
+    block = aimed.get("check_block")
+    return block.get("pointed") if block is not None else aimed.get("pointed")
+
+
 def _directed_z_max(res):
     """The largest z of the directed test of a "no gap" (None where it did not run)."""
     z = [v for v in ((res.get("dem_directed") or {}).get("z") or {}).values()
@@ -345,9 +354,9 @@ def _row(spec, variant, res) -> dict:
         "directed_threshold": (res.get("dem_directed") or {}).get("threshold"),
         "directed_explains": ((res.get("dem_directed") or {}).get("decision") or {}).get(
             "explains"),
-        # what the check's packings alone pointed to (the ten-packing test of session 30)
-        "directed_block_pointed": ((res.get("dem_directed") or {}).get("check_block")
-                                   or {}).get("pointed"),
+        # what the check's packings alone pointed to (the ten-packing test of session 30; where
+        # the test ran on no more packings than the check's, the test itself)
+        "directed_block_pointed": _directed_block_pointed(res),
         # the arbiter's DEM runs and the second look's (set 2059 lost two right Weibull answers
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)
@@ -646,6 +655,18 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     )
 
     res = dict(res)
+    # a "no gap" the directed test decided (pipeline.directed_decision, session 31): the rules
+    # read the record as it was before -- "no gap", and the confirmation the verdict's rules
+    # read, which the decision's runs replaced in the record (kept with the decision; records
+    # without it: the after-figures unknown) -- and the decision is applied last
+    decision = (res.get("dem_directed") or {}).get("decision")
+    decided_conf = None
+    if decision is not None:
+        decided_conf = res.get("dem_confirmation")
+        before = decision.get("confirmation_before")
+        if before is None and decided_conf is not None:
+            before = {**decided_conf, "gap_after": None, "p_after": None, "shrink": None}
+        res.update(verdict="no_gap", best=None, dem_confirmation=before)
     veto = res.get("dem_veto")
     refuted = res.get("dem_refuted")
     short = res.get("dem_shrink_bar")
@@ -738,12 +759,12 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         res.pop("dem_shrink_bar")
     if res.get("dem_refined") and (ev != "explained" or eb != refined_for):
         res.pop("dem_refined")
-    # the directed test's decision (pipeline.directed_decision, --directed decide, session 31):
-    # it decided the "no gap" the rules above left, so it decides wherever they leave one
-    decision = (res.get("dem_directed") or {}).get("decision")
+    # the directed test's decision: it decided the "no gap" the rules above left, so it
+    # decides wherever they leave one, its runs the record's confirmation again
     if decision is not None and ev == "no_gap":
         ev, eb = (("explained", decision["candidate"]) if decision["explains"]
                   else ("unexplained", None))
+        res["dem_confirmation"] = decided_conf
     res["verdict"], res["best"] = ev, eb
     return res
 

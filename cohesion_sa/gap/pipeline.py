@@ -783,10 +783,10 @@ def directed_seeds(check_seeds: Sequence[int], packings: int | None = None) -> t
 
     check = tuple(int(s) for s in check_seeds)
     want = DIRECTED_PACKINGS if packings is None else packings
-    if not (isinstance(want, int) and want >= 2):
+    if not (isinstance(want, int | np.integer) and want >= 2):
         raise ValueError(f"packings = {want!r}; allowed: an integer >= 2")
     extra = max(want - len(check), 0)
-    return check + tuple(range(max(check) + 1, max(check) + 1 + extra))
+    return check + tuple(range(max(check) + 1, max(check) + 1 + int(extra)))
 
 
 def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
@@ -1764,8 +1764,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
 
         aimed_record["check_block"] = first_block(aimed, _judged_lab(d), len(conf.seeds))
     if aimed is not None and aimed.seen and directed == "decide":
+        # the record's confirmation becomes the decision's runs; the one the verdict's rules
+        # read is kept with the decision (a rescoring re-reads the rules on it)
+        before = conf.to_dict()
         d, conf, aimed_record["decision"] = directed_decision(d, conf, aimed, library,
                                                               seed=seed, store=store)
+        aimed_record["decision"]["confirmation_before"] = before
         drawn = conf
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),

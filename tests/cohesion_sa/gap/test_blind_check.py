@@ -664,3 +664,52 @@ def test_the_directed_side_scores_take_its_decisions_back_and_read_the_checks_bl
     assert block["unexplained_when_removed"] == pytest.approx(1 / 3)
     assert block["unknown"] == ["d:full:viscosity:residual|viscosity",
                                 "d:removed:viscosity:None|residual"]
+
+
+@pytest.mark.parametrize("kept", [True, False])
+def test_rescoring_reads_the_rules_on_the_confirmation_before_the_directed_decision(kept):
+    """The decision's runs (residual's: they fit the lab and close 60 % of the DEM gap)
+    replace the record's confirmation; the rules must not read them as the vetoed weibull's
+    (whose own runs closed 10 %, p 0.01: no overrule) nor put the shrink bar on them where the
+    emulators saw no gap. Rescored at the diagnosis' own levels, both records give the
+    decision back, with its runs as the confirmation -- from the confirmation kept with the
+    decision (``kept``) or, for records without it, with the after-figures unknown."""
+    seeds = list(range(20))
+    runs_y = {"p_before": 0.15, "gap_before": 0.5, "gap_after": 0.2, "p_after": 0.5,
+              "shrink": 0.6, "seeds": seeds}
+    before_x = {**runs_y, "gap_after": 0.45, "p_after": 0.01, "shrink": 0.1}
+    vetoed = _result("explained", "residual", 0.001, 0.15, 0.5,
+                     veto={"emulated_verdict": "explained", "emulated_best": "weibull"},
+                     candidates=[("weibull", True, 0.3)])
+    vetoed["dem_confirmation"] = dict(runs_y)
+    vetoed["dem_directed"] = {"pointed": "residual", "decision": {
+        "candidate": "residual", "explains": True,
+        **({"confirmation_before": before_x} if kept else {})}}
+    out = blind.at_levels(vetoed, 0.1)
+    assert (out["verdict"], out["best"]) == ("explained", "residual")
+    assert out["dem_confirmation"] == runs_y and "dem_overrule" not in out
+    # an emulated "no gap" (the baseline fits, p 0.5), the DEM check's p 0.07: the shrink bar
+    # (5 % of the omnibus gap) is no judge of the directed test's lab
+    runs_y = {**runs_y, "p_before": 0.07, "gap_after": 0.475, "shrink": 0.05}
+    plain = _result("explained", "residual", 0.5, 0.07, 0.3)
+    plain["dem_confirmation"] = dict(runs_y)
+    plain["dem_directed"] = {"pointed": "residual", "decision": {
+        "candidate": "residual", "explains": True,
+        **({"confirmation_before": {**runs_y, "gap_after": None, "p_after": float("nan"),
+                                    "shrink": None}} if kept else {})}}
+    out = blind.at_levels(plain, 0.1)
+    assert (out["verdict"], out["best"]) == ("explained", "residual")
+    assert "dem_shrink_bar" not in out and out["dem_confirmation"] == runs_y
+
+
+def test_the_block_column_is_the_test_itself_where_it_ran_on_the_checks_packings():
+    """``directed_block_pointed``: the check_block's candidate where the test ran on more
+    packings than the check (none: it saw nothing there), the test's own where no block is
+    recorded (K >= 10: the check already has twenty packings), None where it did not run."""
+    assert blind._directed_block_pointed({"dem_directed": {
+        "pointed": "viscosity", "check_block": {"pointed": None}}}) is None
+    assert blind._directed_block_pointed({"dem_directed": {
+        "pointed": "viscosity", "check_block": {"pointed": "residual"}}}) == "residual"
+    assert blind._directed_block_pointed({"dem_directed": {"pointed": "viscosity"}}) == (
+        "viscosity")
+    assert blind._directed_block_pointed({}) is None

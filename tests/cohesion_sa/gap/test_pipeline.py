@@ -1409,9 +1409,22 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
 
     def runs(config, effect, p, seeds, store=None):
         params.append((effect, dict(p)))
-        return stub(config, effect, p, seeds, store)
+        curves, fr = stub(config, effect, p, seeds, store)
+        # each packing's force a little higher than the one before (0.01 % a seed, far below
+        # the features' 1 % floor), so the runs' rows show the packings' order
+        return [c * [1.0, 1.0 + 1e-4 * s] for c, s in zip(curves, seeds, strict=True)], fr
+
+    import cohesion_sa.gap.directed as dt
+
+    tests = []
+    real_run = dt.run_directed
+
+    def run_directed(*a, **k):
+        tests.append(real_run(*a, **k))
+        return tests[-1]
 
     monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dt, "run_directed", run_directed)
     case = write_curves(tmp_path / "case.csv", lab(0))
     lib = EmulatorLibrary.load(library)
     plain = diagnose_lab(case, lib, confirm_runs=True)
@@ -1433,6 +1446,12 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert ran["residual"]["c"] == pytest.approx(0.2) and ran["rounding"]["a"] == pytest.approx(0.5)
     assert aimed["magnitudes"] == {"residual": pytest.approx(0.2), "rounding": pytest.approx(0.5)}
     assert set(aimed["z"]) == {"residual", "rounding"} and aimed["seeds"] == list(packs)
+    # the baseline's rows in the packings' order: the check's reused runs, then the new ones
+    from cohesion_sa.gap.features import FEATURES
+
+    f_max = FEATURES.index("log_F_max")
+    for rows in (tests[-1].runs["baseline"], *tests[-1].runs["candidates"].values()):
+        assert np.all(np.diff(rows[:, f_max]) > 0)
     # beside it, what the check's packings alone say (session 30's ten-packing test)
     block = aimed["check_block"]
     assert block["packings"] == len(check) and block["threshold"] > aimed["threshold"]
@@ -1520,6 +1539,9 @@ def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, librar
     assert tried == [("explained", "residual", check)]
     dec = result["dem_directed"]["decision"]
     assert dec["candidate"] == "residual" and dec["accounts"] is accounts
+    # the confirmation the verdict's rules read, kept with the decision (no candidate ran)
+    assert dec["confirmation_before"]["seeds"] == list(check)
+    assert dec["confirmation_before"]["gap_after"] is None
     assert dec["explains"] is explains and dec["p_after"] == p_after
     if explains:
         assert (result["verdict"], result["best"]) == ("explained", "residual")
