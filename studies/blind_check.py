@@ -316,6 +316,7 @@ def _row(spec, variant, res) -> dict:
     arb = res.get("dem_arbiter") or {}
     look = res.get("dem_second_look") or {}
     runoff = res.get("dem_runoff") or {}
+    aimed = res.get("dem_directed") or {}
     ranked = [c["name"] for c in res.get("candidates", [])]
     return {
         "case": spec["name"], "variant": variant, "effect": spec["effect"],
@@ -349,11 +350,10 @@ def _row(spec, variant, res) -> dict:
         # the detection tried its top-ranked candidate, none supported (session 29)
         "detection_unsupported": bool((res.get("dem_detection") or {}).get("unsupported")),
         # the DEM test aimed at each candidate of a "no gap" (--directed, session 30)
-        "directed_pointed": (res.get("dem_directed") or {}).get("pointed"),
+        "directed_pointed": aimed.get("pointed"),
         "directed_z_max": _directed_z_max(res),
-        "directed_threshold": (res.get("dem_directed") or {}).get("threshold"),
-        "directed_explains": ((res.get("dem_directed") or {}).get("decision") or {}).get(
-            "explains"),
+        "directed_threshold": aimed.get("threshold"),
+        "directed_explains": (aimed.get("decision") or {}).get("explains"),
         # what the check's packings alone pointed to (the ten-packing test of session 30; where
         # the test ran on no more packings than the check's, the test itself)
         "directed_block_pointed": _directed_block_pointed(res),

@@ -90,9 +90,9 @@ def diagnose(
         "effect down.")] = False,
     directed: Annotated[str, typer.Option(
         "--directed", help="off | report | decide: a lab left at 'no gap' also gets a DEM test "
-        "aimed at each candidate (five DEM runs a packing more), reported beside the verdict "
-        "('report') or deciding it where it sees a gap ('decide': the candidate it points to "
-        "is run and explains the gap or not).")] = "off",
+        "aimed at each candidate (on 20 packings: ~110 DEM runs more at K = 5), reported "
+        "beside the verdict ('report') or deciding it where it sees a gap ('decide': the "
+        "candidate it points to is run and explains the gap or not).")] = "off",
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,

@@ -234,13 +234,12 @@ def first_block(detection: DirectedDetection, lab_features: np.ndarray, m: int) 
     n = len(runs["baseline"])
     if not (isinstance(m, int | np.integer) and 2 <= m <= n):
         raise ValueError(f"m = {m!r}; allowed: an integer from 2 to the test's {n} packings")
-    z = directed_z(lab_features, runs["baseline"][:m],
-                   {c: E[:m] for c, E in runs["candidates"].items()}, runs["jacobian"])
-    thr = z_threshold(len(z), detection.level, int(m) - 1)
-    finite = {c: v for c, v in z.items() if np.isfinite(v)}
-    best = max(finite, key=finite.get) if finite else None
-    return {"packings": int(m), "z": z, "threshold": thr,
-            "pointed": best if best is not None and finite[best] > thr else None}
+    block = directed_detection(lab_features, runs["baseline"][:m],
+                               {c: E[:m] for c, E in runs["candidates"].items()},
+                               runs["jacobian"], detection.magnitudes, detection.seeds[:m],
+                               detection.level)
+    return {"packings": int(m), "z": block.z, "threshold": block.threshold,
+            "pointed": block.pointed}
 
 
 AFTER_LEVEL = 0.05

@@ -1603,7 +1603,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     (:func:`second_look_refutes`, :func:`dem_settles` on its runs): ``dem_second_look`` in the
     result, ``first_check`` what the first runs alone decided. False skips all three.
     ``directed`` (with ``confirm_runs``): "report" -- a lab left at "no gap" also gets the DEM
-    test aimed at each candidate (:func:`directed_check`, five DEM runs a packing more),
+    test aimed at each candidate (:func:`directed_check`: the baseline on the packings after
+    the check's up to :data:`cohesion_sa.gap.directed.DIRECTED_PACKINGS`, each candidate on all),
     reported as ``dem_directed``, the verdict unchanged; "decide" -- as "report", and where the
     test sees a gap the candidate it points to is run at its calibrated point and decides
     (:func:`directed_decision`: "explained" where its runs account for the gap, else
