@@ -283,11 +283,41 @@ def _directed_block_pointed(res):
     return block.get("pointed") if block is not None else aimed.get("pointed")
 
 
+def _directed_z(res) -> dict:
+    aimed = res.get("dem_directed") or {}
+    return {c: v for c, v in (aimed.get("z") or {}).items() if v is not None and np.isfinite(v)}
+
+
 def _directed_z_max(res):
     """The largest z of the directed test of a "no gap" (None where it did not run)."""
-    z = [v for v in ((res.get("dem_directed") or {}).get("z") or {}).values()
-         if v is not None and np.isfinite(v)]
-    return max(z) if z else None
+    z = _directed_z(res)
+    return max(z.values()) if z else None
+
+
+def _directed_threshold(res):
+    """The point the largest z had to pass: its candidate's (``thresholds``, session 32's
+    shares of the level), or the one point of the records before them."""
+    aimed = res.get("dem_directed") or {}
+    z = _directed_z(res)
+    if not z:
+        return aimed.get("threshold")
+    top = max(z, key=z.get)
+    return (aimed.get("thresholds") or {}).get(top, aimed.get("threshold"))
+
+
+def _directed_equal_pointed(res):
+    """The candidate the directed test would have pointed to with the level shared equally
+    over its candidates (session 31's rule: the largest z past the Bonferroni point of t with
+    the packings' m - 1 degrees of freedom); None where it did not run or would see nothing."""
+    from cohesion_sa.gap.directed import z_threshold
+
+    aimed = res.get("dem_directed") or {}
+    z = _directed_z(res)
+    if not z:
+        return None
+    top = max(z, key=z.get)
+    thr = z_threshold(len(aimed["z"]), aimed["level"], len(aimed["seeds"]) - 1)
+    return top if z[top] > thr else None
 
 
 def _fracture_z(res):
@@ -352,7 +382,9 @@ def _row(spec, variant, res) -> dict:
         # the DEM test aimed at each candidate of a "no gap" (--directed, session 30)
         "directed_pointed": aimed.get("pointed"),
         "directed_z_max": _directed_z_max(res),
-        "directed_threshold": aimed.get("threshold"),
+        "directed_threshold": _directed_threshold(res),
+        # what the level shared equally over the candidates would have pointed to (session 31)
+        "directed_equal_pointed": _directed_equal_pointed(res),
         "directed_explains": (aimed.get("decision") or {}).get("explains"),
         # what the check's packings alone pointed to (the ten-packing test of session 30; where
         # the test ran on no more packings than the check's, the test itself)
@@ -530,7 +562,30 @@ def directed_scores(rows) -> dict:
     return {"decided": [f"{r['case']}:{r['variant']}:{r['effect']}:no_gap->{r['verdict']}"
                         + (f":{r['best']}" if r["best"] else "") for r in decided],
             "off": _headline_scores(off),
-            "check_block": _headline_scores(block) | {"unknown": unknown}}
+            "check_block": _headline_scores(block) | {"unknown": unknown},
+            "equal_shares": _equal_shares_scores(rows)}
+
+
+def _equal_shares_scores(rows) -> dict:
+    """The headline scores had the directed test shared its level equally over the candidates
+    (session 31's rule, read from each row's z's: ``directed_equal_pointed``): a decision
+    stands where that rule points to the same candidate, goes back to "no gap" where it sees
+    nothing; a lab it would have pointed elsewhere, or seen where the shared-out test did
+    not, is counted ``unknown`` (left as run: it needs its own runs)."""
+    out, unknown = [], []
+    for r in rows:
+        if r.get("directed_z_max") is None or "directed_equal_pointed" not in r:
+            out.append(r)
+            continue
+        eq, pointed = r.get("directed_equal_pointed"), r.get("directed_pointed")
+        decided = r.get("directed_explains") is not None
+        if decided and eq is None:
+            out.append({**r, "verdict": "no_gap", "best": None})
+            continue
+        if eq is not None and eq != pointed:
+            unknown.append(f"{r['case']}:{r['variant']}:{r['effect']}:{pointed}|{eq}")
+        out.append(r)
+    return _headline_scores(out) | {"unknown": unknown}
 
 
 VETO_LEVELS = (None, 0.1, 0.2)

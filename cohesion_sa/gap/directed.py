@@ -25,9 +25,16 @@ the diagonal of the covariance pooled over all the runs (each model about its ow
 :data:`SHRINK`). Under "no gap" each z_c is ~t with m - 1 degrees of freedom (A J = 0: a small
 recalibration error does not move it; on the 54 effect-free labs of the blind sets' replay its
 sd was ~1, against ~0.8 with the variance pooled over the candidates' runs, Weibull's at cov
-0.4 the widest); a gap is seen when the largest passes the Bonferroni point of ``level`` over
-the candidates, and that candidate is the one the test points to. One-sided: an effect is a
-direction, not its reverse.
+0.4 the widest). One-sided: an effect is a direction, not its reverse.
+
+The family-wise ``level`` is shared out over the candidates (a weighted Bonferroni: candidate c
+is tested at ``level * share_c``, the shares summing to 1, so the level holds dependent or not).
+Equal shares by default; the diagnosis gives each candidate the share of its range the
+verdict's own tests would miss (:func:`miss_shares`): the test runs only on a lab they left at
+"no gap", and there an effect they see at most magnitudes (Weibull scatter, compliance) is
+rarely the cause, one they see at none (residual cohesion, bond viscosity: no detection limit
+in their range) most often. The test points to the candidate that passes its own point by the
+most, the smallest ``p_c / share_c``.
 """
 
 from __future__ import annotations
@@ -162,6 +169,63 @@ def directed_z(lab: np.ndarray, baseline: np.ndarray, effects: Mapping[str, np.n
     return out
 
 
+def miss_shares(limits: Mapping[str, float | None],
+                bounds: Mapping[str, tuple[float, float]]) -> dict[str, float]:
+    """Each candidate's share of the directed test's level: the fraction of its effect
+    parameter's range (``bounds[c]``, (low, high)) below its detection limit ``limits[c]`` (the
+    smallest magnitude the verdict's tests see at 90 % power,
+    :func:`cohesion_sa.gap.identifiability.detection_limit`; None: none in the range, the
+    whole range missed), normalised to sum 1. A magnitude uniform over the range would be
+    missed by those tests with about that probability, so a "no gap" lab is read with most
+    weight where an effect is most likely to hide."""
+    if not limits:
+        raise ValueError("limits: none given; need one per candidate")
+    raw = {}
+    for c, lim in limits.items():
+        if c not in bounds:
+            raise ValueError(f"candidate {c!r}: no bounds given; bounds has {sorted(bounds)}")
+        lo, hi = (float(b) for b in bounds[c])
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise ValueError(f"bounds[{c!r}] = {bounds[c]!r}; allowed: (low, high), finite, "
+                             "high > low")
+        if lim is None:
+            raw[c] = 1.0
+            continue
+        lim = float(lim)
+        if not lo < lim <= hi:
+            raise ValueError(f"limits[{c!r}] = {lim!r}; allowed: None or a magnitude in "
+                             f"({lo:g}, {hi:g}]")
+        raw[c] = (lim - lo) / (hi - lo)
+    total = sum(raw.values())
+    return {c: v / total for c, v in raw.items()}
+
+
+def _checked_shares(shares: Mapping[str, float] | None, names) -> dict[str, float]:
+    names = list(names)
+    if shares is None:
+        return {c: 1.0 / len(names) for c in names}
+    if set(shares) != set(names):
+        raise ValueError(f"shares for {sorted(shares)}; need one for each of {sorted(names)}")
+    vals = np.array([float(shares[c]) for c in names])
+    if not (np.all(np.isfinite(vals)) and np.all(vals > 0.0) and abs(vals.sum() - 1.0) < 1e-9):
+        raise ValueError(f"shares = {dict(shares)!r}; allowed: positive numbers summing to 1")
+    return {c: float(shares[c]) for c in names}
+
+
+def z_thresholds(shares: Mapping[str, float], level: float = DIRECTED_LEVEL,
+                 dof: int | None = None) -> dict[str, float]:
+    """Each candidate's one-sided point at ``level * share_c`` (N(0, 1) for ``dof`` None, else
+    t with ``dof`` degrees of freedom): under "no gap" any of them is passed with probability
+    at most ``level``, the z's dependent or not (a weighted Bonferroni)."""
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level = {level!r}; allowed: a number in (0, 1)")
+    shares = _checked_shares(shares, list(shares))
+    if dof is not None and not (isinstance(dof, int | np.integer) and dof >= 1):
+        raise ValueError(f"dof = {dof!r}; allowed: an integer >= 1")
+    dist = norm if dof is None else student_t(int(dof))
+    return {c: float(dist.isf(level * a)) for c, a in shares.items()}
+
+
 def z_threshold(n_candidates: int, level: float = DIRECTED_LEVEL,
                 dof: int | None = None) -> float:
     """The one-sided Bonferroni point: the largest of n z's, each N(0, 1) (``dof`` None) or t
@@ -180,54 +244,66 @@ def z_threshold(n_candidates: int, level: float = DIRECTED_LEVEL,
 
 @dataclass(frozen=True)
 class DirectedDetection:
-    """The directed test of one lab: each candidate's z, the threshold, whether a gap is seen
-    and the candidate the test points to (None: none passes)."""
+    """The directed test of one lab: each candidate's z, its share of the level and its
+    threshold, whether a gap is seen and the candidate the test points to (None: none
+    passes)."""
 
     z: dict
-    threshold: float
+    thresholds: dict
     magnitudes: dict
     seeds: tuple
     level: float = DIRECTED_LEVEL
+    shares: dict | None = None
+    dof: int | None = None  # the z's t degrees of freedom (None: N(0, 1))
     # what the test was computed from (not in to_dict): the baseline's and the candidates'
     # features and the recalibration's derivatives, for a reading against other runs
     runs: dict | None = field(default=None, repr=False, compare=False)
 
+    def _ratios(self) -> dict:
+        """p_c / share_c of the candidates past their thresholds (the smallest is pointed)."""
+        shares = self.shares or {c: 1.0 / len(self.z) for c in self.z}
+        dist = norm if self.dof is None else student_t(self.dof)
+        return {c: float(dist.sf(v)) / shares[c] for c, v in self.z.items()
+                if np.isfinite(v) and v > self.thresholds[c]}
+
     @property
     def pointed(self) -> str | None:
-        finite = {c: v for c, v in self.z.items() if np.isfinite(v)}
-        if not finite:
-            return None
-        best = max(finite, key=finite.get)
-        return best if finite[best] > self.threshold else None
+        ratios = self._ratios()
+        return min(ratios, key=ratios.get) if ratios else None
 
     @property
     def seen(self) -> bool:
         return self.pointed is not None
 
     def to_dict(self) -> dict:
-        return {"z": dict(self.z), "threshold": self.threshold, "level": self.level,
-                "seen": self.seen, "pointed": self.pointed,
+        return {"z": dict(self.z), "thresholds": dict(self.thresholds),
+                "shares": None if self.shares is None else dict(self.shares),
+                "level": self.level, "seen": self.seen, "pointed": self.pointed,
                 "magnitudes": dict(self.magnitudes), "seeds": list(self.seeds)}
 
 
 def directed_detection(lab_features: np.ndarray, baseline_features: np.ndarray,
                        candidate_features: Mapping[str, np.ndarray], jacobian: np.ndarray,
                        magnitudes: Mapping[str, float], seeds: Sequence[int],
-                       level: float = DIRECTED_LEVEL) -> DirectedDetection:
-    """:func:`directed_z` and its Bonferroni decision over the candidates given."""
+                       level: float = DIRECTED_LEVEL,
+                       shares: Mapping[str, float] | None = None) -> DirectedDetection:
+    """:func:`directed_z` and its (weighted) Bonferroni decision over the candidates given;
+    ``shares`` of the level per candidate (None: equal)."""
+    shares = _checked_shares(shares, list(candidate_features))
     z = directed_z(lab_features, baseline_features, candidate_features, jacobian)
     dof = len(np.asarray(baseline_features)) - 1
     runs = {"baseline": np.asarray(baseline_features, dtype=float),
             "candidates": {c: np.asarray(E, dtype=float) for c, E in candidate_features.items()},
             "jacobian": np.asarray(jacobian, dtype=float)}
-    return DirectedDetection(z, z_threshold(len(z), level, dof), dict(magnitudes), tuple(seeds),
-                             level, runs)
+    return DirectedDetection(z, z_thresholds(shares, level, dof), dict(magnitudes),
+                             tuple(seeds), level, shares, dof, runs)
 
 
 def first_block(detection: DirectedDetection, lab_features: np.ndarray, m: int) -> dict:
     """The same test on the first ``m`` of its packings alone (the DEM check's block): each
     candidate's z, the Bonferroni point of t(m - 1) at the detection's level, the candidate
-    it would point to -- what a test of ``m`` packings would have said of the same lab."""
+    it would point to -- what a test of ``m`` packings would have said of the same lab (the
+    detection's shares of the level)."""
     runs = detection.runs
     if runs is None:
         raise ValueError("the detection holds no runs to read a block of")
@@ -237,8 +313,8 @@ def first_block(detection: DirectedDetection, lab_features: np.ndarray, m: int) 
     block = directed_detection(lab_features, runs["baseline"][:m],
                                {c: E[:m] for c, E in runs["candidates"].items()},
                                runs["jacobian"], detection.magnitudes, detection.seeds[:m],
-                               detection.level)
-    return {"packings": int(m), "z": block.z, "threshold": block.threshold,
+                               detection.level, detection.shares)
+    return {"packings": int(m), "z": block.z, "thresholds": block.thresholds,
             "pointed": block.pointed}
 
 
@@ -311,12 +387,14 @@ def dem_features(config: str, store=None):
 
 def run_directed(lab_features: np.ndarray, baseline_params: Mapping[str, float],
                  seeds: Sequence[int], candidate_spaces: Mapping, baseline_emulator,
-                 features_of, level: float = DIRECTED_LEVEL) -> DirectedDetection:
+                 features_of, level: float = DIRECTED_LEVEL,
+                 shares: Mapping[str, float] | None = None) -> DirectedDetection:
     """The directed test of a lab at the baseline's calibrated point ``baseline_params``: the
     baseline and each candidate of ``candidate_spaces`` (name -> its parameter space, the
     effect parameter last; run at :func:`reference_magnitude`, the baseline's parameters
     otherwise) evaluated by ``features_of(effect, params, seeds)`` (None: the baseline) on the
-    packings ``seeds``, the recalibration's directions from ``baseline_emulator``."""
+    packings ``seeds``, the recalibration's directions from ``baseline_emulator``; ``shares``
+    of the level per candidate (None: equal; the diagnosis': :func:`miss_shares`)."""
     if not candidate_spaces:
         raise ValueError("candidates: none given; the directed test aims at at least one")
     seeds = tuple(int(s) for s in seeds)
@@ -327,4 +405,4 @@ def run_directed(lab_features: np.ndarray, baseline_params: Mapping[str, float],
         mags[c] = reference_magnitude(space)
         feats[c] = features_of(c, {**base_params, space.parameters[-1].name: mags[c]}, seeds)
     J = baseline_jacobian(baseline_emulator, base_params)
-    return directed_detection(lab_features, B, feats, J, mags, seeds, level)
+    return directed_detection(lab_features, B, feats, J, mags, seeds, level, shares)

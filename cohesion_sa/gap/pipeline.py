@@ -795,7 +795,10 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
     diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) and its runs on
     the packings after them (:func:`directed_seeds`, ``packings`` in all) against each
-    candidate's on the same packings at its reference magnitude (run here, through ``store``).
+    candidate's on the same packings at its reference magnitude (run here, through ``store``),
+    each candidate tested at the share of the level its range's part below its detection
+    limit gives it (:func:`cohesion_sa.gap.directed.miss_shares` of :func:`detection_limits`:
+    the verdict's tests missed the gap, so an effect they cannot see is the likelier cause).
     Reported beside the verdict (``diagnose_lab(..., directed="report")``; "decide" lets it
     decide, :func:`directed_decision`;
     on the stored blind sets' "no gap" labs it sees gaps that the verdict's tests do not:
@@ -806,6 +809,7 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     if (diagnosis.verdict != "no_gap" or confirmation is None
             or confirmation.baseline_features is None or not names):
         return None
+    shares = directed_shares(diagnosis, library, names)
     dem = dem_features(library.config, store)
     check = tuple(int(s) for s in confirmation.seeds)
     seeds = directed_seeds(check, packings)
@@ -820,7 +824,20 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
 
     return run_directed(_judged_lab(diagnosis), diagnosis.baseline.calibration.params,
                         seeds, {n: library.candidates[n].space for n in names},
-                        library.baseline, features_of)
+                        library.baseline, features_of, shares=shares)
+
+
+def directed_shares(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> dict:
+    """The directed test's shares of its level (:func:`cohesion_sa.gap.directed.miss_shares`):
+    per candidate, the part of its effect parameter's range below the detection limit at the
+    calibrated point (:func:`detection_limits`); a candidate whose emulator gives no limit
+    (no specimen scatter of its own) counts its whole range."""
+    from .directed import miss_shares
+
+    limits = detection_limits(diagnosis, library, names)
+    bounds = {n: (library.candidates[n].space.parameters[-1].low,
+                  library.candidates[n].space.parameters[-1].high) for n in names}
+    return miss_shares({n: (limits.get(n) or {}).get("limit") for n in names}, bounds)
 
 
 DIRECTED_MODES = ("off", "report", "decide")
@@ -1468,7 +1485,9 @@ def summary_text(result: dict) -> str:
 def directed_line(aimed: dict) -> str:
     """The summary's line of the DEM test aimed at each candidate (:func:`directed_check`) and,
     where it decided, of its decision (:func:`directed_decision`)."""
-    zs = ", ".join(f"{c} {z:.1f}" for c, z in aimed["z"].items() if np.isfinite(z))
+    thr = aimed.get("thresholds") or dict.fromkeys(aimed["z"], aimed.get("threshold"))
+    zs = ", ".join(f"{c} {z:.1f} ({thr[c]:.2f})" for c, z in aimed["z"].items()
+                   if np.isfinite(z))
     dec = aimed.get("decision")
     said = (f"it sees a gap pointing to {aimed['pointed']}" if aimed["seen"] else
             "it sees no gap either")
@@ -1483,8 +1502,8 @@ def directed_line(aimed: dict) -> str:
     else:
         how = "reported, the verdict stands"
     return (f"DEM test aimed at each candidate ({len(aimed['seeds'])} packings, each candidate "
-            f"at its reference magnitude; {how}): z {zs or 'none'} against "
-            f"{aimed['threshold']:.2f} ({aimed['level']:.0%} over the candidates): {said}")
+            f"at its reference magnitude; {how}): z (and the point it must pass, at its share "
+            f"of {aimed['level']:.0%} over the candidates) {zs or 'none'}: {said}")
 
 
 def report_markdown(result: dict, diagnosis: Diagnosis) -> str:

@@ -160,7 +160,7 @@ def test_directed_after_reads_the_lab_against_the_candidates_own_runs():
     there = B + shift + 0.01 * rng.standard_normal(B.shape)
     after = dt.directed_after(det, lab, "a", there)
     assert after["accounts"] and abs(after["z_after"]) < after["bound"]
-    assert after["z_before"] == det.z["a"] > det.threshold
+    assert after["z_before"] == det.z["a"] > det.thresholds["a"]
     assert after["bound"] == pytest.approx(2.093, abs=1e-3)
     back = dt.directed_after(det, lab, "a", B)
     assert not back["accounts"] and back["z_after"] == pytest.approx(det.z["a"], rel=1e-12)
@@ -205,10 +205,88 @@ def test_the_first_block_reads_the_same_lab_on_fewer_packings():
     block = dt.first_block(det, lab, 10)
     want = dt.directed_z(lab, B[:10], {c: v[:10] for c, v in E.items()}, J)
     assert block["z"] == pytest.approx(want) and block["packings"] == 10
-    assert block["threshold"] == pytest.approx(dt.z_threshold(3, dt.DIRECTED_LEVEL, 9))
-    assert block["threshold"] > det.threshold
+    for c in DIRS:
+        assert block["thresholds"][c] == pytest.approx(dt.z_threshold(3, dt.DIRECTED_LEVEL, 9))
+        assert block["thresholds"][c] > det.thresholds[c]
     assert block["pointed"] == det.pointed == "c"
     with pytest.raises(ValueError, match="m = 1"):
         dt.first_block(det, lab, 1)
     with pytest.raises(ValueError, match="m = 21"):
         dt.first_block(det, lab, 21)
+
+
+def test_miss_shares_give_the_range_each_candidates_limit_leaves_unseen():
+    # limits at 0.2 of [0, 0.8] (a quarter missed), none in [0, 2] (all missed), 0.1 of [0, 1]
+    # (a tenth): raw 0.25, 1, 0.1, normalised by their sum 1.35
+    shares = dt.miss_shares({"w": 0.2, "v": None, "k": 0.1},
+                            {"w": (0.0, 0.8), "v": (0.0, 2.0), "k": (0.0, 1.0)})
+    assert shares == pytest.approx({"w": 0.25 / 1.35, "v": 1 / 1.35, "k": 0.1 / 1.35})
+    assert dt.miss_shares({"a": None, "b": None}, {"a": (0, 1), "b": (0, 1)}) == {"a": 0.5,
+                                                                                 "b": 0.5}
+    with pytest.raises(ValueError, match=r"limits\['w'\] = 0.9"):
+        dt.miss_shares({"w": 0.9}, {"w": (0.0, 0.8)})
+    with pytest.raises(ValueError, match=r"limits\['w'\] = 0.0"):
+        dt.miss_shares({"w": 0.0}, {"w": (0.0, 0.8)})
+    with pytest.raises(ValueError, match="no bounds"):
+        dt.miss_shares({"w": 0.2}, {})
+    with pytest.raises(ValueError, match=r"bounds\['w'\]"):
+        dt.miss_shares({"w": 0.2}, {"w": (1.0, 1.0)})
+    with pytest.raises(ValueError, match="none given"):
+        dt.miss_shares({}, {})
+
+
+def test_thresholds_follow_the_shares_and_keep_the_family_wise_level():
+    # equal shares give the Bonferroni point; a share of 0.8 of 1 % is t(19)'s 0.8 % point;
+    # shares that do not sum to 1, or miss a candidate, are refused
+    eq = dt.z_thresholds({c: 1 / 3 for c in "abc"}, 0.01, 19)
+    assert all(v == pytest.approx(dt.z_threshold(3, 0.01, 19)) for v in eq.values())
+    w = dt.z_thresholds({"a": 0.8, "b": 0.1, "c": 0.1}, 0.01, 19)
+    from scipy.stats import t
+    assert w["a"] == pytest.approx(t.isf(0.008, 19)) and w["b"] == pytest.approx(t.isf(0.001, 19))
+    assert w["a"] < eq["a"] < w["b"]
+    with pytest.raises(ValueError, match="summing to 1"):
+        dt.z_thresholds({"a": 0.5, "b": 0.6}, 0.01, 19)
+    with pytest.raises(ValueError, match="need one for each"):
+        dt.directed_detection(np.zeros((5, P)), np.zeros((20, P)), {"a": np.zeros((20, P))},
+                              J, {"a": 1.0}, range(20), shares={"b": 1.0})
+
+
+def test_weighted_shares_hold_the_level_and_buy_power_where_the_share_is():
+    # Under "no gap" the weighted test (shares 0.8, 0.1, 0.1 at 5 %) passes at most its level:
+    # 400 labs, 20 expected, bound 20 + 3 sd as above. A lab 1.3 sd along a's direction (its z
+    # ~N(2.9, 1.2) here) is seen more often with a's larger share: a's point falls from the
+    # equal Bonferroni 2.29 (t(19), 5 % over three) to 1.85 (t(19) at 4 %), so ~11 % of the
+    # labs, those between the two, are seen only by the weighted test (paired: the same labs,
+    # ~22 of 200, binomial sd ~4.4); the bound, 10 more, lies ~2.7 sd below
+    rng = np.random.default_rng(40)
+    shares = {"a": 0.8, "b": 0.1, "c": 0.1}
+    seen = 0
+    for _ in range(400):
+        B, E = runs(rng)
+        det = dt.directed_detection(rng.standard_normal((5, P)), B, E, J,
+                                    {c: 1.0 for c in DIRS}, range(20), 0.05, shares)
+        seen += det.seen
+    assert seen <= 33
+    hits = {"equal": 0, "weighted": 0}
+    for _ in range(200):
+        B, E = runs(rng)
+        lab = rng.standard_normal((5, P)) + 1.3 * DIRS["a"]
+        for name, sh in (("equal", None), ("weighted", shares)):
+            det = dt.directed_detection(lab, B, E, J, {c: 1.0 for c in DIRS}, range(20),
+                                        0.05, sh)
+            hits[name] += det.pointed == "a"
+    assert hits["weighted"] >= hits["equal"] + 10, hits
+
+
+def test_the_pointed_candidate_is_the_one_past_its_point_by_the_most():
+    # two candidates past their points: the one with the smaller p / share is pointed, not
+    # the larger z -- b at z 4.0 with share 0.02 (p ~3.8e-4, ratio 0.019) against a at z 3.6
+    # with share 0.98 (p ~9.5e-4, ratio 9.7e-4)
+    det = dt.DirectedDetection(z={"a": 3.6, "b": 4.0}, thresholds={"a": 2.5, "b": 3.9},
+                               magnitudes={}, seeds=(), level=0.01,
+                               shares={"a": 0.98, "b": 0.02}, dof=19)
+    assert det.pointed == "a"
+    det = dt.DirectedDetection(z={"a": 3.6, "b": 4.0}, thresholds={"a": 2.5, "b": 3.9},
+                               magnitudes={}, seeds=(), level=0.01,
+                               shares={"a": 0.5, "b": 0.5}, dof=19)
+    assert det.pointed == "b"

@@ -713,3 +713,49 @@ def test_the_block_column_is_the_test_itself_where_it_ran_on_the_checks_packings
     assert blind._directed_block_pointed({"dem_directed": {"pointed": "viscosity"}}) == (
         "viscosity")
     assert blind._directed_block_pointed({}) is None
+
+
+def test_the_equal_shares_side_score_reads_session_31s_rule_from_the_zs():
+    """``directed.equal_shares``: the level shared equally (the largest z past t(19)'s
+    Bonferroni point over the candidates, 3.27 for five at 1 %) read from each record's z's: a
+    decision stands where that rule points alike, falls back to "no gap" where it sees
+    nothing, and counts unknown where it points elsewhere; the threshold column is the largest
+    z's own point."""
+    from cohesion_sa.gap.directed import z_threshold
+
+    def aimed(z, pointed, thresholds):
+        return {"dem_directed": {"z": z, "level": 0.01, "seeds": list(range(20)),
+                                 "pointed": pointed, "thresholds": thresholds}}
+
+    five = {"weibull": 0.1, "weak_plane": 0.2, "compliance": -0.3, "viscosity": 1.0}
+    thr = z_threshold(5, 0.01, 19)
+    assert thr == pytest.approx(3.27, abs=0.01)
+    # residual at 3.1: past its own shared-out point (3.05), short of the equal 3.27
+    low = aimed({**five, "residual": 3.1}, "residual", {**dict.fromkeys(five, 3.9),
+                                                         "residual": 3.05})
+    assert blind._directed_equal_pointed(low) is None
+    assert blind._directed_threshold(low) == 3.05
+    high = aimed({**five, "residual": 3.5}, "residual", dict.fromkeys([*five, "residual"], 3.0))
+    assert blind._directed_equal_pointed(high) == "residual"
+    # an older record: one threshold for all
+    assert blind._directed_threshold({"dem_directed": {"z": {"a": 1.0}, "threshold": 3.3}}) == 3.3
+    assert blind._directed_equal_pointed({}) is None
+
+    def row(case, variant, effect, verdict, best, pointed, equal, explains):
+        return {**_row(case, variant, effect, verdict, best, best), "directed_z_max": 3.5,
+                "directed_pointed": pointed, "directed_equal_pointed": equal,
+                "directed_explains": explains}
+
+    rows = [
+        row("a", "full", "residual", "explained", "residual", "residual", None, True),
+        row("b", "full", "viscosity", "explained", "viscosity", "viscosity", "viscosity", True),
+        row("c", "full", "viscosity", "explained", "residual", "residual", "viscosity", True),
+        row("d", "full", "none", "no_gap", None, None, None, None),
+        row("a", "removed", "residual", "unexplained", None, "viscosity", None, False),
+    ]
+    s = blind.score(rows)
+    assert s["top1_accuracy"] == pytest.approx(2 / 3)
+    eq = s["directed"]["equal_shares"]
+    assert eq["top1_accuracy"] == pytest.approx(1 / 3) and eq["no_false_alarm"] == 1.0
+    assert eq["unexplained_when_removed"] == 0.0
+    assert eq["unknown"] == ["c:full:viscosity:residual|viscosity"]

@@ -1454,11 +1454,21 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
         assert np.all(np.diff(rows[:, f_max]) > 0)
     # beside it, what the check's packings alone say (session 30's ten-packing test)
     block = aimed["check_block"]
-    assert block["packings"] == len(check) and block["threshold"] > aimed["threshold"]
-    assert set(block["z"]) == {"residual", "rounding"}
+    assert block["packings"] == len(check) and set(block["z"]) == {"residual", "rounding"}
+    assert all(block["thresholds"][c] > aimed["thresholds"][c] for c in aimed["z"])
+    # each candidate's share of the level: its range's part below its detection limit (the
+    # record's), normalised
+    from cohesion_sa.gap.directed import miss_shares
+
+    limits = result["detection_limits"]
+    bounds = {c: (lib.candidates[c].space.parameters[-1].low,
+                  lib.candidates[c].space.parameters[-1].high) for c in aimed["z"]}
+    want = miss_shares({c: (limits.get(c) or {}).get("limit") for c in aimed["z"]}, bounds)
+    assert aimed["shares"] == pytest.approx(want) and sum(aimed["shares"].values()) == \
+        pytest.approx(1.0)
     # the stub's runs are the lab's own family without noise: no direction stands out
     assert aimed["seen"] is False and aimed["pointed"] is None
-    assert all(abs(z) < aimed["threshold"] for z in aimed["z"].values() if np.isfinite(z))
+    assert all(abs(z) < aimed["thresholds"][c] for c, z in aimed["z"].items() if np.isfinite(z))
     assert result["summary"].splitlines()[-1].startswith("DEM test aimed at each candidate")
     keep = {k: v for k, v in result.items() if k not in ("dem_directed", "summary", "seconds")}
     # compared as JSON text (a record's NaN is unequal to itself as a float)
