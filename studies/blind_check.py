@@ -31,7 +31,13 @@ overstates the effect (blind check 2044, K = 10: three residual cases accepted a
 are scored on).
 
 Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
-emulators' training runs), so no replicate is a training run. With ``--packing-pool P`` (for the
+emulators' training runs), so no replicate is a training run. ``--specimen-base B`` starts them
+(and the pool below) at B instead: every set to session 32 used 1000, so all their labs drew on
+the same packings -- with a pool, the same 40 -- and that pool's finite-sample mean is an
+offset every lab shares (session 32: on the effect-free labs of 2077-2082 the directed test's
+residual and viscosity z's lie +1.00 and +0.73 from 0, most of it this pool's against the
+model's packings 8 - 27); a base of its own per set (and no pool) gives each lab specimens of
+its own. With ``--packing-pool P`` (for the
 standard preset, whose packings take minutes each to compact) the replicates come from a pool of
 P packings instead, seeds 1000 .. 1000 + P - 1, compacted first, once each. ``--pool-draw
 random`` (the default since session 26): case c's K specimens are K distinct packings of the
@@ -103,7 +109,8 @@ MAX_TRIES = 400
 """Draws of (point, magnitude) tried per in-library case under ``--draw resolvable``."""
 
 
-def draw_cases(n: int, seed: int, effects, power=None) -> list[dict]:
+def draw_cases(n: int, seed: int, effects, power=None,
+               specimen_base: int | None = None) -> list[dict]:
     """``n`` case specifications: a third effect-free, the rest spread evenly over ``effects``
     (in a shuffled order), each with a drawn parameter point and magnitude.
 
@@ -113,8 +120,12 @@ def draw_cases(n: int, seed: int, effects, power=None) -> list[dict]:
     *resolvable* draw: the range draw conditioned on the effect leaving a gap the test can see
     with these replicates). Each such case records ``draw_tries`` and ``draw_power``; after
     :data:`MAX_TRIES` fruitless draws it is ``unresolvable`` (the effect left no visible gap
-    anywhere it was drawn) and the check leaves it out."""
+    anywhere it was drawn) and the check leaves it out. ``specimen_base`` (default
+    :data:`POOL_BASE`): case c's seed is ``specimen_base + 10 c`` (its specimens' packings
+    without a pool, and its noise stream)."""
     from cohesion_sa.gap.pipeline import calibration_space
+
+    base = POOL_BASE if specimen_base is None else check_specimen_base(specimen_base, n)
 
     rng = np.random.default_rng([0xB11D, int(seed)])
     space = calibration_space()
@@ -132,7 +143,7 @@ def draw_cases(n: int, seed: int, effects, power=None) -> list[dict]:
     for c, kind in enumerate(kinds):
         mag, params = draw(kind, rng)
         spec = {"name": f"case{c:03d}", "effect": kind, "magnitude": mag, "params": params,
-                "seed": 1000 + 10 * c}
+                "seed": base + 10 * c}
         if power is not None and kind != "none":
             # redraws from the case's own stream: the first try is the range draw's case, and
             # the other cases are drawn as there
@@ -167,7 +178,23 @@ def draw_acceptance(specs) -> dict:
 
 
 POOL_BASE = 1000
-"""First packing seed of ``--packing-pool``."""
+"""First packing seed of ``--packing-pool`` and of the cases' own specimens (``--specimen-base``
+moves both)."""
+
+SPECIMEN_FLOOR = 1000
+"""``--specimen-base`` may not start below this: the packings under it are the emulators'
+training runs (0 - 7) and the diagnosis' DEM runs (8 on: the check, the refined runs, the
+directed test's), which no lab specimen may share."""
+
+
+def check_specimen_base(base, cases: int = 1) -> int:
+    """``base`` as the first specimen seed of a set of ``cases`` cases, or a clear error."""
+    if (not isinstance(base, int | np.integer) or isinstance(base, bool)
+            or not SPECIMEN_FLOOR <= base <= 2**31 - 100 - 10 * max(int(cases), 1)):
+        raise ValueError(f"specimen base = {base!r}; allowed: an integer from "
+                         f"{SPECIMEN_FLOOR} (below it lie the model's own packings) to "
+                         f"2**31 - 100 - 10 x cases")
+    return int(base)
 
 
 POOL_WORD = 0x9AC5
@@ -177,21 +204,23 @@ POOL_DRAWS = ("random", "rotate")
 
 
 def pool_packing_seeds(case_index: int, replicates: int, pool: int, draw: str = "rotate",
-                       seed: int | None = None) -> list[int]:
+                       seed: int | None = None, base: int = POOL_BASE) -> list[int]:
     """Packing seeds of case ``case_index``'s replicates drawn from a pool of ``pool`` (module
-    docstring): ``draw`` "rotate", the next ``replicates`` of the pool in turn; "random",
-    that many distinct ones at random from the stream of (``seed``, ``case_index``)."""
+    docstring), seeds ``base`` .. ``base + pool - 1``: ``draw`` "rotate", the next
+    ``replicates`` of the pool in turn; "random", that many distinct ones at random from the
+    stream of (``seed``, ``case_index``)."""
+    base = check_specimen_base(base)
     if not (isinstance(pool, int) and pool >= replicates):
         raise ValueError(f"packing pool = {pool!r}; need an integer >= replicates "
                          f"({replicates}), so that a case's specimens are distinct")
     if draw == "rotate":
-        return [POOL_BASE + (replicates * case_index + r) % pool for r in range(replicates)]
+        return [base + (replicates * case_index + r) % pool for r in range(replicates)]
     if draw != "random":
         raise ValueError(f"pool draw = {draw!r}; allowed: {', '.join(POOL_DRAWS)}")
     if not isinstance(seed, int | np.integer) or isinstance(seed, bool):
         raise ValueError(f"seed = {seed!r}; the random pool draw needs the set's integer seed")
     rng = np.random.default_rng([int(seed), int(case_index), POOL_WORD])
-    return [POOL_BASE + int(k) for k in rng.choice(pool, size=replicates, replace=False)]
+    return [base + int(k) for k in rng.choice(pool, size=replicates, replace=False)]
 
 
 def _make_case(spec, out_dir, replicates, config):
@@ -994,6 +1023,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--packing-pool", type=int, default=0,
                     help="draw the replicates from a pool of this many packings (0: fresh "
                          "packings for every case)")
+    ap.add_argument("--specimen-base", type=int, default=POOL_BASE,
+                    help="first packing seed of the cases' specimens (case c: base + 10 c "
+                         "..; with --packing-pool the pool base .. base + P - 1); another base "
+                         "per set gives each set specimens of its own (default 1000, every set "
+                         "to session 32)")
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
@@ -1043,11 +1077,12 @@ def main(argv=None) -> dict:
     use = args.fractures == "use"
     seen = ((lambda spec: predicted_power(spec, lib, args.replicates, use, emulator_error=True))
             if args.draw == "resolvable" else None)
-    drawn = draw_cases(args.cases, args.seed, effects, seen)
+    drawn = draw_cases(args.cases, args.seed, effects, seen, args.specimen_base)
     if args.packing_pool:
         for c, spec in enumerate(drawn):
             spec["packing_seeds"] = pool_packing_seeds(c, args.replicates, args.packing_pool,
-                                                       args.pool_draw, args.seed)
+                                                       args.pool_draw, args.seed,
+                                                       args.specimen_base)
     specs_path = out / "specs.json"
 
     def ident(specs):  # what makes a case (a resolvable draw's power may differ in its last bits)
@@ -1090,7 +1125,8 @@ def main(argv=None) -> dict:
     pd.DataFrame(rows).to_csv(out / "cases.csv", index=False)
     scores = score(rows)
     scores.update({"seed": args.seed, "replicates": args.replicates, "config": args.config,
-                   "packing_pool": args.packing_pool, "fractures": args.fractures,
+                   "packing_pool": args.packing_pool, "specimen_base": args.specimen_base,
+                   "fractures": args.fractures,
                    "pool_draw": args.pool_draw if args.packing_pool else None,
                    "draw": args.draw, "draw_acceptance": draw_acceptance(drawn),
                    "unresolvable_cases": [s["name"] for s in drawn if s.get("unresolvable")],

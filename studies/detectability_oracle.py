@@ -208,14 +208,15 @@ def calibrated_neyman_pearson(baseline: np.ndarray, effect: np.ndarray, k: int, 
 
 
 def oracle_runs(label: dict, effect: str, lab_seeds, pool: int, specimens: int,
-                runner=None) -> np.ndarray:
+                runner=None, base: int = POOL_BASE) -> np.ndarray:
     """Features (m, p) of the model -- the baseline (``effect`` "none") or the label's effect at
     its magnitude and settings -- at the label's parameters on ``specimens`` packings of the
     pool that the lab did not use (the lowest seeds first), through the synthetic rig with the
-    oracle's noise stream (one stream for both models: their specimens are paired)."""
+    oracle's noise stream (one stream for both models: their specimens are paired); the pool's
+    seeds ``base`` .. ``base + pool - 1`` (the set's ``specimen_base``)."""
     from cohesion_sa.gap.synth import Noise, synth_case
 
-    free = [s for s in range(POOL_BASE, POOL_BASE + pool) if s not in set(lab_seeds)]
+    free = [s for s in range(base, base + pool) if s not in set(lab_seeds)]
     if len(free) < specimens:
         raise ValueError(f"specimens = {specimens}: the pool of {pool} leaves only {len(free)} "
                          "packings the lab did not use")
@@ -264,14 +265,15 @@ def _lab_features(set_dir: Path, name: str) -> np.ndarray:
 
 
 def _case_job(job):
-    set_dir, name, specimens, pool, permutations, alpha = job
+    set_dir, name, specimens, pool, permutations, alpha, *rest = job
+    base = rest[0] if rest else POOL_BASE
     from cohesion_sa.gap.synth import DEMRunner
 
     label = json.loads((Path(set_dir) / "cases" / f"{name}.json").read_text())
     lab = _lab_features(Path(set_dir), name)
     reps = range(len(lab))
     runner = DEMRunner(keep=specimens)  # the effect's runs reuse the baseline's prepared samples
-    model = oracle_runs(label, "none", label["packing_seeds"], pool, specimens, runner)
+    model = oracle_runs(label, "none", label["packing_seeds"], pool, specimens, runner, base)
     test = oracle_p_value(lab, model, permutations=permutations, seed=int(label["seed"]))
     shift = (lab.mean(axis=0) - np.nanmean(model, axis=0)) / np.maximum(
         np.nanstd(model, axis=0, ddof=1), SD_FLOOR)
@@ -284,7 +286,8 @@ def _case_job(job):
                         for f, v in zip(FEATURES, shift, strict=True)},
            "baseline_features": _rounded(model)}
     if label["effect"] != "none":
-        ext = oracle_runs(label, label["effect"], label["packing_seeds"], pool, specimens, runner)
+        ext = oracle_runs(label, label["effect"], label["packing_seeds"], pool, specimens,
+                          runner, base)
         row.update(neyman_pearson(model, ext, len(reps), alpha))
         row["effect_features"] = _rounded(ext)
     return row
@@ -461,6 +464,7 @@ def main(argv=None) -> int:
         specs = json.loads((s / "specs.json").read_text())
         scores = json.loads((s / "scores.json").read_text())
         pool = int(scores.get("packing_pool") or 0)
+        base = int(scores.get("specimen_base") or POOL_BASE)
         if pool <= 0:
             raise SystemExit(f"{s}: the set used no packing pool; the oracle draws its "
                              "packings from one")
@@ -472,7 +476,8 @@ def main(argv=None) -> int:
                 if a.effect_free is not None and n_free > a.effect_free:
                     continue
             if (s.name, spec["name"]) not in done:
-                jobs.append((str(s), spec["name"], a.specimens, pool, a.permutations, a.alpha))
+                jobs.append((str(s), spec["name"], a.specimens, pool, a.permutations, a.alpha,
+                             base))
     rows = list(done.values())
     sink = a.out.open("a") if a.out is not None else None
     try:

@@ -759,3 +759,24 @@ def test_the_equal_shares_side_score_reads_session_31s_rule_from_the_zs():
     assert eq["top1_accuracy"] == pytest.approx(1 / 3) and eq["no_false_alarm"] == 1.0
     assert eq["unexplained_when_removed"] == 0.0
     assert eq["unknown"] == ["c:full:viscosity:residual|viscosity"]
+
+
+def test_the_specimen_base_moves_the_cases_and_the_pools_seeds():
+    """``--specimen-base``: case c's seed is base + 10 c (1000 + 10 c by default, every set to
+    session 32), the pool's seeds base .. base + P - 1; a base among the model's own packings
+    (below 1000) is refused, naming the value."""
+    plain = blind.draw_cases(6, 7, EFFECTS)
+    assert [s["seed"] for s in plain] == [1000 + 10 * c for c in range(6)]
+    moved = blind.draw_cases(6, 7, EFFECTS, specimen_base=50_000)
+    assert [s["seed"] for s in moved] == [50_000 + 10 * c for c in range(6)]
+    # the draw itself (kinds, magnitudes, points) does not depend on the base
+    strip = [{k: v for k, v in s.items() if k != "seed"} for s in plain]
+    assert strip == [{k: v for k, v in s.items() if k != "seed"} for s in moved]
+    pool = blind.pool_packing_seeds(3, 5, 40, "random", 2066, base=50_000)
+    assert all(50_000 <= k < 50_040 for k in pool)
+    assert [k - 50_000 for k in pool] == [k - 1000 for k in
+                                          blind.pool_packing_seeds(3, 5, 40, "random", 2066)]
+    with pytest.raises(ValueError, match="specimen base = 67"):
+        blind.draw_cases(6, 7, EFFECTS, specimen_base=67)
+    with pytest.raises(ValueError, match="specimen base = 12"):
+        blind.pool_packing_seeds(0, 5, 40, base=12)
