@@ -210,6 +210,8 @@ def pool_packing_seeds(case_index: int, replicates: int, pool: int, draw: str = 
     ``replicates`` of the pool in turn; "random", that many distinct ones at random from the
     stream of (``seed``, ``case_index``)."""
     base = check_specimen_base(base)
+    if base + pool > 2**31 - 1:
+        raise ValueError(f"packing pool = {pool!r} from base {base}: its seeds pass 2**31 - 1")
     if not (isinstance(pool, int) and pool >= replicates):
         raise ValueError(f"packing pool = {pool!r}; need an integer >= replicates "
                          f"({replicates}), so that a case's specimens are distinct")
@@ -324,13 +326,14 @@ def _directed_z_max(res):
 
 
 def _directed_threshold(res):
-    """The point the largest z had to pass: its candidate's (``thresholds``, session 32's
-    shares of the level), or the one point of the records before them."""
+    """The point of the candidate the test pointed to, or where it pointed to none of the
+    largest z's (``thresholds``: session 32's shares of the level; a record before them has
+    one point for all)."""
     aimed = res.get("dem_directed") or {}
     z = _directed_z(res)
     if not z:
         return aimed.get("threshold")
-    top = max(z, key=z.get)
+    top = aimed.get("pointed") or max(z, key=z.get)
     return (aimed.get("thresholds") or {}).get(top, aimed.get("threshold"))
 
 

@@ -188,7 +188,7 @@ def miss_shares(limits: Mapping[str, float | None],
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
             raise ValueError(f"bounds[{c!r}] = {bounds[c]!r}; allowed: (low, high), finite, "
                              "high > low")
-        if lim is None:
+        if lim is None:  # no magnitude in the range is seen: all of it is missed
             raw[c] = 1.0
             continue
         lim = float(lim)
@@ -220,7 +220,8 @@ def z_thresholds(shares: Mapping[str, float], level: float = DIRECTED_LEVEL,
     if not 0.0 < level < 1.0:
         raise ValueError(f"level = {level!r}; allowed: a number in (0, 1)")
     shares = _checked_shares(shares, list(shares))
-    if dof is not None and not (isinstance(dof, int | np.integer) and dof >= 1):
+    if dof is not None and (isinstance(dof, bool) or not (isinstance(dof, int | np.integer)
+                                                          and dof >= 1)):
         raise ValueError(f"dof = {dof!r}; allowed: an integer >= 1")
     dist = norm if dof is None else student_t(int(dof))
     return {c: float(dist.isf(level * a)) for c, a in shares.items()}
@@ -259,16 +260,27 @@ class DirectedDetection:
     # features and the recalibration's derivatives, for a reading against other runs
     runs: dict | None = field(default=None, repr=False, compare=False)
 
-    def _ratios(self) -> dict:
-        """p_c / share_c of the candidates past their thresholds (the smallest is pointed)."""
+    def __post_init__(self):
+        # the thresholds must be the shares' points, or "passes" and "pointed" could disagree
+        shares = _checked_shares(self.shares, list(self.z))
+        want = z_thresholds(shares, self.level, self.dof)
+        if set(self.thresholds) != set(want) or not all(
+                np.isclose(self.thresholds[c], want[c], rtol=1e-9) for c in want):
+            raise ValueError(f"thresholds = {dict(self.thresholds)!r} are not the points of "
+                             f"shares {shares!r} at level {self.level!r} (dof {self.dof!r}): "
+                             f"{want!r}")
+
+    def _log_ratios(self) -> dict:
+        """log(p_c / share_c) of the candidates past their thresholds (the smallest is
+        pointed; logs, so that far tails do not underflow to ties)."""
         shares = self.shares or {c: 1.0 / len(self.z) for c in self.z}
         dist = norm if self.dof is None else student_t(self.dof)
-        return {c: float(dist.sf(v)) / shares[c] for c, v in self.z.items()
+        return {c: float(dist.logsf(v)) - float(np.log(shares[c])) for c, v in self.z.items()
                 if np.isfinite(v) and v > self.thresholds[c]}
 
     @property
     def pointed(self) -> str | None:
-        ratios = self._ratios()
+        ratios = self._log_ratios()
         return min(ratios, key=ratios.get) if ratios else None
 
     @property
@@ -278,7 +290,8 @@ class DirectedDetection:
     def to_dict(self) -> dict:
         return {"z": dict(self.z), "thresholds": dict(self.thresholds),
                 "shares": None if self.shares is None else dict(self.shares),
-                "level": self.level, "seen": self.seen, "pointed": self.pointed,
+                "level": self.level, "dof": self.dof, "seen": self.seen,
+                "pointed": self.pointed,
                 "magnitudes": dict(self.magnitudes), "seeds": list(self.seeds)}
 
 

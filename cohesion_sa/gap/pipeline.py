@@ -835,8 +835,14 @@ def directed_shares(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> di
     from .directed import miss_shares
 
     limits = detection_limits(diagnosis, library, names)
-    bounds = {n: (library.candidates[n].space.parameters[-1].low,
-                  library.candidates[n].space.parameters[-1].high) for n in names}
+    bounds = {}
+    for n in names:
+        par = library.candidates[n].space.parameters[-1]
+        given = (limits.get(n) or {}).get("parameter", par.name)
+        if given != par.name:
+            raise ValueError(f"candidate {n!r}: its detection limit is of {given!r}, its "
+                             f"effect parameter {par.name!r}")
+        bounds[n] = (par.low, par.high)
     return miss_shares({n: (limits.get(n) or {}).get("limit") for n in names}, bounds)
 
 

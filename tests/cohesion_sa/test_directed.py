@@ -279,14 +279,29 @@ def test_weighted_shares_hold_the_level_and_buy_power_where_the_share_is():
 
 
 def test_the_pointed_candidate_is_the_one_past_its_point_by_the_most():
-    # two candidates past their points: the one with the smaller p / share is pointed, not
-    # the larger z -- b at z 4.0 with share 0.02 (p ~3.8e-4, ratio 0.019) against a at z 3.6
-    # with share 0.98 (p ~9.5e-4, ratio 9.7e-4)
-    det = dt.DirectedDetection(z={"a": 3.6, "b": 4.0}, thresholds={"a": 2.5, "b": 3.9},
-                               magnitudes={}, seeds=(), level=0.01,
-                               shares={"a": 0.98, "b": 0.02}, dof=19)
-    assert det.pointed == "a"
-    det = dt.DirectedDetection(z={"a": 3.6, "b": 4.0}, thresholds={"a": 2.5, "b": 3.9},
-                               magnitudes={}, seeds=(), level=0.01,
-                               shares={"a": 0.5, "b": 0.5}, dof=19)
+    # two candidates past their points (t(19) at 1 %): with shares 0.98 / 0.02, a at z 3.6
+    # (p ~9.6e-4, ratio 9.8e-4; its point 2.55) is pointed over b at the larger z 4.6 (p
+    # ~9.6e-5, ratio 4.8e-3; its point 4.3); with equal shares (points 2.86) b, the smaller p
+    from scipy.stats import t
+
+    for shares, want in (({"a": 0.98, "b": 0.02}, "a"), ({"a": 0.5, "b": 0.5}, "b")):
+        thr = dt.z_thresholds(shares, 0.01, 19)
+        assert thr["a"] < 3.6 and thr["b"] < 4.6
+        det = dt.DirectedDetection(z={"a": 3.6, "b": 4.6}, thresholds=thr, magnitudes={},
+                                   seeds=(), level=0.01, shares=shares, dof=19)
+        assert det.pointed == want and det.to_dict()["dof"] == 19
+    assert dt.z_thresholds({"a": 0.02, "b": 0.98}, 0.01, 19)["a"] == pytest.approx(
+        t.isf(0.0002, 19))
+    # thresholds that are not the shares' points are refused: "passes" and "pointed" would
+    # disagree
+    with pytest.raises(ValueError, match="are not the points of shares"):
+        dt.DirectedDetection(z={"a": 3.6, "b": 4.0}, thresholds={"a": 2.5, "b": 3.9},
+                             magnitudes={}, seeds=(), level=0.01,
+                             shares={"a": 0.98, "b": 0.02}, dof=19)
+    with pytest.raises(ValueError, match="dof = True"):
+        dt.z_thresholds({"a": 1.0}, 0.01, True)
+    # far tails do not tie: z 40 and 45 under N(0, 1) (sf underflows to 0 for both)
+    thr = dt.z_thresholds({"a": 0.5, "b": 0.5}, 0.01, None)
+    det = dt.DirectedDetection(z={"a": 40.0, "b": 45.0}, thresholds=thr, magnitudes={},
+                               seeds=(), level=0.01, shares={"a": 0.5, "b": 0.5}, dof=None)
     assert det.pointed == "b"

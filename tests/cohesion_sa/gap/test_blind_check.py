@@ -737,6 +737,11 @@ def test_the_equal_shares_side_score_reads_session_31s_rule_from_the_zs():
     assert blind._directed_threshold(low) == 3.05
     high = aimed({**five, "residual": 3.5}, "residual", dict.fromkeys([*five, "residual"], 3.0))
     assert blind._directed_equal_pointed(high) == "residual"
+    # the pointed candidate's point, not the largest z's, where the two differ
+    split = aimed({"a": 3.0, "b": 3.5}, "a", {"a": 2.9, "b": 3.9})
+    assert blind._directed_threshold(split) == 2.9
+    assert blind._directed_threshold(aimed({"a": 3.0, "b": 3.5}, None,
+                                           {"a": 3.2, "b": 3.9})) == 3.9
     # an older record: one threshold for all
     assert blind._directed_threshold({"dem_directed": {"z": {"a": 1.0}, "threshold": 3.3}}) == 3.3
     assert blind._directed_equal_pointed({}) is None

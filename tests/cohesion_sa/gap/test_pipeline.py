@@ -1427,6 +1427,13 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     monkeypatch.setattr(dt, "run_directed", run_directed)
     case = write_curves(tmp_path / "case.csv", lab(0))
     lib = EmulatorLibrary.load(library)
+    # the stand-in emulators have no specimen scatter, so no detection limit of their own:
+    # residual's given at a quarter of its range, rounding's none (the whole range missed)
+    par = {c: lib.candidates[c].space.parameters[-1] for c in ("residual", "rounding")}
+    limits = {"residual": {"parameter": par["residual"].name, "limit": par["residual"].low
+                           + 0.25 * (par["residual"].high - par["residual"].low)},
+              "rounding": {"parameter": par["rounding"].name, "limit": None}}
+    monkeypatch.setattr(pl, "detection_limits", lambda *a, **k: limits)
     plain = diagnose_lab(case, lib, confirm_runs=True)
     assert plain["verdict"] == "no_gap" and "dem_directed" not in plain
     assert not any(e is not None for e, _ in seen)
@@ -1456,16 +1463,17 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     block = aimed["check_block"]
     assert block["packings"] == len(check) and set(block["z"]) == {"residual", "rounding"}
     assert all(block["thresholds"][c] > aimed["thresholds"][c] for c in aimed["z"])
-    # each candidate's share of the level: its range's part below its detection limit (the
-    # record's), normalised
-    from cohesion_sa.gap.directed import miss_shares
+    # each candidate's share of the level: its range's part below its detection limit,
+    # normalised -- 0.25 and 1 of the range: 0.2 and 0.8 -- and its point t(19)'s at 1 % of it
+    from scipy.stats import t
 
-    limits = result["detection_limits"]
-    bounds = {c: (lib.candidates[c].space.parameters[-1].low,
-                  lib.candidates[c].space.parameters[-1].high) for c in aimed["z"]}
-    want = miss_shares({c: (limits.get(c) or {}).get("limit") for c in aimed["z"]}, bounds)
-    assert aimed["shares"] == pytest.approx(want) and sum(aimed["shares"].values()) == \
-        pytest.approx(1.0)
+    assert result["detection_limits"] == limits
+    assert aimed["shares"] == pytest.approx({"residual": 0.2, "rounding": 0.8})
+    assert aimed["thresholds"] == pytest.approx({"residual": t.isf(0.002, 19),
+                                                 "rounding": t.isf(0.008, 19)})
+    assert aimed["dof"] == 19
+    last = result["summary"].splitlines()[-1]
+    assert f"residual {aimed['z']['residual']:.1f} ({t.isf(0.002, 19):.2f})" in last
     # the stub's runs are the lab's own family without noise: no direction stands out
     assert aimed["seen"] is False and aimed["pointed"] is None
     assert all(abs(z) < aimed["thresholds"][c] for c, z in aimed["z"].items() if np.isfinite(z))
