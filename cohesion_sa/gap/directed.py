@@ -234,13 +234,7 @@ def z_threshold(n_candidates: int, level: float = DIRECTED_LEVEL,
     gap", dependent or not."""
     if not (isinstance(n_candidates, int) and n_candidates >= 1):
         raise ValueError(f"n_candidates = {n_candidates!r}; allowed: an integer >= 1")
-    if not 0.0 < level < 1.0:
-        raise ValueError(f"level = {level!r}; allowed: a number in (0, 1)")
-    if dof is None:
-        return float(norm.isf(level / n_candidates))
-    if not (isinstance(dof, int | np.integer) and dof >= 1):
-        raise ValueError(f"dof = {dof!r}; allowed: an integer >= 1")
-    return float(student_t.isf(level / n_candidates, int(dof)))
+    return z_thresholds({c: 1.0 / n_candidates for c in range(n_candidates)}, level, dof)[0]
 
 
 @dataclass(frozen=True)
@@ -273,7 +267,7 @@ class DirectedDetection:
     def _log_ratios(self) -> dict:
         """log(p_c / share_c) of the candidates past their thresholds (the smallest is
         pointed; logs, so that far tails do not underflow to ties)."""
-        shares = self.shares or {c: 1.0 / len(self.z) for c in self.z}
+        shares = _checked_shares(self.shares, list(self.z))
         dist = norm if self.dof is None else student_t(self.dof)
         return {c: float(dist.logsf(v)) - float(np.log(shares[c])) for c, v in self.z.items()
                 if np.isfinite(v) and v > self.thresholds[c]}

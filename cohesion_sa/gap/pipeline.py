@@ -791,14 +791,15 @@ def directed_seeds(check_seeds: Sequence[int], packings: int | None = None) -> t
 
 def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
                    library: EmulatorLibrary, names: Sequence[str], store=None,
-                   packings: int | None = None):
+                   packings: int | None = None, limits: dict | None = None):
     """The DEM test aimed at each candidate (:mod:`cohesion_sa.gap.directed`) of a lab the
     diagnosis leaves at "no gap": the calibrated baseline's check runs (reused) and its runs on
     the packings after them (:func:`directed_seeds`, ``packings`` in all) against each
     candidate's on the same packings at its reference magnitude (run here, through ``store``),
     each candidate tested at the share of the level its range's part below its detection
     limit gives it (:func:`cohesion_sa.gap.directed.miss_shares` of :func:`detection_limits`:
-    the verdict's tests missed the gap, so an effect they cannot see is the likelier cause).
+    the verdict's tests missed the gap, so an effect they cannot see is the likelier cause;
+    ``limits``: those limits where already measured for this diagnosis).
     Reported beside the verdict (``diagnose_lab(..., directed="report")``; "decide" lets it
     decide, :func:`directed_decision`;
     on the stored blind sets' "no gap" labs it sees gaps that the verdict's tests do not:
@@ -809,7 +810,7 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
     if (diagnosis.verdict != "no_gap" or confirmation is None
             or confirmation.baseline_features is None or not names):
         return None
-    shares = directed_shares(diagnosis, library, names)
+    shares = directed_shares(diagnosis, library, names, limits)
     dem = dem_features(library.config, store)
     check = tuple(int(s) for s in confirmation.seeds)
     seeds = directed_seeds(check, packings)
@@ -827,14 +828,17 @@ def directed_check(diagnosis: Diagnosis, confirmation: Confirmation | None,
                         library.baseline, features_of, shares=shares)
 
 
-def directed_shares(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> dict:
+def directed_shares(diagnosis: Diagnosis, library: EmulatorLibrary, names,
+                    limits: dict | None = None) -> dict:
     """The directed test's shares of its level (:func:`cohesion_sa.gap.directed.miss_shares`):
     per candidate, the part of its effect parameter's range below the detection limit at the
     calibrated point (:func:`detection_limits`); a candidate whose emulator gives no limit
-    (no specimen scatter of its own) counts its whole range."""
+    (no specimen scatter of its own) counts its whole range. ``limits``: the diagnosis'
+    :func:`detection_limits` where already measured."""
     from .directed import miss_shares
 
-    limits = detection_limits(diagnosis, library, names)
+    if limits is None:
+        limits = detection_limits(diagnosis, library, names)
     bounds = {}
     for n in names:
         par = library.candidates[n].space.parameters[-1]
@@ -1781,8 +1785,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  "shrink_refined": refined_shrink, "bar": SHRINK_BAR}
         d = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
                                                                        conf.p_before))
-    aimed = (directed_check(d, conf, library, names, store)
-             if directed != "off" and d.verdict == "no_gap" else None)
+    # what a "no gap" rules out, measured once: the directed test's shares and the record's
+    limits = detection_limits(d, library, names) if d.verdict == "no_gap" else None
+    aimed = (directed_check(d, conf, library, names, store, limits=limits)
+             if directed != "off" and limits is not None else None)
     aimed_record = None if aimed is None else aimed.to_dict()
     if aimed is not None and len(aimed.seeds) > len(conf.seeds):
         # what the check's packings alone would have said (session 30's test), for the record
@@ -1832,8 +1838,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                                      "overturns": second is ref, **ref.to_dict()}
     if conf is not None:
         result["first_check"] = {"verdict": first_d.verdict, "best": first_d.best}
-    if d.verdict == "no_gap":
-        result["detection_limits"] = detection_limits(d, library, names)
+    if d.verdict == "no_gap":  # the diagnosis the limits were measured on (only a decision
+        result["detection_limits"] = limits  # of the directed test replaces it, and not so)
     if aimed_record is not None:
         result["dem_directed"] = aimed_record
 
