@@ -24,6 +24,9 @@ ROOT = Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / "docs/results/detectability_oracle_s30"))
 import directed_variants as dv  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from weight_variants import seen_at  # noqa: E402
+
 from cohesion_sa.gap.directed import baseline_jacobian, dem_features, directed_z  # noqa: E402
 from cohesion_sa.gap.pipeline import EmulatorLibrary  # noqa: E402
 
@@ -70,26 +73,16 @@ def main():
     thr = float(student_t.isf(0.01 / 5, 9))
     for name, res in variants.items():
         free = {}
-        seen = right = fa = 0
         for r, z in res:
-            zz = {c: v for c, v in z.items() if np.isfinite(v)}
             if r["effect"] == "none":
-                for c, v in zz.items():
-                    free.setdefault(c, []).append(v)
-            best = max(zz, key=zz.get) if zz else None
-            if best is None or zz[best] <= thr:
-                continue
-            if r["effect"] == "none":
-                fa += 1
-            else:
-                seen += 1
-                right += best == r["effect"]
+                for c, v in z.items():
+                    if np.isfinite(v):
+                        free.setdefault(c, []).append(v)
         right_z = [z.get(r["effect"], np.nan) for r, z in res if r["effect"] != "none"]
         print(json.dumps({"jacobian": name, "effect_free_mean_sd": {
             c: [round(float(np.mean(v)), 2), round(float(np.std(v)), 2)]
             for c, v in free.items()},
-            "level_0.01": {"in_library_seen": seen, "pointed_right": right,
-                           "effect_free_seen": fa},
+            "level_0.01": seen_at(res, thr),
             "right_z_mean": round(float(np.nanmean(right_z)), 3)}))
 
 

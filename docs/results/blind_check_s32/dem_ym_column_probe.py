@@ -62,16 +62,7 @@ def one(job, packings):
         aimed = r.get("dem_directed")
         if not aimed:
             continue
-        base = {k: float(v) for k, v in r["baseline"]["params"].items()}
-        seeds = tuple(aimed["seeds"])
-        B = features_of(None, base, seeds)
-        feats = {}
-        for c in aimed["z"]:
-            sp = _space(c)
-            feats[c] = features_of(c, {**base, sp.parameters[-1].name: reference_magnitude(sp)},
-                                   seeds)
-        lab = _lab_of(d, job["case"], r)
-        J = baseline_jacobian(lib.baseline, base)
+        base, seeds, B, feats, lab, J = stored_directed(d, job["case"], r, lib, features_of)
         lo, hi = 20.0, 60.0
         step = H * (hi - lo)
         up = {**base, "YM": min(base["YM"] + step, hi)}
@@ -94,6 +85,19 @@ def one(job, packings):
             "z": {k: directed_z(lab, B, feats, JJ) for k, JJ in Js.items()},
             "recorded_z": aimed["z"]}
     return out
+
+
+def stored_directed(set_dir: Path, case: str, r: dict, lib, features_of):
+    """(calibrated point, packings, baseline runs, candidates' runs, lab, jacobian) of the
+    directed test of diagnosis record ``r``, its runs read back through ``features_of`` (from
+    the store: the blind check keeps them there)."""
+    aimed = r["dem_directed"]
+    base = {k: float(v) for k, v in r["baseline"]["params"].items()}
+    seeds = tuple(aimed["seeds"])
+    feats = {c: features_of(c, {**base, _space(c).parameters[-1].name:
+                                reference_magnitude(_space(c))}, seeds) for c in aimed["z"]}
+    return (base, seeds, features_of(None, base, seeds), feats, _lab_of(set_dir, case, r),
+            baseline_jacobian(lib.baseline, base))
 
 
 def _lab_of(set_dir: Path, case: str, r: dict) -> np.ndarray:

@@ -19,15 +19,13 @@ from pathlib import Path
 import numpy as np
 
 from cohesion_sa.gap.directed import (
-    baseline_jacobian,
     dem_features,
     directed_z,
-    reference_magnitude,
 )
-from cohesion_sa.gap.pipeline import EmulatorLibrary, _space
+from cohesion_sa.gap.pipeline import EmulatorLibrary
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem_ym_column_probe import STORE, _lab_of  # noqa: E402
+from dem_ym_column_probe import STORE, stored_directed  # noqa: E402
 
 
 def main(dirs):
@@ -43,13 +41,7 @@ def main(dirs):
             aimed = r.get("dem_directed")
             if specs[name]["effect"] != "none" or not aimed:
                 continue
-            base = {k: float(v) for k, v in r["baseline"]["params"].items()}
-            seeds = tuple(aimed["seeds"])
-            B = features_of(None, base, seeds)
-            E = {c: features_of(c, {**base, _space(c).parameters[-1].name:
-                                    reference_magnitude(_space(c))}, seeds) for c in aimed["z"]}
-            lab = _lab_of(d, name, r)
-            J = baseline_jacobian(lib.baseline, base)
+            base, seeds, B, E, lab, J = stored_directed(d, name, r, lib, features_of)
             half = len(seeds) // 2
             for part, sl in (("all", slice(None)), ("first", slice(0, half)),
                              ("second", slice(half, None))):

@@ -21,17 +21,15 @@ from pathlib import Path
 import numpy as np
 
 from cohesion_sa.gap.directed import (
-    baseline_jacobian,
     dem_features,
     directed_z,
-    reference_magnitude,
 )
 from cohesion_sa.gap.features import feature_matrix
-from cohesion_sa.gap.pipeline import EmulatorLibrary, _dem_runs, _space
+from cohesion_sa.gap.pipeline import EmulatorLibrary, _dem_runs
 from cohesion_sa.gap.synth import FRACTURE_STREAM, NOISE_STREAM, Noise, add_noise
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from dem_ym_column_probe import STORE, _lab_of  # noqa: E402
+from dem_ym_column_probe import STORE, stored_directed  # noqa: E402
 
 POOL = tuple(range(1000, 1020))
 K = 5
@@ -49,14 +47,8 @@ def main(dirs):
             aimed = r.get("dem_directed")
             if specs[name]["effect"] != "none" or not aimed:
                 continue
-            base = {k: float(v) for k, v in r["baseline"]["params"].items()}
-            seeds = tuple(aimed["seeds"])
-            B = features_of(None, base, seeds)
-            E = {c: features_of(c, {**base, _space(c).parameters[-1].name:
-                                    reference_magnitude(_space(c))}, seeds) for c in aimed["z"]}
-            lab = _lab_of(d, name, r)
+            base, seeds, B, E, lab, J = stored_directed(d, name, r, lib, features_of)
             used = np.isfinite(lab).all(axis=0)
-            J = baseline_jacobian(lib.baseline, base)
             curves, fr = _dem_runs("quick", None, base, POOL, STORE)
             P = np.where(used, feature_matrix(curves, fr), np.nan)
             noisy = [add_noise(c, Noise(), np.random.default_rng([NOISE_STREAM, 99, i]))

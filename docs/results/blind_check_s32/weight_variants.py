@@ -57,6 +57,24 @@ def variants(lab, B, feats, J):
     return out
 
 
+def seen_at(results, threshold: float) -> dict:
+    """Over (replay row, {candidate: z}) pairs: the in-library labs whose largest z passes
+    ``threshold``, those of them pointing to the lab's own effect, and the effect-free labs
+    passing it."""
+    seen = right = fa = 0
+    for r, z in results:
+        zz = {c: v for c, v in z.items() if np.isfinite(v)}
+        best = max(zz, key=zz.get) if zz else None
+        if best is None or zz[best] <= threshold:
+            continue
+        if r["effect"] == "none":
+            fa += 1
+        else:
+            seen += 1
+            right += best == r["effect"]
+    return {"in_library_seen": seen, "pointed_right": right, "effect_free_seen": fa}
+
+
 def main():
     rows = [json.loads(line) for line in dv.REPLAY.read_text().splitlines()]
     emulator = EmulatorLibrary.load(dv.STORE / "library_quick.joblib").baseline
@@ -67,20 +85,8 @@ def main():
         line = {"weights": name, "effect_free_labs": len(free),
                 "null_sd": round(float(np.nanstd(free)), 3)}
         for level in (0.01, 0.05):
-            thr = float(student_t.isf(level / 5, 9))
-            seen = right = fa = 0
-            for r, z in results:
-                zz = {c: v for c, v in z[name].items() if np.isfinite(v)}
-                best = max(zz, key=zz.get)
-                if zz[best] <= thr:
-                    continue
-                if r["effect"] == "none":
-                    fa += 1
-                else:
-                    seen += 1
-                    right += best == r["effect"]
-            line[f"level_{level:g}"] = {"in_library_seen": seen, "pointed_right": right,
-                                        "effect_free_seen": fa}
+            line[f"level_{level:g}"] = seen_at(((r, z[name]) for r, z in results),
+                                               float(student_t.isf(level / 5, 9)))
         # the right candidate's mean z over the in-library labs (its direction's power)
         line["right_z_mean"] = round(float(np.nanmean(
             [z[name].get(r["effect"], np.nan) for r, z in results if r["effect"] != "none"])), 3)
