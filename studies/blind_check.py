@@ -263,15 +263,20 @@ def _compact(seed, out_dir, config):
     return time.perf_counter() - t0
 
 
-def checked_as_now(res: dict) -> bool:
+def checked_as_now(res: dict, curves) -> bool:
     """Whether a stored diagnosis' DEM check ran on the packings the current rule gives its lab
-    (:func:`cohesion_sa.gap.pipeline.confirm_seeds`; up to session 14 they were seeds 0 .. m - 1,
-    among them the emulators' training packings): a resumed check redoes one that did not, so
-    that no set mixes the two rules. One without a DEM check counts as current."""
-    from cohesion_sa.gap.pipeline import confirm_seeds
+    (``curves``, the lab's replicate curves: :func:`cohesion_sa.gap.pipeline.confirm_seeds`
+    from the lab's :func:`cohesion_sa.gap.pipeline.lab_packing_base`; up to session 14 they
+    were seeds 0 .. m - 1, among them the emulators' training packings, up to session 32 seeds
+    8 .. for every lab): a resumed check redoes one that did not, so that no set mixes the
+    rules. One without a DEM check counts as current."""
+    from cohesion_sa.gap.pipeline import confirm_seeds, lab_packing_base
 
     seeds = (res.get("dem_confirmation") or {}).get("seeds")
-    return seeds is None or list(seeds) == list(confirm_seeds(int(res["replicates"])))
+    if seeds is None:
+        return True
+    k = int(res["replicates"])
+    return list(seeds) == list(confirm_seeds(k, lab_packing_base(curves, len(confirm_seeds(k)))))
 
 
 def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
@@ -285,9 +290,12 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
     out = Path(out_dir) / "diagnoses" / (f"{spec['name']}_{variant}"
                                          + ("" if use_fractures else "_curves"))
     done = out / "diagnosis.json"
+    lab_path = Path(out_dir) / "cases" / f"{spec['name']}.csv"
     if done.is_file():
+        from cohesion_sa.gap.synth import read_lab_curves
+
         stored = json.loads(done.read_text())
-        if checked_as_now(stored):
+        if checked_as_now(stored, read_lab_curves(lab_path)):
             return stored
         print(f"{out.name}: its DEM check ran on packings "
               f"{stored['dem_confirmation']['seeds']}, not the current rule's: diagnosed again",
@@ -296,7 +304,7 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
     t0 = time.perf_counter()
     # confirmation runs through the library's store: the full and the removed diagnosis of a
     # case calibrate the baseline alike and share its runs
-    result = diagnose_lab(Path(out_dir) / "cases" / f"{spec['name']}.csv", lib,
+    result = diagnose_lab(lab_path, lib,
                           effects=effects, confirm_runs=True, out_dir=out,
                           store=Path(library_path).parent, use_fractures=use_fractures,
                           directed=directed)

@@ -96,6 +96,10 @@ def diagnose(
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,
+    packing_base: Annotated[int | None, typer.Option(
+        "--packing-base", help="First of the model packings the DEM runs take (default: "
+        "drawn from the lab's own data in 8..99, so the same file always takes the same "
+        "packings).")] = None,
     out: Annotated[Path | None, typer.Option("--out", help="Folder for diagnosis.json and "
                                              "overlay.png.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Calibration seed.")] = 0,
@@ -125,7 +129,7 @@ def diagnose(
                           out_dir=out or lab.with_suffix(""), store=library.parent,
                           fractures=fractures, use_fractures=not no_fractures,
                           dem_specimens=dem_specimens, refine_runs=not no_refine,
-                          directed=directed,
+                          directed=directed, packing_base=packing_base,
                           features=([f.strip() for f in features.split(",") if f.strip()]
                                     if features is not None else None))
     if as_json:

@@ -11,7 +11,8 @@ stay in the store, so a rebuild recomputes nothing.
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
 calibrated parameters and the best candidate at its own, each on the packings of
-:func:`confirm_seeds` (twice as many specimens as the lab has replicates, 6 to 24). The gap
+:func:`confirm_seeds` (twice as many specimens as the lab has replicates, 6 to 24), from a
+base drawn from the lab's own data (:func:`lab_packing_base`). The gap
 before and after that the report gives are those of the DEM runs, not of the emulators. The
 DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
 misfit stands only if the DEM runs of the calibrated baseline miss the lab too
@@ -233,10 +234,58 @@ CHECK_SEED_BASE = max(TRAINING_SEEDS) + 1
 training packings :data:`TRAINING_SEEDS`."""
 
 
-def check_seeds(m: int) -> tuple[int, ...]:
-    """The ``m`` packings of a DEM check: seeds :data:`CHECK_SEED_BASE` .. + m - 1, none of
-    them a training packing of the emulators."""
-    return tuple(range(CHECK_SEED_BASE, CHECK_SEED_BASE + int(m)))
+def check_seeds(m: int, base: int = CHECK_SEED_BASE) -> tuple[int, ...]:
+    """The ``m`` packings of a DEM check: seeds ``base`` .. + m - 1 (a lab's base:
+    :func:`lab_packing_base`), none of them a training packing of the emulators."""
+    return tuple(range(int(base), int(base) + int(m)))
+
+
+MODEL_PACKINGS = (CHECK_SEED_BASE, 100)
+"""The model's packings for the DEM runs of a diagnosis: seeds 8 .. 99 (all in git,
+data/packings; the synthetic cases' specimens start at 100, the blind check's at 1000). Each lab
+takes a window of them from a base drawn from its own data (:func:`lab_packing_base`).
+
+Up to session 32 every lab's runs took the same packings, 8 .. 27 at K = 5, and the mean of
+twenty packings is off the model's by a sampling error every lab then shared: on the blind
+check's effect-free labs the directed test's z's lay -0.85 to -0.92 along Weibull's, the weak
+plane's and compliance's directions (8 labs with specimens of their own, set 2085; the halves
+8-17 and 18-27 of the block differing by up to 1.3, docs/STATUS.md #6 session 32). Its sd is
+sqrt((1/m) / (1/k + 1/m)) in z, 0.45 at k = 5, m = 20 -- inside each lab's test, which
+allows for it, but one and the same for every lab of every user, so a blind check's labs were
+not independent and each direction's power or false-alarm rate rode on one draw. A window
+drawn per lab from 92 packings spreads it: over labs the offset left is the whole pool's,
+sd ~0.21."""
+
+
+def packing_window(m: int) -> int:
+    """Packings a lab's DEM runs take from its base, the DEM check having ``m``: the check's,
+    the refined runs' (and the second look's) after them, a detection's third block after
+    those (3m), and the directed test's :data:`cohesion_sa.gap.directed.DIRECTED_PACKINGS`
+    from the check's first."""
+    from .directed import DIRECTED_PACKINGS
+
+    return max(3 * int(m), DIRECTED_PACKINGS)
+
+
+def lab_packing_base(curves, m: int) -> int:
+    """The first of a lab's packings (:data:`MODEL_PACKINGS`): drawn uniformly over the bases
+    whose :func:`packing_window` fits the pool, seeded by a digest of the lab's curves
+    (``curves``: replicate -> (n, 2) displacement, force, as :func:`cohesion_sa.gap.synth.
+    read_lab_curves` gives them) -- so the same lab always takes the same packings (its
+    diagnoses with and without a candidate share their runs) and different labs take windows
+    spread over the pool. Where the window is longer than the pool (m > 30), the pool's
+    first seed: the packings past 99 are compacted on first use."""
+    import hashlib
+
+    lo, hi = MODEL_PACKINGS
+    n = hi - lo - packing_window(m) + 1
+    if n <= 1:
+        return lo
+    digest = hashlib.sha256()
+    for rep, c in curves.items():
+        digest.update(str(rep).encode())
+        digest.update(np.ascontiguousarray(c, dtype=float).tobytes())
+    return lo + int.from_bytes(digest.digest()[:8], "little") % n
 
 
 def _not_training(seeds, where: str) -> None:
@@ -249,9 +298,10 @@ def _not_training(seeds, where: str) -> None:
                          f"needs others, e.g. check_seeds(m) from {CHECK_SEED_BASE}")
 
 
-def confirm_seeds(k: int) -> tuple[int, ...]:
+def confirm_seeds(k: int, base: int = CHECK_SEED_BASE) -> tuple[int, ...]:
     """Packings of the DEM check for a lab of ``k`` replicates: m = 2k seeds, at least 6 and at
-    most 24 (:data:`CONFIRM_SPECIMENS`), from :data:`CHECK_SEED_BASE` on (:func:`check_seeds`).
+    most 24 (:data:`CONFIRM_SPECIMENS`), from ``base`` on (:func:`check_seeds`; a diagnosis
+    gives its lab's, :func:`lab_packing_base`).
 
     Each calibrated model is run on m specimens and their features averaged, as the lab
     averages its replicates. The check compares two means, so its statistic is
@@ -278,7 +328,7 @@ def confirm_seeds(k: int) -> tuple[int, ...]:
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
         raise ValueError(f"k = {k!r}: the lab's replicate count, an integer >= 1")
     lo, hi = CONFIRM_SPECIMENS
-    return check_seeds(min(max(2 * int(k), lo), hi))
+    return check_seeds(min(max(2 * int(k), lo), hi), base)
 
 
 CONFIRM_LEVEL = 0.1
@@ -1392,7 +1442,10 @@ def summary_text(result: dict) -> str:
     if dc:
         after = dc["gap_after"]
         power = result.get("dem_check_power")
-        lines.append(f"DEM check ({len(dc['seeds'])} specimens): gap before "
+        seeds = dc["seeds"]
+        where = (f"packings {min(seeds)}-{max(seeds)}, " if seeds == list(
+            range(min(seeds), max(seeds) + 1)) else "")
+        lines.append(f"DEM check ({where}{len(seeds)} specimens): gap before "
                      f"{dc['gap_before']:.2f} (p = {dc['p_before']:.3g}"
                      + (f"; power {power:.2f} to see the emulated gap" if power is not None
                         else "") + ")"
@@ -1613,10 +1666,12 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                  store=None, fractures=None, use_fractures: bool = True,
                  dem_specimens: int | None = None,
                  features: Sequence[str] | None = None, refine_runs: bool = True,
-                 directed: str = "off") -> dict:
+                 directed: str = "off", packing_base: int | None = None) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None: :func:`confirm_seeds`,
-    twice the lab's replicates, 6 to 24); write the report.
+    twice the lab's replicates, 6 to 24); write the report. The DEM runs take their packings
+    from ``packing_base`` on (None: the lab's own, :func:`lab_packing_base`; the result's
+    ``packing_base``).
 
     Where each specimen broke comes from ``fractures`` (a ``replicate,fracture_offset_mm``
     file, :func:`cohesion_sa.gap.synth.read_fractures`) or, when that is None, from
@@ -1662,7 +1717,15 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets, features=features)
-    seeds = None if dem_specimens is None else check_seeds(dem_specimens)
+    m = len(confirm_seeds(len(curves))) if dem_specimens is None else int(dem_specimens)
+    if packing_base is None:
+        packing_base = lab_packing_base(curves, m)
+    elif (isinstance(packing_base, bool) or not isinstance(packing_base, int | np.integer)
+          or packing_base < CHECK_SEED_BASE):
+        raise ValueError(f"packing_base = {packing_base!r}; allowed: an integer >= "
+                         f"{CHECK_SEED_BASE} (below are the emulators' training packings), "
+                         "or None for the lab's own")
+    seeds = check_seeds(m, packing_base)
     # an "unexplained" with a supported candidate: the best-ranked such candidate in the
     # emulators' grey band (or, without one there, below it) has its DEM runs go with the
     # baseline's, and they decide (arbitrated_candidate, dem_settles)
@@ -1805,6 +1868,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         drawn = conf
     used = d.baseline.calibration.mask
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
+              "packing_base": int(packing_base),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
               "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
     if runoff is not None:

@@ -413,16 +413,26 @@ def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_o
 
 def test_a_resumed_check_redoes_a_diagnosis_whose_dem_check_ran_on_other_packings():
     """Up to session 14 the DEM check ran on seeds 0 .. m - 1 (among them the emulators'
-    training packings 0..7); a resumed set keeps a stored diagnosis only if its check ran on
-    the packings the current rule gives its lab."""
-    from cohesion_sa.gap.pipeline import confirm_seeds
+    training packings 0..7), up to session 32 on 8 .. for every lab; a resumed set keeps a
+    stored diagnosis only if its check ran on the packings the current rule gives its lab
+    (drawn from the lab's curves)."""
+    import numpy as np
 
-    now = {"replicates": 5, "dem_confirmation": {"seeds": list(confirm_seeds(5))}}
+    from cohesion_sa.gap.pipeline import confirm_seeds, lab_packing_base
+
+    rng = np.random.default_rng(3)
+    curves = {f"r{i}": np.column_stack([np.linspace(0, 1, 20), rng.random(20)])
+              for i in range(5)}
+    base = lab_packing_base(curves, 10)
+    now = {"replicates": 5, "dem_confirmation": {"seeds": list(confirm_seeds(5, base))}}
     old = {"replicates": 5, "dem_confirmation": {"seeds": list(range(10))}}
-    assert blind.checked_as_now(now) and not blind.checked_as_now(old)
-    assert blind.checked_as_now({"replicates": 5})  # no DEM check: nothing to redo
+    assert blind.checked_as_now(now, curves) and not blind.checked_as_now(old, curves)
+    other = base + 1 if base < 70 else base - 1  # the window of another lab
+    assert not blind.checked_as_now({"replicates": 5, "dem_confirmation": {
+        "seeds": list(confirm_seeds(5, other))}}, curves)
+    assert blind.checked_as_now({"replicates": 5}, curves)  # no DEM check: nothing to redo
     assert not blind.checked_as_now({"replicates": 20, "dem_confirmation": {
-        "seeds": list(confirm_seeds(5))}})  # the check sized for another lab
+        "seeds": list(confirm_seeds(5, base))}}, curves)  # the check sized for another lab
 
 
 def test_the_refined_clearance_is_scored_beside_and_changes_nothing_else():

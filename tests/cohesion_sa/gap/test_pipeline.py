@@ -14,6 +14,16 @@ from .test_diagnose import FamilyEmulator, lab
 
 
 @pytest.fixture
+def packings_from_8(monkeypatch):
+    """Every lab's packings from 8 on (the rule up to session 32), so that a test of the order
+    of the blocks (check, refined, third) can name them; the draw itself:
+    test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data."""
+    import cohesion_sa.gap.pipeline as pl
+
+    monkeypatch.setattr(pl, "lab_packing_base", lambda curves, m: pl.CHECK_SEED_BASE)
+
+
+@pytest.fixture
 def library(tmp_path):
     lib = EmulatorLibrary("analytic", FamilyEmulator(),
                           {"residual": FamilyEmulator("residual"),
@@ -87,7 +97,8 @@ def test_calibration_space_holds_tangential_parameters_fixed():
 
 @pytest.mark.slow  # DEM runs: a tiny library (8 runs per model) and one confirmation
 def test_dem_library_round_trip_and_confirmation(tmp_path):
-    from cohesion_sa.gap.pipeline import build_library, confirm_seeds
+    from cohesion_sa.gap.pipeline import build_library, confirm_seeds, lab_packing_base
+    from cohesion_sa.gap.synth import read_lab_curves
 
     lib = build_library("quick", ("compliance",), n_baseline=8, n_effect=8,
                         store=tmp_path / "store", backend="serial", progress=False)
@@ -102,7 +113,9 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     # the analytic family's curves are nothing like the quick bar's: a gap, measured by the DEM
     case = write_curves(tmp_path / "case.csv", lab(1))
     result = diagnose_lab(case, again, confirm_runs=True, out_dir=tmp_path / "out")
-    assert result["dem_confirmation"]["seeds"] == list(confirm_seeds(5))  # 5 replicates: 10
+    base = lab_packing_base(read_lab_curves(case), 10)  # 5 replicates: 10 packings
+    assert result["packing_base"] == base
+    assert result["dem_confirmation"]["seeds"] == list(confirm_seeds(5, base))
     assert result["dem_confirmation"]["gap_before"] > 1.0
     assert result["dem_confirmation"]["p_before"] < 0.01  # the DEM confirms it: no veto
     assert result["verdict"] != "no_gap"
@@ -192,7 +205,7 @@ def test_summary_puts_a_veto_under_the_verdict():
     lines = summary_text(result).splitlines()
     assert lines[0] == "verdict: no_gap"
     assert "explained: compliance" in lines[1] and "p = 0.125 >= 0.1" in lines[1]
-    assert "DEM check (6 specimens): gap before 0.71 (p = 0.125)" in lines[-1]
+    assert "DEM check (packings 0-5, 6 specimens): gap before 0.71 (p = 0.125)" in lines[-1]
     # with the check's power recorded, both lines say it
     result["dem_check_power"] = result["dem_veto"]["power"] = 0.934
     lines = summary_text(result).splitlines()
@@ -212,7 +225,7 @@ def test_summary_gives_the_dem_p_values_before_and_after():
                                                      "shrink": 0.25}}
     lines = summary_text(result).splitlines()
     assert lines[0] == "verdict: explained (viscosity)"
-    assert lines[-1] == ("DEM check (6 specimens): gap before 1.20 (p = 0.002), after 0.90 "
+    assert lines[-1] == ("DEM check (packings 0-5, 6 specimens): gap before 1.20 (p = 0.002), after 0.90 "
                          "(p = 0.004, shrink 25%)")
 
 
@@ -426,6 +439,7 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     the lab family's mean curve with 3 % more force) judged on more specimens is less likely
     under the null, p strictly falling with m."""
     import cohesion_sa.gap.pipeline as pl
+    from cohesion_sa.gap.synth import read_lab_curves
 
     from .test_diagnose import family
 
@@ -441,19 +455,86 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))  # 5 replicates
     default = diagnose_lab(case, lib, confirm_runs=True)
-    assert set(seen) == {tuple(range(8, 18))}  # past the emulators' training packings 0..7
-    assert default["dem_confirmation"]["seeds"] == list(range(8, 18))
+    curves = read_lab_curves(case)
+    b = pl.lab_packing_base(curves, 10)  # past the emulators' training packings 0..7
+    assert set(seen) == {tuple(range(b, b + 10))} and default["packing_base"] == b
+    assert default["dem_confirmation"]["seeds"] == list(range(b, b + 10))
     p = {}
     for m in (3, 40):
         seen.clear()
         r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m)
-        want = tuple(range(8, 8 + m))
+        b = pl.lab_packing_base(curves, m)
+        assert b == (8 if m == 40 else r["packing_base"])  # 3 x 40 packings: past the pool
+        want = tuple(range(b, b + m))
         assert set(seen) == {want} and r["dem_confirmation"]["seeds"] == list(want)
         p[m] = r["dem_confirmation"]["p_before"]
     assert p[3] > default["dem_confirmation"]["p_before"] > p[40] > 0.1  # near the lab: no gap
     for bad in (1, 0, 2.5, True):
         with pytest.raises(ValueError, match="dem_specimens"):
             diagnose_lab(case, lib, confirm_runs=True, dem_specimens=bad)
+    seen.clear()
+    r = diagnose_lab(case, lib, confirm_runs=True, packing_base=40)  # given: taken as it is
+    assert set(seen) == {tuple(range(40, 50))} and r["packing_base"] == 40
+    assert "DEM check (packings 40-49, 10 specimens)" in r["summary"]
+    for bad in (7, 0, 2.5, True, "9"):
+        with pytest.raises(ValueError, match="packing_base"):
+            diagnose_lab(case, lib, confirm_runs=True, packing_base=bad)
+
+
+def test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data():
+    """Each lab's DEM runs take a window of the model's packings 8..99 (MODEL_PACKINGS) from a
+    base drawn from a digest of its curves: the same curves always the same base (the full and
+    the removed diagnoses of a blind case share their runs), a changed value another, and over
+    many labs the bases spread over every window that fits (up to session 32 every lab took
+    8..27, so the mean of those twenty packings' offsets was every lab's)."""
+    from cohesion_sa.gap.pipeline import (
+        CHECK_SEED_BASE,
+        MODEL_PACKINGS,
+        TRAINING_SEEDS,
+        lab_packing_base,
+        packing_window,
+    )
+
+    assert MODEL_PACKINGS[0] == CHECK_SEED_BASE > max(TRAINING_SEEDS)
+    assert packing_window(10) == 30 and packing_window(3) == 20 and packing_window(24) == 72
+    rng = np.random.default_rng(11)
+
+    def curves():
+        return {f"r{i}": np.column_stack([np.linspace(0, 1, 30), rng.random(30)])
+                for i in range(5)}
+
+    one = curves()
+    base = lab_packing_base(one, 10)
+    assert base == lab_packing_base({r: c.copy() for r, c in one.items()}, 10)
+    moved = {r: c.copy() for r, c in one.items()}
+    moved["r2"][7, 1] += 1e-9
+    renamed = {f"s{i}": c for i, c in enumerate(one.values())}
+    # another value or replicate name: another draw (a chance of 1 in 63 each of the same one)
+    assert lab_packing_base(moved, 10) != base or lab_packing_base(renamed, 10) != base
+    lo, hi = MODEL_PACKINGS
+    for m in (10, 24):
+        bases = np.array([lab_packing_base(curves(), m) for _ in range(400)])
+        n = hi - lo - packing_window(m) + 1  # windows that fit: 63 at m = 10, 21 at m = 24
+        assert bases.min() >= lo and bases.max() + packing_window(m) <= hi
+        # 400 uniform draws over n bases: nearly every base seen (at n = 63 about
+        # 63 (62/63)^400 ~ 0.1 bases missed, so at least 58 of them; none missed at n = 21), the
+        # mean within 4 se of the middle
+        assert len(set(bases)) >= (58 if n == 63 else n)
+        se = np.sqrt((n ** 2 - 1) / 12.0 / len(bases))
+        assert abs(bases.mean() - (lo + (n - 1) / 2.0)) < 4 * se
+    assert lab_packing_base(one, 40) == lo  # a window longer than the pool: its first seed
+
+
+def test_every_model_packing_a_diagnosis_can_take_is_in_git():
+    """The pool's packings are compacted once and kept in data/packings, so no diagnosis of a
+    lab of up to 12 replicates compacts a specimen of the model as it runs."""
+    from cohesion_sa.gap.pipeline import MODEL_PACKINGS
+    from reference_dem.tensile.config import get_config
+    from reference_dem.tensile.packing import PackingCache
+
+    cache, config = PackingCache(), get_config("quick")
+    missing = [s for s in range(*MODEL_PACKINGS) if not cache.path(config, s).is_file()]
+    assert not missing, f"packings {missing} are not in {cache.folder}"
 
 
 def test_a_larger_training_design_keeps_the_smaller_ones_points():
@@ -674,6 +755,7 @@ def stub_dem(seen, force):
 
 
 @pytest.mark.parametrize("vetoed", [False, True])
+@pytest.mark.usefixtures("packings_from_8")
 def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
         tmp_path, library, monkeypatch, vetoed):
     """A grey-band residual candidate (as above) whose stub DEM runs carry 20 % more force than
@@ -747,6 +829,7 @@ def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, lib
 
 
 @pytest.mark.parametrize("candidate_runs, overturns", [("scaled", True), ("inert", False)])
+@pytest.mark.usefixtures("packings_from_8")
 def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, monkeypatch,
                                                            candidate_runs, overturns):
     """The emulators name residual cohesion for a lab with a residual tail, and its magnitude
@@ -797,6 +880,7 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
     assert plain["verdict"] == "unexplained" and "dem_second_look" not in plain
 
 
+@pytest.mark.usefixtures("packings_from_8")
 def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, library,
                                                                    monkeypatch):
     """The DEM-corrected recalibration (pipeline.refine), wired: the "DEM" is the emulators'
@@ -866,6 +950,7 @@ def test_the_named_effects_dem_runs_overrule_a_veto_only_where_they_fit_closing_
 
 
 @pytest.mark.parametrize("overrule", [False, True])
+@pytest.mark.usefixtures("packings_from_8")
 def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path, library,
                                                                          monkeypatch, overrule):
     """pipeline.refined_clearance, wired: the lab carries a residual tail, the emulators name
@@ -927,6 +1012,7 @@ def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path
 
 
 @pytest.mark.parametrize("dem, detects", [("scaled", False), ("tail", True)])
+@pytest.mark.usefixtures("packings_from_8")
 def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, library,
                                                                      monkeypatch, dem, detects):
     """An effect-free lab, so the emulators (the exact family) see no gap. The stubbed DEM
@@ -970,6 +1056,7 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
 
 @pytest.mark.parametrize("candidate_runs, explains, overturns",
                          [("fit", True, None), ("scaled", False, True), ("inert", False, False)])
+@pytest.mark.usefixtures("packings_from_8")
 def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
         tmp_path, library, monkeypatch, candidate_runs, explains, overturns):
     """A DEM-detected gap (the baseline's stub DEM runs carry a tail no parameter makes) with a
@@ -1034,6 +1121,7 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
 
 
 @pytest.mark.parametrize("candidate_runs", ["fit", "inert"])
+@pytest.mark.usefixtures("packings_from_8")
 def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_one(
         tmp_path, library, monkeypatch, candidate_runs):
     """As above, but no candidate's evidence is set: none is supported (the emulators fit the
@@ -1292,6 +1380,7 @@ def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refine
             assert runoff_winner(runs[::-1], before, refined_before) == want
 
 
+@pytest.mark.usefixtures("packings_from_8")
 def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, library,
                                                                     monkeypatch):
     """The emulators name residual with rounding tied (as in the runoff test above). The stub
