@@ -225,8 +225,8 @@ def test_summary_gives_the_dem_p_values_before_and_after():
                                                      "shrink": 0.25}}
     lines = summary_text(result).splitlines()
     assert lines[0] == "verdict: explained (viscosity)"
-    assert lines[-1] == ("DEM check (packings 0-5, 6 specimens): gap before 1.20 (p = 0.002), after 0.90 "
-                         "(p = 0.004, shrink 25%)")
+    assert lines[-1] == ("DEM check (packings 0-5, 6 specimens): gap before 1.20 (p = 0.002), "
+                         "after 0.90 (p = 0.004, shrink 25%)")
 
 
 def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tmp_path):
