@@ -230,8 +230,9 @@ CONFIRM_SPECIMENS = (6, 24)
 
 
 CHECK_SEED_BASE = max(TRAINING_SEEDS) + 1
-"""The DEM check's packings are numbered from here (:func:`check_seeds`), past the emulators'
-training packings :data:`TRAINING_SEEDS`."""
+"""The first of the model's packings for a diagnosis' DEM runs (:data:`MODEL_PACKINGS`), past
+the emulators' training packings :data:`TRAINING_SEEDS`; the default base of
+:func:`check_seeds` (a diagnosis takes its lab's, :func:`lab_packing_base`)."""
 
 
 def check_seeds(m: int, base: int = CHECK_SEED_BASE) -> tuple[int, ...]:
@@ -241,9 +242,9 @@ def check_seeds(m: int, base: int = CHECK_SEED_BASE) -> tuple[int, ...]:
 
 
 MODEL_PACKINGS = (CHECK_SEED_BASE, 100)
-"""The model's packings for the DEM runs of a diagnosis: seeds 8 .. 99 (all in git,
-data/packings; the synthetic cases' specimens start at 100, the blind check's at 1000). Each lab
-takes a window of them from a base drawn from its own data (:func:`lab_packing_base`).
+"""The model's packings for the DEM runs of a diagnosis: seeds 8 .. 99 (the quick preset's all
+in git, data/packings; the synthetic cases' specimens start at 100, the blind check's at 1000).
+Each lab takes a window of them from a base drawn from its own data (:func:`lab_packing_base`).
 
 Up to session 32 every lab's runs took the same packings, 8 .. 27 at K = 5, and the mean of
 twenty packings is off the model's by a sampling error every lab then shared: on the blind
@@ -254,7 +255,11 @@ sqrt((1/m) / (1/k + 1/m)) in z, 0.45 at k = 5, m = 20 -- inside each lab's test,
 allows for it, but one and the same for every lab of every user, so a blind check's labs were
 not independent and each direction's power or false-alarm rate rode on one draw. A window
 drawn per lab from 92 packings spreads it: over labs the offset left is the whole pool's,
-sd ~0.21."""
+sd ~0.23 (sqrt((1/92) / (1/5 + 1/92)))."""
+
+MAX_DEM_SPECIMENS = (MODEL_PACKINGS[1] - MODEL_PACKINGS[0]) // 3
+"""Most packings of a DEM check (``dem_specimens``): its three blocks (:func:`packing_window`)
+fill the model's 92 packings at 30."""
 
 
 def packing_window(m: int) -> int:
@@ -273,14 +278,16 @@ def lab_packing_base(curves, m: int) -> int:
     (``curves``: replicate -> (n, 2) displacement, force, as :func:`cohesion_sa.gap.synth.
     read_lab_curves` gives them) -- so the same lab always takes the same packings (its
     diagnoses with and without a candidate share their runs) and different labs take windows
-    spread over the pool. Where the window is longer than the pool (m > 30), the pool's
-    first seed: the packings past 99 are compacted on first use."""
+    spread over the pool (windows overlap, and at K = 5 two labs of 24 take the same one
+    about four times)."""
     import hashlib
 
     lo, hi = MODEL_PACKINGS
     n = hi - lo - packing_window(m) + 1
-    if n <= 1:
-        return lo
+    if n < 1:
+        raise ValueError(f"m = {m!r}: a window of {packing_window(m)} packings is longer than "
+                         f"the model's {hi - lo} ({lo}..{hi - 1}); allowed: m up to "
+                         f"{(hi - lo) // 3}")
     digest = hashlib.sha256()
     for rep, c in curves.items():
         digest.update(str(rep).encode())
@@ -439,7 +446,8 @@ def confirm(diagnosis: Diagnosis, config: str, *, seeds=None,
     """Full DEM runs at the calibrated parameters: the gap before and after, by the DEM, and
     the p-value of the baseline's DEM gap (``model_sd``: the baseline's own specimen scatter,
     pooled into the null as in the calibration). ``seeds``: the packings, one specimen each
-    (None: :func:`confirm_seeds` of the lab's replicate count). With ``store`` the runs go
+    (None: :func:`confirm_seeds` of the lab's replicate count, from seed 8; :func:`diagnose_lab`
+    gives its lab's window, :func:`lab_packing_base`). With ``store`` the runs go
     through that run store: a second diagnosis that lands on the same parameters reuses
     them."""
     lab = diagnosis.lab
@@ -1699,10 +1707,11 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if directed not in DIRECTED_MODES:
         raise ValueError(f"directed = {directed!r}; allowed: {', '.join(DIRECTED_MODES)}")
     if dem_specimens is not None and (isinstance(dem_specimens, bool) or not isinstance(
-            dem_specimens, int | np.integer) or dem_specimens < 2):
-        raise ValueError(f"dem_specimens = {dem_specimens!r}; allowed: an integer >= 2 "
-                         "(packings of the DEM check per model), or None for twice the lab's "
-                         "replicates")
+            dem_specimens, int | np.integer) or not 2 <= dem_specimens <= MAX_DEM_SPECIMENS):
+        raise ValueError(f"dem_specimens = {dem_specimens!r}; allowed: an integer from 2 to "
+                         f"{MAX_DEM_SPECIMENS} (packings of the DEM check per model; three "
+                         "blocks of them fill the model's packings), or None for twice the "
+                         "lab's replicates")
     if fractures is not None and not use_fractures:
         raise ValueError(f"fractures = {str(fractures)!r} with use_fractures=False: give "
                          "the fracture file or leave the positions out, not both")
@@ -1718,13 +1727,17 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets, features=features)
     m = len(confirm_seeds(len(curves))) if dem_specimens is None else int(dem_specimens)
+    top = MODEL_PACKINGS[1] - packing_window(m)  # the last base whose window fits the pool
     if packing_base is None:
         packing_base = lab_packing_base(curves, m)
     elif (isinstance(packing_base, bool) or not isinstance(packing_base, int | np.integer)
-          or packing_base < CHECK_SEED_BASE):
-        raise ValueError(f"packing_base = {packing_base!r}; allowed: an integer >= "
-                         f"{CHECK_SEED_BASE} (below are the emulators' training packings), "
-                         "or None for the lab's own")
+          or not CHECK_SEED_BASE <= packing_base <= top):
+        raise ValueError(f"packing_base = {packing_base!r}; allowed: an integer from "
+                         f"{CHECK_SEED_BASE} to {top} (the {packing_window(m)} packings a "
+                         f"check of {m} can take, inside the model's {MODEL_PACKINGS[0]}.."
+                         f"{MODEL_PACKINGS[1] - 1}: below are the emulators' training "
+                         "packings, above the synthetic cases' specimens), or None for the "
+                         "lab's own")
     seeds = check_seeds(m, packing_base)
     # an "unexplained" with a supported candidate: the best-ranked such candidate in the
     # emulators' grey band (or, without one there, below it) has its DEM runs go with the

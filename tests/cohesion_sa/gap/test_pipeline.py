@@ -12,15 +12,19 @@ from reference_dem.tensile.curves import write_curves
 
 from .test_diagnose import FamilyEmulator, lab
 
+B = 41
+"""The base :func:`pinned_packings` gives every lab: not 8 (up to session 32 every lab's), so a
+block numbered from 8 instead of from the lab's base fails the tests that use it."""
+
 
 @pytest.fixture
-def packings_from_8(monkeypatch):
-    """Every lab's packings from 8 on (the rule up to session 32), so that a test of the order
-    of the blocks (check, refined, third) can name them; the draw itself:
-    test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data."""
+def pinned_packings(monkeypatch):
+    """Every lab's packings from :data:`B` on, so that a test of the order of the blocks (the
+    check's B..B+9, the refined runs' B+10..B+19, a third block's B+20..B+29) can name them; the
+    draw itself: test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data."""
     import cohesion_sa.gap.pipeline as pl
 
-    monkeypatch.setattr(pl, "lab_packing_base", lambda curves, m: pl.CHECK_SEED_BASE)
+    monkeypatch.setattr(pl, "lab_packing_base", lambda curves, m: B)
 
 
 @pytest.fixture
@@ -460,23 +464,25 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     assert set(seen) == {tuple(range(b, b + 10))} and default["packing_base"] == b
     assert default["dem_confirmation"]["seeds"] == list(range(b, b + 10))
     p = {}
-    for m in (3, 40):
+    for m in (3, 30):
         seen.clear()
         r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m)
         b = pl.lab_packing_base(curves, m)
-        assert b == (8 if m == 40 else r["packing_base"])  # 3 x 40 packings: past the pool
+        assert r["packing_base"] == b and 8 <= b <= 100 - pl.packing_window(m)
         want = tuple(range(b, b + m))
         assert set(seen) == {want} and r["dem_confirmation"]["seeds"] == list(want)
         p[m] = r["dem_confirmation"]["p_before"]
-    assert p[3] > default["dem_confirmation"]["p_before"] > p[40] > 0.1  # near the lab: no gap
-    for bad in (1, 0, 2.5, True):
+    assert p[3] > default["dem_confirmation"]["p_before"] > p[30] > 0.1  # near the lab: no gap
+    for bad in (1, 0, 2.5, True, 31):  # 31: three blocks of 31 do not fit the model's 92
         with pytest.raises(ValueError, match="dem_specimens"):
             diagnose_lab(case, lib, confirm_runs=True, dem_specimens=bad)
     seen.clear()
     r = diagnose_lab(case, lib, confirm_runs=True, packing_base=40)  # given: taken as it is
     assert set(seen) == {tuple(range(40, 50))} and r["packing_base"] == 40
     assert "DEM check (packings 40-49, 10 specimens)" in r["summary"]
-    for bad in (7, 0, 2.5, True, "9"):
+    r = diagnose_lab(case, lib, confirm_runs=True, packing_base=np.int64(70))  # the last fits
+    assert r["packing_base"] == 70 and type(r["packing_base"]) is int
+    for bad in (7, 0, 71, 2.5, True, "9"):  # 71: its window of 30 would pass seed 99
         with pytest.raises(ValueError, match="packing_base"):
             diagnose_lab(case, lib, confirm_runs=True, packing_base=bad)
 
@@ -509,8 +515,8 @@ def test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data(
     moved = {r: c.copy() for r, c in one.items()}
     moved["r2"][7, 1] += 1e-9
     renamed = {f"s{i}": c for i, c in enumerate(one.values())}
-    # another value or replicate name: another draw (a chance of 1 in 63 each of the same one)
-    assert lab_packing_base(moved, 10) != base or lab_packing_base(renamed, 10) != base
+    # another value, another replicate name: another draw (each of these seeded ones differs)
+    assert lab_packing_base(moved, 10) != base and lab_packing_base(renamed, 10) != base
     lo, hi = MODEL_PACKINGS
     for m in (10, 24):
         bases = np.array([lab_packing_base(curves(), m) for _ in range(400)])
@@ -522,12 +528,15 @@ def test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data(
         assert len(set(bases)) >= (58 if n == 63 else n)
         se = np.sqrt((n ** 2 - 1) / 12.0 / len(bases))
         assert abs(bases.mean() - (lo + (n - 1) / 2.0)) < 4 * se
-    assert lab_packing_base(one, 40) == lo  # a window longer than the pool: its first seed
+    assert lab_packing_base(one, 30) + packing_window(30) <= hi  # three blocks of 30: 90 fit
+    with pytest.raises(ValueError, match="m = 31"):
+        lab_packing_base(one, 31)  # 93 do not
 
 
 def test_every_model_packing_a_diagnosis_can_take_is_in_git():
-    """The pool's packings are compacted once and kept in data/packings, so no diagnosis of a
-    lab of up to 12 replicates compacts a specimen of the model as it runs."""
+    """The pool's packings (the quick preset's) are compacted once and kept in data/packings,
+    so no diagnosis at quick compacts a specimen of the model as it runs (its windows stay in
+    the pool: dem_specimens at most 30, packing_base inside it)."""
     from cohesion_sa.gap.pipeline import MODEL_PACKINGS
     from reference_dem.tensile.config import get_config
     from reference_dem.tensile.packing import PackingCache
@@ -755,12 +764,12 @@ def stub_dem(seen, force):
 
 
 @pytest.mark.parametrize("vetoed", [False, True])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
         tmp_path, library, monkeypatch, vetoed):
     """A grey-band residual candidate (as above) whose stub DEM runs carry 20 % more force than
     its emulator says: the arbiter's first runs miss (p_after < 0.05), the refined runs on
-    packings 18..27 fit and are nearer than the refined baseline's, so residual is named, the
+    packings B+10..B+19 fit and are nearer than the refined baseline's, so residual is named, the
     first check's answer ("unexplained") kept beside it. Where the veto would take the gap
     away whatever the candidate's runs (``vetoes`` patched), no second look is run."""
     import dataclasses
@@ -793,12 +802,12 @@ def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
     assert arb["p_after"] < pl.CLOSE_LEVEL  # the first runs miss
     if vetoed:
         assert result["verdict"] == "no_gap" and "dem_second_look" not in result
-        assert not any(s == tuple(range(18, 28)) for _, s in seen)  # no refined runs at all
+        assert not any(s == tuple(range(B + 10, B + 20)) for _, s in seen)  # no refined runs at all
         assert result["dem_confirmation"]["gap_after"] is None
         return
     look = result["dem_second_look"]
     assert look["rule"] == "arbiter" and look["overturns"] is True
-    assert look["seeds"] == list(range(18, 28)) and look["p_after"] >= pl.CLOSE_LEVEL
+    assert look["seeds"] == list(range(B + 10, B + 20)) and look["p_after"] >= pl.CLOSE_LEVEL
     assert look["gap_after"] < look["gap_before"]
     assert result["verdict"] == "explained" and result["best"] == "residual"
     assert result["first_check"] == {"verdict": "unexplained", "best": None}
@@ -829,13 +838,13 @@ def test_diagnose_lab_refutes_a_candidate_pinned_at_its_ranges_end(tmp_path, lib
 
 
 @pytest.mark.parametrize("candidate_runs, overturns", [("scaled", True), ("inert", False)])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, monkeypatch,
                                                            candidate_runs, overturns):
     """The emulators name residual cohesion for a lab with a residual tail, and its magnitude
     is taken as pinned at its range's end (at_range_bound patched), so a first check whose runs
     miss the lab refutes it. Its stub DEM runs carry 20 % more force than the emulators say
-    ("scaled": an error the recalibration absorbs; the refined runs on packings 18..27 fit, the
+    ("scaled": an error the recalibration absorbs; the refined runs on packings B+10..B+19 fit, the
     refutation is overturned and residual stands, with the refinement that decided reported) or
     no residual tail at all whatever the magnitude ("inert": the refined runs miss too, the
     refutation stands, the second look recorded with it). The first check's own answer is kept
@@ -859,8 +868,8 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
     assert conf["p_after"] < pl.GAP_LEVEL  # the first runs refute it
     assert result["first_check"] == {"verdict": "unexplained", "best": None}
     assert look["rule"] == "refutation" and look["candidate"] == "residual"
-    assert look["seeds"] == list(range(18, 28)) and look["overturns"] is overturns
-    assert ("residual", tuple(range(18, 28))) in seen
+    assert look["seeds"] == list(range(B + 10, B + 20)) and look["overturns"] is overturns
+    assert ("residual", tuple(range(B + 10, B + 20))) in seen
     if overturns:
         assert result["verdict"] == "explained" and result["best"] == "residual"
         assert "dem_refuted" not in result and not pl.second_look_refutes(
@@ -868,7 +877,7 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
                           look["gap_after"], look["p_before"], look["p_after"],
                           look["extended_at_bound"]))
         assert result["dem_refined"]["p_after"] == look["p_after"]
-        assert seen.count(("residual", tuple(range(18, 28)))) == 1  # not run twice
+        assert seen.count(("residual", tuple(range(B + 10, B + 20)))) == 1  # not run twice
         assert "the first miss was the emulator's error" in result["summary"]
     else:
         assert result["verdict"] == "unexplained" and result["dem_refuted"]
@@ -880,13 +889,13 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
     assert plain["verdict"] == "unexplained" and "dem_second_look" not in plain
 
 
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, library,
                                                                    monkeypatch):
     """The DEM-corrected recalibration (pipeline.refine), wired: the "DEM" is the emulators'
     own family with 4 % more force, an error the parameters can absorb (a 4 % lower slope and
     peak), so the refined calibrations land about 4 % lower in k and F_p and their fresh runs
-    (packings 18..27 after the check's 8..17) fit the lab better than the check's did."""
+    (packings B+10..B+19 after the check's B..B+9) fit the lab better than the check's did."""
     import cohesion_sa.gap.pipeline as pl
 
     from .test_diagnose import family
@@ -906,9 +915,9 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     assert result["verdict"] == "explained" and result["best"] == "residual"
     assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000  # refined gaps in legend
     ref = result["dem_refined"]
-    assert ref["seeds"] == list(range(18, 28))
-    assert set(seen) == {(None, tuple(range(8, 18))), ("residual", tuple(range(8, 18))),
-                         (None, tuple(range(18, 28))), ("residual", tuple(range(18, 28)))}
+    assert ref["seeds"] == list(range(B + 10, B + 20))
+    check, fresh = tuple(range(B, B + 10)), tuple(range(B + 10, B + 20))
+    assert set(seen) == {(None, check), ("residual", check), (None, fresh), ("residual", fresh)}
     conf = result["dem_confirmation"]
     assert ref["gap_after"] < 0.5 * conf["gap_after"] and ref["p_after"] > conf["p_after"]
     best = next(c for c in result["candidates"] if c["name"] == "residual")
@@ -918,8 +927,8 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     assert "DEM-refined calibrations (10 fresh specimens each" in result["summary"]
     seen.clear()
     plain = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
-    assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(8, 18))),
-                                                        ("residual", tuple(range(8, 18)))}
+    assert "dem_refined" not in plain and set(seen) == {(None, tuple(range(B, B + 10))),
+                                                        ("residual", tuple(range(B, B + 10)))}
 
 
 def test_the_named_effects_dem_runs_overrule_a_veto_only_where_they_fit_closing_half_the_gap():
@@ -950,12 +959,12 @@ def test_the_named_effects_dem_runs_overrule_a_veto_only_where_they_fit_closing_
 
 
 @pytest.mark.parametrize("overrule", [False, True])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path, library,
                                                                          monkeypatch, overrule):
     """pipeline.refined_clearance, wired: the lab carries a residual tail, the emulators name
-    residual and the DEM check's baseline runs (packings 8..17) miss the lab, but the
-    baseline's runs on the refinement's fresh packings (18..27) fit it (the stub gives them the
+    residual and the DEM check's baseline runs (packings B..B+9) miss the lab, but the
+    baseline's runs on the refinement's fresh packings (B+10..B+19) fit it (the stub gives them the
     lab's own curve): the gap was the first runs' error, so the answer is "no gap", with the
     clearance in the report and the detection limits of a "no gap" -- with the overrule's bar
     set out of reach. residual's own check runs carry the tail and fit the lab, closing the
@@ -968,7 +977,7 @@ def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path
 
     def runs(config, effect, params, seeds, store=None):
         u = np.linspace(0, 4.0, 200)
-        if effect is None and min(seeds) >= 18:  # the refined baseline: the lab's own curve
+        if effect is None and min(seeds) >= B + 10:  # the refined baseline: the lab's own curve
             f = family(u, 10.0, 15.0, 0.4, c=0.25)
         else:
             f = family(u, params["k"], params["F_p"], params["soft"], c=params.get("c", 0.0))
@@ -1012,7 +1021,7 @@ def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path
 
 
 @pytest.mark.parametrize("dem, detects", [("scaled", False), ("tail", True)])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, library,
                                                                      monkeypatch, dem, detects):
     """An effect-free lab, so the emulators (the exact family) see no gap. The stubbed DEM
@@ -1037,7 +1046,7 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
-    assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(18, 28))
+    assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(B + 10, B + 20))
     assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
     line = result["summary"].splitlines()[1]
     if detects:
@@ -1056,14 +1065,14 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
 
 @pytest.mark.parametrize("candidate_runs, explains, overturns",
                          [("fit", True, None), ("scaled", False, True), ("inert", False, False)])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
         tmp_path, library, monkeypatch, candidate_runs, explains, overturns):
     """A DEM-detected gap (the baseline's stub DEM runs carry a tail no parameter makes) with a
     candidate the emulators support at the closed-testing level (its evidence p set to 0.005):
     it is named only if its own DEM runs fit the lab (as the arbiter decides), and the refined
-    shrink is then measured on a third block of packings (28..37), not on the runs that decided
-    the gap stands (18..27). Runs that miss at first get a second look on that third block:
+    shrink is then measured on a third block of packings (B+20..B+29), not on the runs that decided
+    the gap stands (B+10..B+19). Runs that miss at first get a second look on that third block:
     30 % more force ("scaled") is an emulator-sized error the recalibration absorbs, so the
     refined runs fit and the candidate stands; a candidate whose DEM runs carry the baseline's
     tail whatever its magnitude ("inert") misses there too and the gap stays unexplained."""
@@ -1095,25 +1104,28 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     det = result["dem_detection"]
     top = result["candidates"][0]["name"]
     assert det["detects"] and det["candidate"] == top and det["explains"] is explains
-    assert (top, tuple(range(8, 18))) in seen  # the candidate ran on the check's packings
+    assert (top, tuple(range(B, B + 10))) in seen  # the candidate ran on the check's packings
+    # every block in the lab's window: the check's, the refined runs', the third block
+    assert all(B <= x < B + pl.packing_window(10) for _, run in seen for x in run)
     look = result.get("dem_second_look")
     if explains:
         assert look is None and result["first_check"] == {"verdict": "explained", "best": top}
     else:
         assert look["rule"] == "detection" and look["candidate"] == top
-        assert look["seeds"] == list(range(28, 38)) and look["overturns"] is overturns
+        assert look["seeds"] == list(range(B + 20, B + 30)) and look["overturns"] is overturns
         assert result["first_check"] == {"verdict": "unexplained", "best": None}
         assert "second look at " + top in result["summary"]
     if explains or overturns:
         assert result["verdict"] == "explained" and result["best"] == top
-        assert result["dem_refined"]["seeds"] == list(range(28, 38))
-        assert (None, tuple(range(28, 38))) in seen and (top, tuple(range(28, 38))) in seen
+        assert result["dem_refined"]["seeds"] == list(range(B + 20, B + 30))
+        third = tuple(range(B + 20, B + 30))
+        assert (None, third) in seen and (top, third) in seen
         assert f"{top}'s DEM runs " + ("fit it" if explains else "do not fit it") in (
             result["summary"])
     if overturns:  # the refinement that decided is the one reported, not run again
         assert result["dem_refined"]["gap_after"] == look["gap_after"]
         assert look["p_after"] >= pl.CLOSE_LEVEL and "stands" in result["summary"]
-        assert seen.count((top, tuple(range(28, 38)))) == 1
+        assert seen.count((top, tuple(range(B + 20, B + 30)))) == 1
     if not (explains or overturns):
         assert result["verdict"] == "unexplained" and "dem_refined" not in result
         assert f"{top}'s DEM runs do not fit it" in result["summary"]
@@ -1121,7 +1133,7 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
 
 
 @pytest.mark.parametrize("candidate_runs", ["fit", "inert"])
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_one(
         tmp_path, library, monkeypatch, candidate_runs):
     """As above, but no candidate's evidence is set: none is supported (the emulators fit the
@@ -1152,7 +1164,7 @@ def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_o
     top = result["candidates"][0]["name"]
     assert det["detects"] and not any(c["supported"] for c in result["candidates"])
     assert det["unsupported"] and det["candidate"] == top
-    assert (top, tuple(range(8, 18))) in seen
+    assert (top, tuple(range(B, B + 10))) in seen
     if candidate_runs == "fit":
         assert det["explains"] and result["verdict"] == "explained" and result["best"] == top
     else:
@@ -1380,7 +1392,7 @@ def test_the_refined_runoff_names_the_nearest_runner_that_closes_half_the_refine
             assert runoff_winner(runs[::-1], before, refined_before) == want
 
 
-@pytest.mark.usefixtures("packings_from_8")
+@pytest.mark.usefixtures("pinned_packings")
 def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, library,
                                                                     monkeypatch):
     """The emulators name residual with rounding tied (as in the runoff test above). The stub
@@ -1415,7 +1427,7 @@ def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, li
         if effect is None:
             f = family(u, params["k"], params["F_p"], params["soft"])
         else:
-            refined = min(seeds) > 8
+            refined = min(seeds) > B
             lab_like = family(u, 10.0, 15.0, 0.4, c=0.25)
             f = lab_like if (effect == "rounding") == refined else 0.85 * lab_like
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
