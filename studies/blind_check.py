@@ -32,7 +32,8 @@ are scored on).
 
 Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
 emulators' training runs), so no replicate is a training run. ``--specimen-base B`` starts them
-(and the pool below) at B instead: every set to session 32 used 1000, so all their labs drew on
+(and the pool below) at B instead -- by default each set's own, :func:`set_specimen_base`
+(since session 33): every set to 2084 used 1000, so all their labs drew on
 the same packings -- with a pool, the same 40 -- and that pool's finite-sample mean is an
 offset every lab shares (session 32: on the effect-free labs of 2077-2082 the directed test's
 residual and viscosity z's lie +1.00 and +0.73 from 0, most of it this pool's against the
@@ -195,6 +196,30 @@ def check_specimen_base(base, cases: int = 1) -> int:
                          f"{SPECIMEN_FLOOR} (below it lie the model's own packings) to "
                          f"2**31 - 100 - 10 x cases")
     return int(base)
+
+
+SET_BASE = 100_000
+"""The default specimen base of a set (:func:`set_specimen_base`): past the blind pool's 1000 ..
+and the synthetic cases' packings."""
+
+SET_SPACING = 1000
+"""Seeds between the default bases of consecutive set seeds: a set of up to 100 cases (10 seeds
+a case) or a pool of up to 1000 packings keeps to its own."""
+
+
+def set_specimen_base(seed: int, span: int = 10) -> int:
+    """The default ``--specimen-base`` of the set of ``seed``: :data:`SET_BASE` +
+    :data:`SET_SPACING` x ((seed - 2000) mod 2 000 000), so each set's labs have specimens of
+    their own (sets 2085 - 2087 were so made by hand; every set to 2084 took 1000, and their
+    labs shared one pool's offset: docs/STATUS.md #6 session 32). ``span``: the seeds the set
+    takes from its base (10 a case, or the pool's size), at most :data:`SET_SPACING`."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"seed = {seed!r}; allowed: an integer")
+    if not 1 <= int(span) <= SET_SPACING:
+        raise ValueError(f"a set taking {span} specimen seeds; allowed by the default base: up "
+                         f"to {SET_SPACING} (100 cases, a pool of 1000) -- give "
+                         "--specimen-base for more")
+    return check_specimen_base(SET_BASE + SET_SPACING * ((int(seed) - 2000) % 2_000_000))
 
 
 POOL_WORD = 0x9AC5
@@ -1034,11 +1059,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--packing-pool", type=int, default=0,
                     help="draw the replicates from a pool of this many packings (0: fresh "
                          "packings for every case)")
-    ap.add_argument("--specimen-base", type=int, default=POOL_BASE,
+    ap.add_argument("--specimen-base", type=int, default=None,
                     help="first packing seed of the cases' specimens (case c: base + 10 c "
-                         "..; with --packing-pool the pool base .. base + P - 1); another base "
-                         "per set gives each set specimens of its own (default 1000, every set "
-                         "to session 32)")
+                         "..; with --packing-pool the pool base .. base + P - 1); default "
+                         "100000 + 1000 (seed - 2000) mod 2e6, each set specimens of its own "
+                         "(1000 for every set to 2084)")
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
@@ -1088,6 +1113,9 @@ def main(argv=None) -> dict:
     use = args.fractures == "use"
     seen = ((lambda spec: predicted_power(spec, lib, args.replicates, use, emulator_error=True))
             if args.draw == "resolvable" else None)
+    if args.specimen_base is None:
+        args.specimen_base = set_specimen_base(
+            args.seed, args.packing_pool if args.packing_pool else 10 * args.cases)
     drawn = draw_cases(args.cases, args.seed, effects, seen, args.specimen_base)
     if args.packing_pool:
         for c, spec in enumerate(drawn):

@@ -795,3 +795,18 @@ def test_the_specimen_base_moves_the_cases_and_the_pools_seeds():
         blind.draw_cases(6, 7, EFFECTS, specimen_base=67)
     with pytest.raises(ValueError, match="specimen base = 12"):
         blind.pool_packing_seeds(0, 5, 40, base=12)
+
+
+def test_each_set_takes_specimens_of_its_own_by_default():
+    """The default specimen base is the set's (100000 + 1000 (seed - 2000)), so two sets' labs
+    share no specimen (every set to 2084 took 1000: the same packings for case c of every set,
+    and with a pool the same 40); sets 2085 - 2087 were so made by hand."""
+    assert blind.set_specimen_base(2085) == 185_000 and blind.set_specimen_base(2087) == 187_000
+    seeds = {s: [x["seed"] for x in blind.draw_cases(24, s, EFFECTS,
+                                                     specimen_base=blind.set_specimen_base(s))]
+             for s in (2086, 2087)}
+    spans = {s: set(range(min(v), max(v) + 10)) for s, v in seeds.items()}  # 10 seeds a case
+    assert not spans[2086] & spans[2087]
+    assert blind.set_specimen_base(7) >= blind.SPECIMEN_FLOOR  # any seed: past the model's
+    with pytest.raises(ValueError, match="1001 specimen seeds"):
+        blind.set_specimen_base(2086, 1001)
