@@ -30,17 +30,17 @@ overstates the effect (blind check 2044, K = 10: three residual cases accepted a
 ``--draw range``, every draw kept (the check of sessions 1 - 13, and the one the issue's targets
 are scored on).
 
-Packing seeds: case c uses seeds 1000 + 10 c .., never seeds 0..7 (the packings of the
-emulators' training runs), so no replicate is a training run. ``--specimen-base B`` starts them
-(and the pool below) at B instead -- by default each set's own, :func:`set_specimen_base`
-(since session 33): every set to 2084 used 1000, so all their labs drew on
+Packing seeds: case c uses seeds B + 10 c .., B the set's own base (:func:`set_specimen_base`,
+100000 + 1000 (seed - 2000), since session 33; ``--specimen-base B`` to choose), never the
+model's packings 0..99 (the emulators' training runs 0..7, the diagnosis' DEM runs 8..99), so
+no replicate is a model run. Every set to 2084 used B = 1000, so all their labs drew on
 the same packings -- with a pool, the same 40 -- and that pool's finite-sample mean is an
 offset every lab shares (session 32: on the effect-free labs of 2077-2082 the directed test's
 residual and viscosity z's lie +1.00 and +0.73 from 0, most of it this pool's against the
 model's packings 8 - 27); a base of its own per set (and no pool) gives each lab specimens of
 its own. With ``--packing-pool P`` (for the
 standard preset, whose packings take minutes each to compact) the replicates come from a pool of
-P packings instead, seeds 1000 .. 1000 + P - 1, compacted first, once each. ``--pool-draw
+P packings instead, seeds B .. B + P - 1, compacted first, once each. ``--pool-draw
 random`` (the default since session 26): case c's K specimens are K distinct packings of the
 pool drawn at random from a stream of the set's seed and c, so two cases share K²/P specimens
 on average and no group of specimens recurs. ``--pool-draw rotate`` (every set to session 26,
@@ -184,7 +184,7 @@ moves both)."""
 
 SPECIMEN_FLOOR = 1000
 """``--specimen-base`` may not start below this: the packings under it are the emulators'
-training runs (0 - 7) and the diagnosis' DEM runs (8 on: the check, the refined runs, the
+training runs (0 - 7) and the diagnosis' DEM runs (8 - 99: the check, the refined runs, the
 directed test's), which no lab specimen may share."""
 
 
