@@ -272,6 +272,12 @@ def packing_window(m: int) -> int:
     return max(3 * int(m), DIRECTED_PACKINGS)
 
 
+def last_packing_base(m: int) -> int:
+    """The last base whose :func:`packing_window` fits :data:`MODEL_PACKINGS` (below the first
+    when none fits: m over :data:`MAX_DEM_SPECIMENS`)."""
+    return MODEL_PACKINGS[1] - packing_window(m)
+
+
 def lab_packing_base(curves, m: int) -> int:
     """The first of a lab's packings (:data:`MODEL_PACKINGS`): drawn uniformly over the bases
     whose :func:`packing_window` fits the pool, seeded by a digest of the lab's curves
@@ -283,11 +289,11 @@ def lab_packing_base(curves, m: int) -> int:
     import hashlib
 
     lo, hi = MODEL_PACKINGS
-    n = hi - lo - packing_window(m) + 1
+    n = last_packing_base(m) - lo + 1
     if n < 1:
         raise ValueError(f"m = {m!r}: a window of {packing_window(m)} packings is longer than "
                          f"the model's {hi - lo} ({lo}..{hi - 1}); allowed: m up to "
-                         f"{(hi - lo) // 3}")
+                         f"{MAX_DEM_SPECIMENS}")
     digest = hashlib.sha256()
     for rep, c in curves.items():
         digest.update(str(rep).encode())
@@ -1727,7 +1733,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
                         seed=seed, fractures=offsets, features=features)
     m = len(confirm_seeds(len(curves))) if dem_specimens is None else int(dem_specimens)
-    top = MODEL_PACKINGS[1] - packing_window(m)  # the last base whose window fits the pool
+    top = last_packing_base(m)
     if packing_base is None:
         packing_base = lab_packing_base(curves, m)
     elif (isinstance(packing_base, bool) or not isinstance(packing_base, int | np.integer)
