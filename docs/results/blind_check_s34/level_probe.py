@@ -7,7 +7,10 @@ pool_features.py); here that difference, ``c`` = population mean - emulator mean
 point, is added to the baseline emulator's mean everywhere, and every full lab of the blind
 sets 2077-2089 is calibrated and judged again (the emulated baseline misfit p, as the
 diagnosis' first test) with the emulator as it is ("raw", which reproduces the stored p) and
-shifted. One JSON line a lab; summarise with level_summary.py.
+shifted (cohesion_sa.gap.refine.BiasCorrected, the offset taken as exact). One JSON line a
+lab; summarise with level_summary.py. The stored level_probe_all.jsonl was written by this
+script's first draft (its own copy of the shift, the same numbers), whose set names are cut
+to their last 12 characters.
 
     python docs/results/blind_check_s34/level_probe.py all > level_probe_all.jsonl
     (run from the repository root, with the blind sets' folders under out/s31..s33)
@@ -26,29 +29,11 @@ from cohesion_sa.gap.calibrate import LabFeatures, calibrate
 from cohesion_sa.gap.diagnose import judge
 from cohesion_sa.gap.features import FEATURES
 from cohesion_sa.gap.pipeline import EmulatorLibrary
+from cohesion_sa.gap.refine import BiasCorrected
 from cohesion_sa.gap.synth import read_lab, read_lab_curves
 
 POPULATIONS = ("model_8_67", "model_68_99", "pool_1000_1039", "own")
 MIDDLE = np.array([[40.0, 1e9, 500.0]])
-
-
-class Shifted:
-    """A feature emulator whose mean is moved by ``c`` (its scatter and space unchanged)."""
-
-    def __init__(self, emulator, c):
-        self.emulator, self.c = emulator, np.asarray(c, dtype=float)
-
-    @property
-    def space(self):
-        return self.emulator.space
-
-    @property
-    def replicate_sd(self):
-        return self.emulator.replicate_sd
-
-    def predict_features(self, X):
-        mu, sd = self.emulator.predict_features(X)
-        return mu + self.c, sd
 
 
 def main(which: str, features_npz="out/s34/pool_features.npz"):
@@ -60,7 +45,7 @@ def main(which: str, features_npz="out/s34/pool_features.npz"):
         c[-1] = 0.0
     print(json.dumps({"correction": c.round(4).tolist(), "features": list(FEATURES)}),
           flush=True)
-    shifted = Shifted(lib.baseline, c)
+    shifted = BiasCorrected(lib.baseline, c, np.zeros_like(c))  # the offset taken as exact
     sets = sorted(s for s in glob.glob("out/s3[123]/blind_s3*_20[78]*")
                   if any(str(x) in s for x in range(2077, 2090)))
     for s in sets:
