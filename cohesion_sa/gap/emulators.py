@@ -190,10 +190,20 @@ class GPFeatureEmulator:
 
 @dataclass
 class ModelEmulator:
-    """A model's feature emulator (judged) and curve emulator (drawn) over one space."""
+    """A model's feature emulator (judged) and curve emulator (drawn) over one space.
+
+    ``level`` (p,), if given, is a constant feature offset added to the feature emulator's mean
+    everywhere, and ``level_sd`` (p,) its uncertainty, added to the emulator's sd in
+    quadrature: the level correction of :mod:`cohesion_sa.gap.level`, which moves an emulator
+    trained on a few packings to the mean of a population of packings. None: no correction
+    (the libraries built before it load as such). The curve emulator, which only draws, is not
+    moved.
+    """
 
     features: GPFeatureEmulator
     curves: SurrogateEmulator | None = None
+    level: np.ndarray | None = None
+    level_sd: np.ndarray | None = None
 
     @property
     def space(self) -> ParameterSpace:
@@ -203,13 +213,34 @@ class ModelEmulator:
     def replicate_sd(self) -> np.ndarray:
         return self.features.replicate_sd
 
+    def with_level(self, level, level_sd) -> ModelEmulator:
+        """This emulator with the level correction ``level`` +- ``level_sd`` (each (p,) in
+        :data:`cohesion_sa.gap.features.FEATURES` order, finite, ``level_sd`` >= 0) in place of
+        any it had."""
+        level = np.asarray(level, dtype=float)
+        level_sd = np.asarray(level_sd, dtype=float)
+        for name, v in (("level", level), ("level_sd", level_sd)):
+            if v.shape != (len(FEATURES),) or not np.all(np.isfinite(v)):
+                raise ValueError(f"{name} must be {len(FEATURES)} finite values (one per "
+                                 f"feature of {FEATURES}), got {v.tolist()}")
+        if np.any(level_sd < 0):
+            raise ValueError(f"level_sd must be >= 0, got {level_sd.tolist()}")
+        return ModelEmulator(self.features, self.curves, level, level_sd)
+
     def predict_features(self, X_physical):
-        return self.features.predict_features(X_physical)
+        mu, sd = self.features.predict_features(X_physical)
+        if self.level is None:
+            return mu, sd
+        return mu + self.level, np.sqrt(sd ** 2 + self.level_sd ** 2)
 
     def with_runs(self, X_physical, F) -> ModelEmulator:
         """The feature emulator conditioned on further runs (:meth:`GPFeatureEmulator.
-        with_runs`); the curve emulator, which only draws, as it is."""
-        return ModelEmulator(self.features.with_runs(X_physical, F), self.curves)
+        with_runs`; a level correction is taken off the runs first and kept); the curve
+        emulator, which only draws, as it is."""
+        if self.level is not None:
+            F = np.atleast_2d(np.asarray(F, dtype=float)) - self.level
+        return ModelEmulator(self.features.with_runs(X_physical, F), self.curves, self.level,
+                             self.level_sd)
 
     def predict_curves(self, X_physical, grid):
         if self.curves is None:

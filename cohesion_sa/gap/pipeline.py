@@ -174,19 +174,14 @@ def training_design(space: ParameterSpace, n: int, seed: int) -> designs.Design:
     return designs.given(space, X, batches=len(sizes), seed=seed)
 
 
-def run_training(config, effect, n, store, seed, run_opts):
-    """The DEM training runs of one model: the ``n`` points of :func:`training_design`, point
-    i on packing ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]``. Returns (space, X, curves,
-    fracture offsets) of the runs that finished (failed runs stay in the store as failed and
-    are left out here; offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN
-    where a run recorded none)."""
-    space = _space(effect)
-    model = _model(config, effect)
-    # a stable per-model design seed (str hash() is salted per process)
-    offset = 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
-    design = training_design(space, n, seed + offset)
-    seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
-    frame = run_design(model, design, store, point_seeds=seeds, **run_opts)
+def design_runs(config, effect, design, seeds, store, run_opts):
+    """The DEM runs of model ``effect`` at the points of ``design``, point i on packing
+    ``seeds[i]``, into ``store`` (reusing stored runs). Returns (X, curves, fracture offsets) of
+    the runs that finished (failed runs stay in the store as failed and are left out here;
+    offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN where a run recorded
+    none)."""
+    frame = run_design(_model(config, effect), design, store, point_seeds=list(seeds),
+                       **run_opts)
     store = open_store(store)
     X, curves, fractures = [], [], []
     for _, row in frame[frame["status"] == "ok"].iterrows():
@@ -196,7 +191,22 @@ def run_training(config, effect, n, store, seed, run_opts):
             X.append(design.X[int(row["point"])])
             curves.append(c)
             fractures.append(run_fracture_offset(rec.meta))
-    return space, np.array(X), curves, fractures
+    return np.array(X), curves, fractures
+
+
+def model_seed_offset(effect: str | None) -> int:
+    """A stable per-model offset of a design seed (str hash() is salted per process)."""
+    return 0 if effect is None else zlib.crc32(effect.encode()) % 997 + 1
+
+
+def run_training(config, effect, n, store, seed, run_opts):
+    """The DEM training runs of one model: the ``n`` points of :func:`training_design`, point
+    i on packing ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]`` (:func:`design_runs`). Returns
+    (space, X, curves, fracture offsets) of the runs that finished."""
+    space = _space(effect)
+    design = training_design(space, n, seed + model_seed_offset(effect))
+    seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
+    return (space, *design_runs(config, effect, design, seeds, store, run_opts))
 
 
 def _train(config, effect, n, store, seed, run_opts):
@@ -212,16 +222,25 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
                   n_baseline: int = N_BASELINE, n_effect: int = N_TRAINING,
                   store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
-                  progress: bool = True, retry_failed: bool = False) -> EmulatorLibrary:
+                  progress: bool = True, retry_failed: bool = False,
+                  level_runs: int = 0) -> EmulatorLibrary:
     """Run the training designs (reusing stored runs; ``retry_failed`` recomputes the ones
-    stored as failed) and fit the emulators."""
+    stored as failed) and fit the emulators; with ``level_runs`` > 0 each model's emulator is
+    then moved to the level of that many runs on other packings
+    (:func:`cohesion_sa.gap.level.level_library`; opt-in)."""
     run_opts = {"backend": backend, "workers": workers, "progress": progress,
                 "retry_failed": retry_failed}
     base, meta = _train(config, None, n_baseline, store, seed, run_opts)
     cands, runs = {}, {"baseline": meta}
     for name in effects:
         cands[name], runs[name] = _train(config, name, n_effect, store, seed, run_opts)
-    return EmulatorLibrary(config, base, cands, {"runs": runs, "seed": seed})
+    library = EmulatorLibrary(config, base, cands, {"runs": runs, "seed": seed})
+    if level_runs:
+        from .level import level_library
+
+        library = level_library(library, level_runs, store=store, seed=seed, workers=workers,
+                                backend=backend, progress=progress)
+    return library
 
 
 CONFIRM_SPECIMENS = (6, 24)
