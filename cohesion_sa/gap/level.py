@@ -13,9 +13,8 @@ its nominal 1 %, and the offset lies along some effects' directions (viscosity's
 The correction: ``n`` further runs of the model (:data:`LEVEL_RUNS`), point i of a Latin
 hypercube over the emulator's space on packing :data:`LEVEL_PACKINGS` [i] (each run a packing
 of its own, none a training packing nor one the diagnosis' DEM checks or the labs take), give
-per feature the residuals' location b, r_i = F_i - mu(x_i) (Huber's M-estimate: robust to a
-saturated feature's few large residuals, :func:`robust_location`), and its standard error (at
-least the residuals' sd, floored at :data:`cohesion_sa.gap.features.SD_FLOOR`, over sqrt(n)). The
+per feature the mean residual b = mean_i (F_i - mu(x_i)) and its standard error (the
+residuals' sd, floored at :data:`cohesion_sa.gap.features.SD_FLOOR`, over sqrt(n)). The
 emulator predicts mu + b thereafter, its sd widened by that error in quadrature
 (:meth:`cohesion_sa.gap.emulators.ModelEmulator.with_level`). b is taken as constant over the
 space: a packing's idiosyncrasy moves a model's features alike at every parameter point to
@@ -78,27 +77,11 @@ class Level:
                 "bias_sd": [round(float(s), 5) for s in self.bias_sd]}
 
 
-def robust_location(r: np.ndarray, floor: float) -> tuple[float, float]:
-    """Huber's M-estimate of the location of residuals ``r`` (statsmodels' RLM, HuberT, its
-    scale the MAD's) and its standard error: the larger of RLM's and the sample mean's (sd
-    floored at ``floor``, over sqrt(n)). Robust, because a feature the model saturates (the
-    compliance model's ductility sits at its floor, exactly emulated, on most of its space)
-    leaves residuals ~0 but for the transition's, where the emulator errs both ways; their mean
-    (0.07 there, with a lab's replicates at the floor judged on its 0.01 sd) would move every
-    point. The larger error, because where the residuals repeat one value (the drop count's
-    zeros) RLM's is too small."""
-    import statsmodels.api as sm
-
-    fit = sm.RLM(r, np.ones(r.size), M=sm.robust.norms.HuberT()).fit()
-    se_mean = max(float(np.std(r, ddof=1)), floor) / np.sqrt(r.size)
-    return float(fit.params[0]), max(float(fit.bse[0]), se_mean)
-
-
 def level_of(emulator, X_physical, F, model: str = "model", seeds=()) -> Level:
     """The level correction of ``emulator`` from runs at ``X`` (n, d) physical with features
-    ``F`` (n, p): per feature the robust location of F - mu(X) over the runs where both are
-    finite and its standard error (:func:`robust_location`). A feature finite on fewer than
-    :data:`MIN_LEVEL_RUNS` runs (or not predicted) is not moved (0 +- 0)."""
+    ``F`` (n, p): per feature the mean of F - mu(X) over the runs where both are finite and its
+    standard error (module docstring). A feature finite on fewer than :data:`MIN_LEVEL_RUNS`
+    runs (or not predicted) is not moved (0 +- 0)."""
     F = np.atleast_2d(np.asarray(F, dtype=float))
     X = np.atleast_2d(np.asarray(X_physical, dtype=float))
     if F.shape != (X.shape[0], len(FEATURES)):
@@ -113,7 +96,9 @@ def level_of(emulator, X_physical, F, model: str = "model", seeds=()) -> Level:
     used = ok.sum(axis=0)
     bias, sd = np.zeros(R.shape[1]), np.zeros(R.shape[1])
     for j in np.flatnonzero(used >= MIN_LEVEL_RUNS):
-        bias[j], sd[j] = robust_location(R[ok[:, j], j], SD_FLOOR[j])
+        r = R[ok[:, j], j]
+        bias[j] = r.mean()
+        sd[j] = max(r.std(ddof=1), SD_FLOOR[j]) / np.sqrt(r.size)
     used[used < MIN_LEVEL_RUNS] = 0
     return Level(model, bias, sd, X.shape[0], used, tuple(int(s) for s in seeds))
 

@@ -123,22 +123,3 @@ def test_level_packings_are_no_one_elses():
     assert min(LEVEL_PACKINGS) > max(TRAINING_SEEDS)
     assert min(LEVEL_PACKINGS) >= MODEL_PACKINGS[1] and min(LEVEL_PACKINGS) > 104
     assert max(LEVEL_PACKINGS) < 1000
-
-
-def test_robust_location_ignores_a_saturated_features_transition():
-    """80 runs where the feature sits at its floor, exactly emulated (residual ~1e-4), 20 in
-    the transition where the emulator errs both ways with a positive mean (+0.35): the mean
-    would move every point by 0.07, a lab at the floor by 7 of its 0.01 sd; Huber's estimate
-    stays within 0.01 of zero. Its error is at least the sample mean's (0.6 / 10 here)."""
-    from cohesion_sa.gap.level import robust_location
-
-    rng = np.random.default_rng(4)
-    r = np.concatenate([1e-4 * rng.standard_normal(80), 0.35 + 1.2 * rng.standard_normal(20)])
-    loc, se = robust_location(r, 0.01)
-    assert abs(r.mean()) > 0.05 and abs(loc) < 0.01
-    assert se >= np.std(r, ddof=1) / 10
-    # Gaussian residuals: Huber's estimate (95 % efficient) differs from the mean by ~0.23 of
-    # the mean's error (sqrt(1/0.95 - 1)); 0.75 is over three of that difference's sd
-    g = 0.02 + 0.1 * rng.standard_normal(400)
-    loc, se = robust_location(g, 0.01)
-    assert abs(loc - g.mean()) < 0.75 * se and se == pytest.approx(0.1 / 20, rel=0.15)
