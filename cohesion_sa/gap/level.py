@@ -19,7 +19,13 @@ emulator predicts mu + b thereafter, its sd widened by that error in quadrature
 (:meth:`cohesion_sa.gap.emulators.ModelEmulator.with_level`). b is taken as constant over the
 space: a packing's idiosyncrasy moves a model's features alike at every parameter point to
 first order; the residuals spread over the space also average the emulator's own fit error,
-which a single point would carry whole. It is opt-in (``build_library(level_runs=...)``,
+which a single point would carry whole. The mean, not a robust location: Huber's estimate
+(tried, session 35) is pulled to the mode of the drop count's residuals, mostly one value (no
+drop where the emulator predicts a fraction of one), by up to 0.1 (-0.19 against the mean's
+-0.10 for the compliance model); and where a feature saturates (the compliance model's
+ductility at its floor on nine tenths of the level runs), whose transition's residuals move its
+mean (+0.07), the emulator's own sd there (0.15 - 0.34) is what the calibration weighs it by,
+three times that shift and more. It is opt-in (``build_library(level_runs=...)``,
 :func:`level_library`): the verdict rules were tuned on libraries without it.
 """
 
