@@ -80,6 +80,10 @@ def diagnose(
         help="Build the library (DEM runs, reused from the store) if it does not exist.")] = True,
     config: Annotated[str, typer.Option("--config", help="DEM configuration of a new "
                                         "library.")] = "quick",
+    level_runs: Annotated[int, typer.Option(
+        "--level-runs", help="With a new library: move each model's emulator to the mean of "
+        "this many runs on packings 200-299 (10 to 100; 0: no level correction; "
+        "cohesion_sa.gap.level).")] = 0,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
@@ -116,10 +120,17 @@ def diagnose(
     names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
     if library.is_file():
         lib = EmulatorLibrary.load(library)
+        have = int(lib.meta.get("level", {}).get("runs", 0))
+        if level_runs and level_runs != have:
+            raise typer.BadParameter(
+                f"--level-runs {level_runs} applies to a new library, and {library} exists "
+                f"({f'level-corrected on {have} runs a model' if have else 'not level-corrected'}"
+                "): level it with studies/level_library.py, or name a new --library",
+                param_hint="--level-runs")
     elif build:
         typer.echo(f"building the emulator library {library} (DEM runs; once)", err=True)
         lib = build_library(config, names or DEFAULT_CANDIDATES, store=library.parent,
-                            workers=workers)
+                            workers=workers, level_runs=level_runs)
         lib.save(library)
     else:
         raise FileNotFoundError(f"emulator library {library} does not exist "

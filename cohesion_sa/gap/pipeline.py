@@ -228,6 +228,12 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
     stored as failed) and fit the emulators; with ``level_runs`` > 0 each model's emulator is
     then moved to the level of that many runs on other packings
     (:func:`cohesion_sa.gap.level.level_library`; opt-in)."""
+    from .level import LEVEL_PACKINGS, MIN_LEVEL_RUNS
+
+    if (isinstance(level_runs, bool) or not isinstance(level_runs, int | np.integer)
+            or not (level_runs == 0 or MIN_LEVEL_RUNS <= level_runs <= len(LEVEL_PACKINGS))):
+        raise ValueError(f"level_runs = {level_runs!r}; allowed: 0 (no level correction) or an "
+                         f"integer from {MIN_LEVEL_RUNS} to {len(LEVEL_PACKINGS)}")
     run_opts = {"backend": backend, "workers": workers, "progress": progress,
                 "retry_failed": retry_failed}
     base, meta = _train(config, None, n_baseline, store, seed, run_opts)
@@ -1453,6 +1459,9 @@ def summary_text(result: dict) -> str:
         lines.append("where the specimens broke: " + (
             "judged (fracture_offset, region rupture)" if result["fractures_used"] else
             "not judged (no fracture positions given, or the library does not emulate them)"))
+    if result.get("library_level_runs"):
+        lines.append(f"emulators level-corrected on {result['library_level_runs']} runs a model "
+                     "on other packings (cohesion_sa.gap.level)")
     left_out = [f for f in CURVE_FEATURES if f not in result.get("features_used", CURVE_FEATURES)]
     if left_out:
         lines.append(f"left out of the judgement: {', '.join(left_out)}")
@@ -1908,7 +1917,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
               "packing_base": int(packing_base),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
-              "fractures_used": bool(used[FEATURES.index(FRACTURE)])}
+              "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
+              "library_level_runs": int(library.meta.get("level", {}).get("runs", 0))}
     if runoff is not None:
         result["dem_runoff"] = runoff
         # the runoff's DEM runs told its runners apart: none is an alternative any more

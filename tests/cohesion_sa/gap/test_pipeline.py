@@ -79,6 +79,32 @@ def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
                  "--features", "log_F_max,peak_force"]) == 2
     err = capsys.readouterr().err
     assert "unknown 'peak_force'" in err and "log_ductility" in err
+    # a level correction is a step of building a library: an existing one is not rebuilt
+    assert main(["diagnose", str(case), "--library", str(library), "--no-confirm",
+                 "--level-runs", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "--level-runs 50 applies to a new library" in err and "not level-corrected" in err
+
+
+@pytest.mark.parametrize("runs", [5, 101, -1, 2.5, True])
+def test_build_library_refuses_a_level_run_count_outside_its_range(runs, tmp_path):
+    from cohesion_sa.gap.pipeline import build_library
+
+    with pytest.raises(ValueError, match=r"level_runs = .*allowed: 0 .* from 10 to 100"):
+        build_library("quick", (), store=tmp_path, level_runs=runs)
+    assert not any(tmp_path.iterdir())  # refused before any run
+
+
+def test_a_level_corrected_library_says_so(tmp_path, capsys):
+    lib = EmulatorLibrary("analytic", FamilyEmulator(), {"residual": FamilyEmulator("residual")},
+                          {"level": {"runs": 100}})
+    path = lib.save(tmp_path / "lib.joblib")
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    assert main(["diagnose", str(case), "--library", str(path), "--no-confirm",
+                 "--out", str(tmp_path / "report"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["library_level_runs"] == 100
+    assert "emulators level-corrected on 100 runs a model" in result["summary"]
 
 
 def test_diagnose_command_judges_the_features_named(tmp_path, library, capsys):
