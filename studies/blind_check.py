@@ -687,7 +687,8 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
 
     ranked = [(c["name"], c["supported"], c["p_value"]) for c in res["candidates"]]
     detected = bool((res.get("dem_detection") or {}).get("detects"))
-    verdict, best = decide(res["baseline"]["p_value"] >= GAP_LEVEL and not detected, ranked,
+    level = res["baseline"].get("level", GAP_LEVEL)  # records before session 36: 1 %
+    verdict, best = decide(res["baseline"]["p_value"] >= level and not detected, ranked,
                            fit_level)
     runoff = res.get("dem_runoff")
     if runoff and verdict == "explained" and best == runoff["emulated_best"]:
@@ -830,7 +831,7 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
         res["dem_confirmation"] = conf
-    fits = res["baseline"]["p_value"] >= GAP_LEVEL
+    fits = res["baseline"]["p_value"] >= res["baseline"].get("level", GAP_LEVEL)
     # the named effect's own DEM runs overrule the veto (pipeline.effect_runs_overrule, session
     # 29; applied also to diagnoses made before it)
     overruled = (ev == "explained" and bool(conf) and conf.get("gap_after") is not None
@@ -922,7 +923,6 @@ def predicted_power(spec, library, replicates, use_fractures=True,
     (:func:`cohesion_sa.gap.identifiability.separation`'s ``k``; lower, and nearer what the
     test sees at many replicates, where that error is a large part of the yardstick); without
     it the emulators are taken as exact (the known-scatter limit)."""
-    from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.features import FEATURES, FRACTURE
     from cohesion_sa.gap.identifiability import (
         _scatter,
@@ -942,7 +942,7 @@ def predicted_power(spec, library, replicates, use_fractures=True,
                           k=int(replicates) if emulator_error else None)[0])
     used = int(np.isfinite(scatter).sum())
     return float(detection_power(d2, replicates, degrees_of_freedom(library.baseline, used),
-                                 GAP_LEVEL))
+                                 library.gap_level))
 
 
 def identifiable_scores(rows) -> dict:

@@ -57,6 +57,17 @@ from .features import FEATURES, REGION_OF, REGIONS
 GAP_LEVEL = 0.01
 """A misfit whose null p-value is below this is a gap (a 1 % false-alarm rate per lab file)."""
 
+LEVELLED_GAP_LEVEL = 0.05
+"""The gap level of the baseline's emulated test where its emulator was moved to the level of a
+packing population (:mod:`cohesion_sa.gap.level`; :attr:`cohesion_sa.gap.pipeline.
+EmulatorLibrary.gap_level`). The raw emulators carry their eight training packings' offset, so
+their test at the nominal 1 % flagged 8 of the 104 effect-free labs of the blind sets 2077-2089
+(7.7 %) -- the rate the DEM rules after it were tuned against; moved to the level of 492 runs on
+other packings the same test flagged 2 of 104 at 1 %, 4 at 2 % and 8 at 5 %, and saw 143 of the
+208 in-library labs at 5 % against the raw test's 134 at 1 % (docs/results/blind_check_s34/
+level_summary.json). At 5 % the levelled test keeps the raw one's burden on the DEM rules and
+sees more of the gaps that are there."""
+
 EVIDENCE_LEVEL = 0.001
 """A candidate's likelihood ratio must have a null p-value below this to count as evidence: an
 effect is named only on strong evidence (with five candidates, a 0.5 % chance that noise alone
@@ -129,10 +140,12 @@ class ModelFit:
     features: dict
     gap: float
     _space_names: tuple = ()
+    level: float = GAP_LEVEL
 
     @property
     def fits(self) -> bool:
-        return self.p_value >= GAP_LEVEL
+        """No gap: the misfit's null p-value is at least the gap level."""
+        return self.p_value >= self.level
 
     @property
     def regions(self) -> dict:
@@ -160,7 +173,8 @@ class ModelFit:
                     for j, n in enumerate(self._space_names)}
         return {"params": self.calibration.params, "params_interval": interval,
                 "misfit": self.calibration.mahalanobis,
-                "p_value": self.p_value, "fits": self.fits, "gap": self.gap,
+                "p_value": self.p_value, "level": self.level, "fits": self.fits,
+                "gap": self.gap,
                 "significant_regions": list(self.significant_regions),
                 "regions": self.regions,
                 "features": {k: v.to_dict() for k, v in self.features.items()},
@@ -168,8 +182,9 @@ class ModelFit:
 
 
 def judge(name: str, emulator: FeatureEmulator, cal: Calibration, lab: LabFeatures, *,
-          seed: int = 0) -> ModelFit:
-    """Null p-value of the calibrated misfit and the per-feature gaps of one model."""
+          seed: int = 0, level: float = GAP_LEVEL) -> ModelFit:
+    """Null p-value of the calibrated misfit and the per-feature gaps of one model; ``level``:
+    the p-value below which its misfit is a gap."""
     null = null_draws(emulator, cal, lab.k, seed=seed)
     threshold = null.z_threshold(FEATURE_LEVEL)
     z = cal.z_scores(lab)
@@ -178,7 +193,7 @@ def judge(name: str, emulator: FeatureEmulator, cal: Calibration, lab: LabFeatur
              for j, f in enumerate(FEATURES) if cal.mask[j]}
     return ModelFit(name, cal, null.p_value(cal.mahalanobis), feats,
                     gap_size(lab, cal.features, cal.covariance, cal.mask),
-                    tuple(emulator.space.names))
+                    tuple(emulator.space.names), float(level))
 
 
 @dataclass(frozen=True)
@@ -266,7 +281,8 @@ class Diagnosis:
 def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
              candidates: Mapping[str, FeatureEmulator], *, seed: int = 0,
              fractures: Mapping[str, float] | None = None,
-             features: Sequence[str] | None = None) -> Diagnosis:
+             features: Sequence[str] | None = None,
+             gap_level: float = GAP_LEVEL) -> Diagnosis:
     """Diagnose the gap between replicate lab curves and a model (see module docstring).
 
     Parameters
@@ -287,7 +303,15 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
         is left out rather than read as a gap -- e.g. ``log_ductility`` for a lab pulled far
         slower than the DEM test (the quick test's post-peak travel is not converged in the
         pull speed).
+    gap_level : float
+        The baseline's misfit is a gap below this null p-value (:data:`GAP_LEVEL`;
+        :data:`LEVELLED_GAP_LEVEL` for level-corrected emulators); in (0, 0.2].
     """
+    if (isinstance(gap_level, bool) or not isinstance(gap_level, float | int | np.floating)
+            or not 0.0 < float(gap_level) <= 0.2):
+        raise ValueError(f"gap_level = {gap_level!r}; allowed: a p-value in (0, 0.2] (the "
+                         f"default {GAP_LEVEL:g}; {LEVELLED_GAP_LEVEL:g} for level-corrected "
+                         "emulators)")
     lab = LabFeatures.from_curves(lab_curves, fractures)
     # one set of features for every model, so that likelihood ratios compare like with like
     mask = lab.observed & emulated_features(baseline) & feature_selection(features)
@@ -301,7 +325,7 @@ def diagnose(lab_curves: Mapping[str, np.ndarray], baseline: FeatureEmulator,
                          "needs more features than parameters (name more in features, or give "
                          "the fracture positions)")
     base_cal = calibrate(baseline, lab, seed=seed, mask=mask)
-    base = judge("baseline", baseline, base_cal, lab, seed=seed)
+    base = judge("baseline", baseline, base_cal, lab, seed=seed, level=float(gap_level))
 
     results = []
     for name, emulator in candidates.items():

@@ -68,6 +68,7 @@ from .diagnose import (
     CLOSE_LEVEL,
     EXPLAIN_LEVEL,
     GAP_LEVEL,
+    LEVELLED_GAP_LEVEL,
     CandidateResult,
     Diagnosis,
     decide,
@@ -115,6 +116,13 @@ class EmulatorLibrary:
     baseline: SurrogateEmulator
     candidates: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+
+    @property
+    def gap_level(self) -> float:
+        """The level the baseline's emulated misfit is a gap at: :data:`cohesion_sa.gap.
+        diagnose.LEVELLED_GAP_LEVEL` for a level-corrected library (its emulators' test at
+        its nominal size), :data:`cohesion_sa.gap.diagnose.GAP_LEVEL` otherwise."""
+        return LEVELLED_GAP_LEVEL if int(self.meta.get("level", {}).get("runs", 0)) else GAP_LEVEL
 
     def save(self, path) -> Path:
         import joblib
@@ -1397,7 +1405,7 @@ def detection_limits(diagnosis: Diagnosis, library: EmulatorLibrary, names) -> d
         if getattr(cand, "replicate_sd", None) is None:
             continue  # an emulator without a specimen scatter of its own (analytic test doubles)
         lim = detection_limit(library.baseline, cand, cal.params, diagnosis.lab.k,
-                              level=GAP_LEVEL, scatter=scatter)
+                              level=diagnosis.baseline.level, scatter=scatter)
         out[name] = {"parameter": lim["parameter"], "limit": lim["limit"]}
     return out
 
@@ -1452,7 +1460,8 @@ def summary_text(result: dict) -> str:
                 if result.get("alternatives") else "")]
     where = ", ".join(f"{r} ({', '.join(names)})" for r, names in base["regions"].items()
                       if names)
-    lines.append(f"baseline misfit p = {base['p_value']:.3g} (a gap below {GAP_LEVEL:g}); gap "
+    lines.append(f"baseline misfit p = {base['p_value']:.3g} (a gap below "
+                 f"{base.get('level', GAP_LEVEL):g}); gap "
                  f"{result['gap_before']:.2f} replicate sd; significant in: "
                  f"{where or 'no region'}")
     if "fractures_used" in result:
@@ -1759,7 +1768,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
         raise ValueError(f"effects {', '.join(unknown)} are not in the emulator library; "
                          f"available: {', '.join(library.candidates)}")
     emulated = diagnose(curves, library.baseline, {n: library.candidates[n] for n in names},
-                        seed=seed, fractures=offsets, features=features)
+                        seed=seed, fractures=offsets, features=features,
+                        gap_level=library.gap_level)
     m = len(confirm_seeds(len(curves))) if dem_specimens is None else int(dem_specimens)
     top = last_packing_base(m)
     if packing_base is None:

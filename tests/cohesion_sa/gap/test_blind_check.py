@@ -231,6 +231,19 @@ def test_rescoring_at_other_levels_starts_from_the_emulated_answer():
     assert blind.at_levels(e, 0.1, None, 0.5)["verdict"] == "unexplained"
 
 
+def test_rescoring_reads_the_gap_level_the_diagnosis_ran_at():
+    """A baseline misfit p of 0.03 with a supported candidate that closes: a gap at a levelled
+    library's 5 %, none at 1 % (and records before session 36 carry no level: 1 %). Where the
+    baseline fits, the candidate still answers "explained" (supported), so the level is read
+    through the effect-free case: nothing supported."""
+    free = _result("no_gap", None, 0.03, 0.5, 0.5)
+    assert blind.emulated_answer(free, 0.05) == ("no_gap", None)
+    free["baseline"]["level"] = 0.05
+    assert blind.emulated_answer(free, 0.05) == ("unexplained", None)
+    free["baseline"]["level"] = 0.01
+    assert blind.emulated_answer(free, 0.05) == ("no_gap", None)
+
+
 def test_rescoring_applies_the_refutation_rule_also_to_older_diagnoses():
     # a diagnosis JSON from before the rule: "explained" whose DEM gap grew 1.24 -> 2.9
     old = _result("explained", "compliance", 0.001, 0.005, 0.0002)

@@ -175,3 +175,28 @@ def test_features_left_out_are_not_judged():
 def test_a_bad_feature_selection_is_named(features, message):
     with pytest.raises(ValueError, match=message):
         diagnose(lab(0), FamilyEmulator(), CANDIDATES, seed=0, features=features)
+
+
+def test_the_gap_level_decides_a_mild_misfit_and_nothing_else():
+    """A 4 % rounding in lab 1: the baseline's misfit p ~0.04 and rounding's ratio p ~0.003. At
+    the default 1 % there is no gap, and rounding alone would need the evidence level (0.001)
+    to claim one; at the levelled 5 % the gap is declared, rounding is supported at the
+    explaining level (0.01) and closes it. The level moves the decision, not the test."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL, LEVELLED_GAP_LEVEL
+
+    data = lab(1, a=0.04)
+    raw = diagnose(data, FamilyEmulator(), CANDIDATES, seed=0)
+    lev = diagnose(data, FamilyEmulator(), CANDIDATES, seed=0, gap_level=LEVELLED_GAP_LEVEL)
+    assert raw.baseline.p_value == lev.baseline.p_value
+    assert GAP_LEVEL <= raw.baseline.p_value < LEVELLED_GAP_LEVEL
+    assert raw.verdict == "no_gap" and raw.baseline.fits
+    assert not lev.baseline.fits
+    assert (lev.verdict, lev.best) == ("explained", "rounding")
+    assert raw.to_dict()["baseline"]["level"] == GAP_LEVEL
+    assert lev.to_dict()["baseline"]["level"] == LEVELLED_GAP_LEVEL
+
+
+@pytest.mark.parametrize("level", [0.0, -0.01, 0.5, float("nan"), True, "0.05"])
+def test_a_bad_gap_level_is_named(level):
+    with pytest.raises(ValueError, match=r"gap_level = .*allowed: a p-value in \(0, 0.2\]"):
+        diagnose(lab(0), FamilyEmulator(), CANDIDATES, seed=0, gap_level=level)

@@ -105,6 +105,20 @@ def test_a_level_corrected_library_says_so(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["library_level_runs"] == 100
     assert "emulators level-corrected on 100 runs a model" in result["summary"]
+    # its emulated test runs at its nominal size, so a gap is declared at 5 % (diagnose.py)
+    assert result["baseline"]["level"] == 0.05
+    assert "(a gap below 0.05)" in result["summary"]
+
+
+def test_the_gap_level_follows_the_librarys_level_correction():
+    from cohesion_sa.gap.diagnose import GAP_LEVEL, LEVELLED_GAP_LEVEL
+
+    raw = EmulatorLibrary("analytic", FamilyEmulator(), {})
+    assert raw.gap_level == GAP_LEVEL == 0.01
+    assert EmulatorLibrary("analytic", FamilyEmulator(), {}, {"level": {"runs": 0}}).gap_level \
+        == GAP_LEVEL
+    levelled = EmulatorLibrary("analytic", FamilyEmulator(), {}, {"level": {"runs": 10}})
+    assert levelled.gap_level == LEVELLED_GAP_LEVEL == 0.05
 
 
 def test_diagnose_command_judges_the_features_named(tmp_path, library, capsys):
