@@ -26,7 +26,11 @@ drop where the emulator predicts a fraction of one), by up to 0.1 (-0.19 against
 ductility at its floor on nine tenths of the level runs), whose transition's residuals move its
 mean (+0.07), the emulator's own sd there (0.15 - 0.34) is what the calibration weighs it by,
 three times that shift and more. It is opt-in (``build_library(level_runs=...)``,
-:func:`level_library`): the verdict rules were tuned on libraries without it.
+:func:`level_library`): the verdict rules were tuned on libraries without it. A levelled
+library declares the baseline's emulated gap at :data:`cohesion_sa.gap.diagnose.
+LEVELLED_GAP_LEVEL` (5 %) rather than 1 %: at its nominal size the test flags at 5 % about as
+many effect-free labs as the raw one did at 1 % (:attr:`cohesion_sa.gap.pipeline.
+EmulatorLibrary.gap_level`).
 """
 
 from __future__ import annotations
