@@ -1195,9 +1195,19 @@ def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
     refined 0.022) -- and none of the eleven imitators of a removed effect (DEM p <= 0.013,
     refined <= 0.041: one of them near the closing level, 2069 case014, residual for a
     Weibull). Few labs; a fresh-set question what it costs where an imitator's refined runs
-    come nearer."""
+    come nearer.
+
+    Where no candidate is supported at all, the top-ranked one (by likelihood ratio), as for a
+    gap only the DEM saw (:func:`detection_candidate`): a gap the emulated test declares near
+    its level leaves every candidate's ratio near its null's, so none has the support
+    (:data:`cohesion_sa.gap.diagnose.EXPLAIN_LEVEL`) even where the right one ranks first. Seen
+    on fresh set 2092 (K5) with the level-corrected library at its 5 % gap level: three such
+    labs, each with the true effect ranked first (two weak planes at evidence p 0.013 and
+    0.048, a viscosity at 0.021; docs/STATUS.md, #6 session 36)."""
     if diagnosis.verdict != "unexplained":
         return None
+    if diagnosis.candidates and not any(c.supported for c in diagnosis.candidates):
+        return diagnosis.candidates[0]
     supported = [c for c in diagnosis.candidates if c.supported and c.fit.p_value < CLOSE_LEVEL]
     return next((c for c in supported if c.fit.p_value >= GAP_LEVEL),
                 supported[0] if supported else None)
@@ -1522,10 +1532,14 @@ def summary_text(result: dict) -> str:
     if arb:  # right under the verdict: the emulated lines show the candidate short of closing
         runs = (f"(p = {arb['p_after']:.3g}, gap {arb['gap_before']:.2f} -> "
                 f"{arb['gap_after']:.2f})")
-        lines.insert(1, f"the emulators left {arb['candidate']} short of closing the gap (misfit "
-                     f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g}), so its DEM "
-                     "runs decide: they " + (f"fit the lab {runs}, nearer than the baseline's"
-                                             if arb["explains"] else f"do not {runs}"))
+        why = (f"no candidate has the evidence to be named (the top-ranked, "
+               f"{arb['candidate']}, at likelihood-ratio p = {arb['evidence_p']:.3g})"
+               if arb.get("unsupported") else
+               f"the emulators left {arb['candidate']} short of closing the gap (misfit "
+               f"p = {arb['emulated_p']:.3g}, closing at {arb['level']:g})")
+        lines.insert(1, why + ", so its DEM runs decide: they "
+                     + (f"fit the lab {runs}, nearer than the baseline's"
+                        if arb["explains"] else f"do not {runs}"))
     det = result.get("dem_detection")
     if det:  # right under the verdict: the emulated lines below show no gap
         runs = (f"the DEM runs of the calibrated baseline miss the lab (p = {det['p_before']:.3g}"
@@ -1839,6 +1853,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     drawn = conf
     if trial is not None:
         arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
+                   "unsupported": not grey.supported, "evidence_p": grey.evidence_p,
                    "gap_before": conf.gap_before, "gap_after": conf.gap_after,
                    "p_after": conf.p_after, "level": CLOSE_LEVEL,
                    "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}

@@ -681,7 +681,13 @@ def test_the_dem_arbitrates_an_unexplained_verdict_in_the_grey_band_first():
     below = [_candidate("residual", 0.002, evidence_p=0.5), _candidate("weibull", 0.0002),
              _candidate("compliance", 0.001)]
     assert arbitrated_candidate(Diagnosis("unexplained", None, base, below)).name == "weibull"
-    assert arbitrated_candidate(Diagnosis("unexplained", None, base, below[:1])) is None
+    # none supported at all: the top-ranked one (as detection_candidate for a DEM-seen gap)
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, below[:1])).name == \
+        "residual"
+    free = [_candidate("weak_plane", 0.37, evidence_p=0.013),
+            _candidate("weibull", 0.21, evidence_p=0.06)]
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, free)).name == "weak_plane"
+    assert arbitrated_candidate(Diagnosis("unexplained", None, base, [])) is None
     assert arbitrated_candidate(Diagnosis("explained", "weibull", base, ranked)) is None
     assert arbitrated_candidate(Diagnosis("no_gap", None, base, ranked)) is None
     # the band's edges: GAP_LEVEL in, CLOSE_LEVEL out (there the emulators close the gap)
@@ -765,6 +771,45 @@ def test_diagnose_lab_lets_the_dem_decide_a_candidate_in_the_grey_band(tmp_path,
     # without the DEM check nothing is arbitrated: the emulated answer stands
     result = diagnose_lab(case, lib, confirm_runs=False)
     assert result["verdict"] == "unexplained" and "dem_arbiter" not in result
+
+
+def test_the_dem_decides_the_top_ranked_candidate_of_a_gap_none_has_support_for(
+        tmp_path, library, monkeypatch):
+    """An emulated gap with no candidate supported (each ratio's p 0.5): the top-ranked
+    candidate's DEM runs go with the baseline's and decide, and the record and the summary say
+    that it was not supported."""
+    import dataclasses
+
+    import cohesion_sa.gap.pipeline as pl
+
+    real = pl.diagnose
+
+    def unsupported(*a, **k):
+        d = real(*a, **k)
+        cands = [dataclasses.replace(c, evidence_p=0.5) for c in d.candidates]
+        return dataclasses.replace(d, verdict="unexplained", best=None, candidates=cands)
+
+    monkeypatch.setattr(pl, "diagnose", unsupported)
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    curves = [np.column_stack([np.linspace(0, 2, 50), np.linspace(0, 10, 50)])] * 2
+    judged = []
+
+    def run(diagnosis, *a, **k):
+        judged.append((diagnosis.verdict, diagnosis.best))
+        return pl.Confirmation((0, 1), curves, 1.2, curves, 0.3, 0.001, 0.4)
+
+    monkeypatch.setattr(pl, "confirm", run)
+    lib = EmulatorLibrary.load(library)
+    result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False,
+                          out_dir=tmp_path / "fit")
+    top = result["candidates"][0]["name"]
+    assert judged == [("explained", top)]
+    assert result["verdict"] == "explained" and result["best"] == top
+    assert result["dem_arbiter"]["unsupported"] is True
+    assert result["dem_arbiter"]["evidence_p"] == 0.5
+    assert (f"no candidate has the evidence to be named (the top-ranked, {top}, at "
+            "likelihood-ratio p = 0.5), so its DEM runs decide: they fit the lab"
+            in result["summary"].splitlines()[1])
 
 
 @pytest.mark.parametrize("fit", [True, False])
