@@ -458,6 +458,8 @@ def _row(spec, variant, res) -> dict:
         # there at p 0.014 - 0.043 against the closing 0.05; a failed arbiter's runs leave no
         # p_after_dem, so its level could not be judged on the older sets' rows)
         "arbiter_candidate": arb.get("candidate"),
+        # the top-ranked candidate of a gap none had support for (pipeline, session 36)
+        "arbiter_unsupported": bool(arb.get("unsupported")),
         "arbiter_p_after": arb.get("p_after"),
         "arbiter_gap_before": arb.get("gap_before"),
         "arbiter_gap_after": arb.get("gap_after"),

@@ -141,6 +141,9 @@ class ModelFit:
     gap: float
     _space_names: tuple = ()
     level: float = GAP_LEVEL
+    """The gap level of :attr:`fits`: the diagnosis' own for the baseline (:func:`diagnose`'s
+    ``gap_level``); a candidate's is the default and not read (a candidate closes the gap at
+    :data:`CLOSE_LEVEL`, :attr:`CandidateResult.closes_gap`)."""
 
     @property
     def fits(self) -> bool:

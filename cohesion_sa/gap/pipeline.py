@@ -11,32 +11,30 @@ stay in the store, so a rebuild recomputes nothing.
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
 calibrated parameters and the best candidate at its own, each on the packings of
-:func:`confirm_seeds` (twice as many specimens as the lab has replicates, 6 to 24), from a
-base drawn from the lab's own data (:func:`lab_packing_base`). The gap
-before and after that the report gives are those of the DEM runs, not of the emulators. The
-DEM runs also hold a veto (:func:`dem_veto`): a gap that rests on the baseline's emulated
-misfit stands only if the DEM runs of the calibrated baseline miss the lab too
-(:data:`CONFIRM_LEVEL`), where that check had the power to see it (:data:`VETO_POWER`); a
-refutation (:func:`dem_refute`): a named effect falls when its own
-DEM runs miss the lab at the gap level and either are further from it than the baseline's or
-its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an
-arbiter (:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked
-supported candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)), or
-without one the best-ranked supported candidate below it, is decided by that candidate's DEM
-runs; and a **runoff** (:func:`dem_runoff`): an "explained"
+:func:`confirm_seeds` (twice as many specimens as the lab has replicates, 6 to 24), from a base
+drawn from the lab's own data (:func:`lab_packing_base`). The gap before and after that the report
+gives are those of the DEM runs, not of the emulators. The DEM runs also hold a veto
+(:func:`dem_veto`): a gap that rests on the baseline's emulated misfit stands only if the DEM runs
+of the calibrated baseline miss the lab too (:data:`CONFIRM_LEVEL`), where that check had the power
+to see it (:data:`VETO_POWER`); a refutation (:func:`dem_refute`): a named effect falls when its
+own DEM runs miss the lab at the gap level and either are further from it than the baseline's or
+its magnitude was calibrated against an end of its range (:func:`at_range_bound`); and an arbiter
+(:func:`arbitrated_candidate`, :func:`dem_settles`): an "unexplained" whose best-ranked supported
+candidate in the emulators' grey band (misfit p in [GAP_LEVEL, CLOSE_LEVEL)), or without one the
+best-ranked supported candidate below it (with no candidate supported at all, the top-ranked one),
+is decided by that candidate's DEM runs; and a **runoff** (:func:`dem_runoff`): an "explained"
 whose named effect the emulators cannot tell from other closing candidates (likelihood ratios
 within :data:`cohesion_sa.gap.diagnose.AMBIGUITY`) runs them too and refines each: the nearest
-whose refined runs settle the gap closing half of it is named, else the one whose first runs
-come nearest (a rival only where its runs also settle the gap, :func:`dem_settles`;
+whose refined runs settle the gap closing half of it is named, else the one whose first runs come
+nearest (a rival only where its runs also settle the gap, :func:`dem_settles`;
 :func:`runoff_winner`). Then the DEM corrects the emulators (:func:`refine`,
 :mod:`cohesion_sa.gap.refine`): an "explained" answer's two models are recalibrated with their
-emulators corrected by the check's runs at their calibrated points (conditioned on them) and
-run again on fresh packings, for the refined gap before and after; and an emulated "no gap"
-whose DEM check misses the lab is a gap only if the refined baseline's fresh runs miss it too
-(:func:`dem_detection`, :func:`dem_detected`). Last, a **shrink bar** (:func:`closes_enough`):
-an "explained" whose named effect's DEM runs close less than :data:`SHRINK_BAR` of the gap, by
-the check's runs and by the refined ones, is no explanation ("unexplained" where the gap
-stands).
+emulators corrected by the check's runs at their calibrated points (conditioned on them) and run
+again on fresh packings, for the refined gap before and after; and an emulated "no gap" whose DEM
+check misses the lab is a gap only if the refined baseline's fresh runs miss it too
+(:func:`dem_detection`, :func:`dem_detected`). Last, a **shrink bar** (:func:`closes_enough`): an
+"explained" whose named effect's DEM runs close less than :data:`SHRINK_BAR` of the gap, by the
+check's runs and by the refined ones, is no explanation ("unexplained" where the gap stands).
 
 Calibration space. A tensile curve says little about the tangential bond parameters (the paper's
 ANOVA and our sensitivity study: TS and TSL barely move F_max, energy or stiffness in tension), so
@@ -1178,7 +1176,9 @@ def calibration_at_bound(cal, space: ParameterSpace, baseline_names: Sequence[st
 def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
     """The candidate whose DEM runs decide an "unexplained" verdict, or None: the best-ranked
     supported candidate whose recalibrated emulated misfit has a p-value in [GAP_LEVEL,
-    CLOSE_LEVEL) -- no gap at the level a gap is declared, yet short of the closing level, the
+    CLOSE_LEVEL) -- no gap at the raw library's level (1 %, kept for a level-corrected library
+    too: a candidate's misfit is the best of fits with a free extra parameter, and at its 5 %
+    the band would be empty), yet short of the closing level, the
     band where a wrong effect bent far enough imitates the lab and where a right one calibrated
     through an emulator-sized error also lands (:data:`cohesion_sa.gap.diagnose.CLOSE_LEVEL`).
     The emulators cannot tell the two apart there; the candidate's full DEM runs can
@@ -1559,7 +1559,7 @@ def summary_text(result: dict) -> str:
     if look:  # after the line of the rule it reconsidered (refutation, arbiter, detection)
         runs = (f"p = {look['p_after']:.3g}, gap {look['gap_before']:.2f} -> "
                 f"{look['gap_after']:.2f}")
-        at = 2 if lines[1].startswith("the emulators") else 1
+        at = 2 if lines[1].startswith(("the emulators", "no candidate has")) else 1
         lines.insert(at, f"second look at {look['candidate']}: its first DEM runs (at the "
                      "emulators' calibration) turned it down; with it and the baseline "
                      "recalibrated, their emulators corrected by those runs, its runs on "
@@ -1798,8 +1798,9 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          "lab's own")
     seeds = check_seeds(m, packing_base)
     # an "unexplained" with a supported candidate: the best-ranked such candidate in the
-    # emulators' grey band (or, without one there, below it) has its DEM runs go with the
-    # baseline's, and they decide (arbitrated_candidate, dem_settles)
+    # emulators' grey band (or, without one there, below it; with none supported at all, the
+    # top-ranked candidate) has its DEM runs go with the baseline's, and they decide
+    # (arbitrated_candidate, dem_settles)
     grey = arbitrated_candidate(emulated) if confirm_runs else None
     trial = (None if grey is None else
              dataclasses.replace(emulated, verdict="explained", best=grey.name))

@@ -343,6 +343,10 @@ def test_a_second_look_that_overturned_a_refutation_is_kept_and_scored_both_ways
         "candidate": "weibull", "gap_before": 2.58, "gap_after": 0.61, "p_after": 0.032}})
     assert (judged["arbiter_candidate"], judged["arbiter_p_after"]) == ("weibull", 0.032)
     assert (judged["arbiter_gap_before"], judged["arbiter_gap_after"]) == (2.58, 0.61)
+    assert row["arbiter_unsupported"] is False and judged["arbiter_unsupported"] is False
+    top = blind._row(spec, "full", {**full, "dem_arbiter": {"candidate": "weibull",
+                                                            "unsupported": True}})
+    assert top["arbiter_unsupported"] is True
     rows = [row, blind._row({**spec, "name": "b", "effect": "none"}, "full",
                             {**full, "verdict": "no_gap", "best": None,
                              "first_check": {"verdict": "no_gap", "best": None}})]

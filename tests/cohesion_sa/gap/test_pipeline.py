@@ -460,6 +460,23 @@ def test_summary_puts_a_refutation_under_the_verdict():
                         "than the baseline's (gap 1.24 -> 2.90): refuted, not an explanation")
 
 
+def test_summary_puts_a_second_look_under_the_unsupported_arbiters_line():
+    from cohesion_sa.gap.pipeline import summary_text
+
+    result = {"verdict": "explained", "best": "viscosity", "alternatives": [], "gap_before": 0.5,
+              "baseline": {"p_value": 0.03, "level": 0.05, "regions": {}}, "candidates": [],
+              "dem_arbiter": {"candidate": "viscosity", "unsupported": True, "evidence_p": 0.036,
+                              "emulated_p": 0.22, "gap_before": 0.57, "gap_after": 0.67,
+                              "p_after": 0.10, "level": 0.05, "explains": False},
+              "dem_second_look": {"rule": "arbiter", "candidate": "viscosity", "seeds": [0] * 10,
+                                  "gap_before": 0.52, "gap_after": 0.40, "p_after": 0.31,
+                                  "overturns": True}}
+    lines = summary_text(result).splitlines()
+    assert lines[1].startswith("no candidate has the evidence to be named (the top-ranked, "
+                               "viscosity, at likelihood-ratio p = 0.036)")
+    assert lines[2].startswith("second look at viscosity")
+
+
 @pytest.mark.parametrize("k, m", [(1, 6), (3, 6), (5, 10), (10, 20), (12, 24), (40, 24)])
 def test_dem_check_runs_twice_the_labs_replicates_within_its_bounds(k, m):
     from cohesion_sa.gap.pipeline import CONFIRM_SPECIMENS, TRAINING_SEEDS, confirm_seeds
