@@ -675,6 +675,15 @@ def leaves_gap(verdict: str, p_after, level) -> bool:
     return bool(np.isfinite(p_after) and p_after < level)
 
 
+def baseline_fits(res: dict) -> bool:
+    """Whether a diagnosis record's baseline fits the lab at the record's own gap level (records
+    before session 36 carry none: theirs was 1 %, :data:`cohesion_sa.gap.diagnose.GAP_LEVEL`)."""
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
+
+    base = res["baseline"]
+    return bool(base["p_value"] >= base.get("level", GAP_LEVEL))
+
+
 def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     """The emulated verdict and best candidate had a candidate needed a recalibrated misfit
     p-value of at least ``fit_level`` to close the gap: the diagnosis' own decision rule
@@ -685,12 +694,11 @@ def emulated_answer(res: dict, fit_level: float) -> tuple[str, str | None]:
     answer is the one a DEM runoff started from (``dem_runoff``, :func:`cohesion_sa.gap.
     pipeline.dem_runoff`), its winner is the answer: the runoff ran on the emulators' named
     effect, before every other DEM rule."""
-    from cohesion_sa.gap.diagnose import GAP_LEVEL, decide
+    from cohesion_sa.gap.diagnose import decide
 
     ranked = [(c["name"], c["supported"], c["p_value"]) for c in res["candidates"]]
     detected = bool((res.get("dem_detection") or {}).get("detects"))
-    level = res["baseline"].get("level", GAP_LEVEL)  # records before session 36: 1 %
-    verdict, best = decide(res["baseline"]["p_value"] >= level and not detected, ranked,
+    verdict, best = decide(baseline_fits(res) and not detected, ranked,
                            fit_level)
     runoff = res.get("dem_runoff")
     if runoff and verdict == "explained" and best == runoff["emulated_best"]:
@@ -766,7 +774,6 @@ def _note_overrule(res: dict, rule: str, candidate) -> None:
 
 def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
     """:func:`at_levels` with the second look as the record has it."""
-    from cohesion_sa.gap.diagnose import GAP_LEVEL
     from cohesion_sa.gap.pipeline import (
         CONFIRM_LEVEL,
         closes_enough,
@@ -833,7 +840,7 @@ def _at_levels(res: dict, veto_level, close_level, fit_level) -> dict:
         # another candidate than the one the DEM ran: its DEM gap after is not known
         conf = {**conf, "gap_after": None, "p_after": None, "shrink": None}
         res["dem_confirmation"] = conf
-    fits = res["baseline"]["p_value"] >= res["baseline"].get("level", GAP_LEVEL)
+    fits = baseline_fits(res)
     # the named effect's own DEM runs overrule the veto (pipeline.effect_runs_overrule, session
     # 29; applied also to diagnoses made before it)
     overruled = (ev == "explained" and bool(conf) and conf.get("gap_after") is not None

@@ -120,7 +120,7 @@ def diagnose(
     names = [e.strip() for e in effects.split(",") if e.strip()] if effects else None
     if library.is_file():
         lib = EmulatorLibrary.load(library)
-        have = int(lib.meta.get("level", {}).get("runs", 0))
+        have = lib.level_runs
         if level_runs and level_runs != have:
             raise typer.BadParameter(
                 f"--level-runs {level_runs} applies to a new library, and {library} exists "

@@ -116,11 +116,17 @@ class EmulatorLibrary:
     meta: dict = field(default_factory=dict)
 
     @property
+    def level_runs(self) -> int:
+        """Runs a model the emulators were level-corrected on (:mod:`cohesion_sa.gap.level`;
+        0: not level-corrected)."""
+        return int(self.meta.get("level", {}).get("runs", 0))
+
+    @property
     def gap_level(self) -> float:
         """The level the baseline's emulated misfit is a gap at: :data:`cohesion_sa.gap.
         diagnose.LEVELLED_GAP_LEVEL` for a level-corrected library (its emulators' test at
         its nominal size), :data:`cohesion_sa.gap.diagnose.GAP_LEVEL` otherwise."""
-        return LEVELLED_GAP_LEVEL if int(self.meta.get("level", {}).get("runs", 0)) else GAP_LEVEL
+        return LEVELLED_GAP_LEVEL if self.level_runs else GAP_LEVEL
 
     def save(self, path) -> Path:
         import joblib
@@ -1206,8 +1212,9 @@ def arbitrated_candidate(diagnosis: Diagnosis) -> CandidateResult | None:
     0.048, a viscosity at 0.021; docs/STATUS.md, #6 session 36)."""
     if diagnosis.verdict != "unexplained":
         return None
-    if diagnosis.candidates and not any(c.supported for c in diagnosis.candidates):
-        return diagnosis.candidates[0]
+    top = detection_candidate(diagnosis)  # the top-ranked where none is supported
+    if top is not None:
+        return top
     supported = [c for c in diagnosis.candidates if c.supported and c.fit.p_value < CLOSE_LEVEL]
     return next((c for c in supported if c.fit.p_value >= GAP_LEVEL),
                 supported[0] if supported else None)
@@ -1944,7 +1951,7 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "packing_base": int(packing_base),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
               "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
-              "library_level_runs": int(library.meta.get("level", {}).get("runs", 0))}
+              "library_level_runs": library.level_runs}
     if runoff is not None:
         result["dem_runoff"] = runoff
         # the runoff's DEM runs told its runners apart: none is an alternative any more
