@@ -1327,6 +1327,65 @@ def baseline_label(confirmation: Confirmation, refined: Refinement | None = None
     return f"baseline DEM (gap {confirmation.gap_before:.2f})"
 
 
+def rupture_rows(diagnosis: Diagnosis, confirmation: Confirmation | None,
+                 name: str | None = None) -> list[dict]:
+    """What the overlay's rupture panel draws: one row per source of fracture offsets (mm from
+    mid-length), each ``{"label", "color", "values", "mean", "sd"}``. The lab's replicates; with
+    a DEM check, its baseline runs and (``name``, where its runs exist) the candidate's; without
+    one, the calibrated models' emulated means with the replicate sd the test judged by
+    (``values`` empty). Empty where the diagnosis did not judge where the specimens broke."""
+    if diagnosis.lab is None or FRACTURE not in diagnosis.baseline.features:
+        return []
+    j = FEATURES.index(FRACTURE)
+
+    def specimens(label, color, F):
+        v = np.asarray(F, float)[:, j]
+        v = v[np.isfinite(v)]
+        return {"label": label, "color": color, "values": v,
+                "mean": float(v.mean()) if v.size else float("nan"), "sd": float("nan")}
+
+    rows = [specimens(f"lab ({diagnosis.lab.k})", "0.35", diagnosis.lab.values)]
+    if confirmation is not None:
+        if confirmation.baseline_features is not None:
+            rows.append(specimens(f"baseline DEM ({len(confirmation.baseline_features)})",
+                                  "tab:red", confirmation.baseline_features))
+        if name and confirmation.extended_features is not None:
+            rows.append(specimens(f"+ {name} DEM ({len(confirmation.extended_features)})",
+                                  "tab:blue", confirmation.extended_features))
+        return rows
+    fits = [("baseline (emulated)", "tab:red", diagnosis.baseline)]
+    best = diagnosis.best_candidate
+    if best is not None:
+        fits.append((f"+ {best.name} (emulated)", "tab:blue", best.fit))
+    for label, color, fit in fits:
+        cal = fit.calibration
+        rows.append({"label": label, "color": color, "values": np.zeros(0),
+                     "mean": float(cal.features[j]), "sd": float(np.sqrt(cal.covariance[j, j]))})
+    return rows
+
+
+def _rupture_panel(cx, rows) -> None:
+    """The rows of :func:`rupture_rows` as a strip plot: each specimen a dot (spread over a
+    fixed vertical jitter, no random draw), its row's mean a bar; an emulated row its mean with
+    +-1 replicate sd."""
+    for y, row in enumerate(rows):
+        v = row["values"]
+        if v.size:
+            jitter = np.linspace(-0.18, 0.18, v.size) if v.size > 1 else np.zeros(1)
+            cx.scatter(v, y + jitter, s=18, color=row["color"], alpha=0.8, zorder=3)
+            cx.plot([row["mean"]] * 2, [y - 0.3, y + 0.3], color=row["color"], lw=2)
+        else:
+            cx.errorbar(row["mean"], y, xerr=row["sd"], fmt="o", color=row["color"],
+                        capsize=3, ms=5)
+    cx.set_yticks(range(len(rows)), [r["label"] for r in rows], fontsize=7)
+    cx.set_ylim(len(rows) - 0.5, -0.5)
+    ends = [float(v) for r in rows for v in (*r["values"], r["mean"] + np.nan_to_num(r["sd"]))
+            if np.isfinite(v)]
+    cx.set_xlim(0.0, 1.08 * max(ends) if ends and max(ends) > 0 else None)
+    cx.set_xlabel("rupture: distance from mid-length (mm)")
+    cx.set_title("where the specimens broke (bar: mean)", fontsize=9)
+
+
 def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmation | None,
                  library: EmulatorLibrary | None = None,
                  set_aside: tuple[str, str] | None = None,
@@ -1335,13 +1394,20 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     (``set_aside``: (candidate, why) when the DEM check set the emulators' answer aside -- its
     DEM runs are drawn dashed and labelled so; ``refined``: the DEM-refined gaps, given in the
     legend beside the check's; ``detection``: a DEM detection's refined baseline, likewise,
-    :func:`baseline_label`)."""
+    :func:`baseline_label`); and, where the diagnosis judged where the specimens broke, a third
+    panel with the lab's fracture offsets beside the models' (:func:`rupture_rows`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(1.6, 1))
+    name = diagnosis.best or (set_aside[0] if set_aside is not None else None)
+    rows = rupture_rows(diagnosis, confirmation, name)
+    if rows:
+        fig, (ax, bx, cx) = plt.subplots(1, 3, figsize=(14.5, 4.2), width_ratios=(1.6, 1, 0.8))
+        _rupture_panel(cx, rows)
+    else:
+        fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(1.6, 1))
     for i, c in enumerate(lab_curves.values()):
         ax.plot(c[:, 0], c[:, 1], color="0.55", lw=0.9, label="lab replicates" if i == 0 else None)
     best = diagnosis.best_candidate

@@ -283,3 +283,43 @@ def test_diagnose_lab_judges_only_the_features_it_is_given(tmp_path):
     fewer = diagnose_lab(csv, lib, confirm_runs=False,
                          features=[f for f in CURVE_FEATURES if f != "drops"])
     assert "left out of the judgement: drops" in fewer["summary"]
+
+
+def test_the_overlay_shows_where_the_lab_and_model_specimens_broke(tmp_path):
+    """The rupture panel's rows: the lab's offsets as recorded; with a DEM check, each model's
+    runs' offsets; without one, the calibrated models' emulated mean and the replicate sd the
+    test judged by; none where the positions were not judged."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import cohesion_sa.gap.pipeline as pl
+
+    curves, fractures = flaw_lab(11, a=0.8)
+    seen = diagnose(curves, FlawEmulator(), CANDIDATES, seed=0, fractures=fractures)
+    blind = diagnose(curves, FlawEmulator(), CANDIDATES, seed=0)
+    assert pl.rupture_rows(blind, None) == []
+    emulated = pl.rupture_rows(seen, None)
+    assert [r["label"] for r in emulated] == ["lab (5)", "baseline (emulated)",
+                                              "+ flaw (emulated)"]
+    np.testing.assert_allclose(emulated[0]["values"], list(fractures.values()))
+    j = FEATURES.index(FRACTURE)
+    cal = seen.best_candidate.calibration
+    assert emulated[2]["mean"] == pytest.approx(cal.features[j])
+    assert emulated[2]["sd"] == pytest.approx(np.sqrt(cal.covariance[j, j]))
+    F_base = np.zeros((6, len(FEATURES)))
+    F_base[:, j] = [1.0, 2.0, 3.0, np.nan, 4.0, 5.0]  # a run that recorded no rupture: left out
+    F_ext = np.zeros((6, len(FEATURES)))
+    F_ext[:, j] = 7.0
+    conf = pl.Confirmation((8, 9), [], 1.0, [], 0.1, baseline_features=F_base,
+                           extended_features=F_ext)
+    dem = pl.rupture_rows(seen, conf, "flaw")
+    assert [r["label"] for r in dem] == ["lab (5)", "baseline DEM (6)", "+ flaw DEM (6)"]
+    np.testing.assert_allclose(dem[1]["values"], [1.0, 2.0, 3.0, 4.0, 5.0])
+    assert dem[1]["mean"] == pytest.approx(3.0) and dem[2]["mean"] == pytest.approx(7.0)
+    assert [r["label"] for r in pl.rupture_rows(seen, conf)] == ["lab (5)", "baseline DEM (6)"]
+    curve = np.column_stack([GRID, family(GRID, 10.0, 15.0, 0.4)])
+    conf_c = pl.Confirmation((8, 9), [curve], 1.0, [curve], 0.1, baseline_features=F_base,
+                             extended_features=F_ext)
+    for diag, c in ((seen, conf_c), (seen, None), (blind, None)):
+        path = pl.overlay_plot(tmp_path / "o.png", curves, diag, c)
+        assert path.stat().st_size > 10_000
