@@ -80,10 +80,11 @@ def diagnose(
         help="Build the library (DEM runs, reused from the store) if it does not exist.")] = True,
     config: Annotated[str, typer.Option("--config", help="DEM configuration of a new "
                                         "library.")] = "quick",
-    level_runs: Annotated[int, typer.Option(
+    level_runs: Annotated[int | None, typer.Option(
         "--level-runs", help="With a new library: move each model's emulator to the mean of "
-        "this many runs on packings 200-299 (10 to 100; 0: no level correction; "
-        "cohesion_sa.gap.level).")] = 0,
+        "this many runs on packings 200-299 (10 to 100; 0: no level correction; default "
+        "100, the library the blind checks score; cohesion_sa.gap.level). An existing "
+        "library is used as it was built.", show_default=False)] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
@@ -96,7 +97,8 @@ def diagnose(
         "--directed", help="off | report | decide: a lab left at 'no gap' also gets a DEM test "
         "aimed at each candidate (on 20 packings: ~110 DEM runs more at K = 5), reported "
         "beside the verdict ('report') or deciding it where it sees a gap ('decide': the "
-        "candidate it points to is run and explains the gap or not).")] = "off",
+        "candidate it points to is run and explains the gap or not; the default, as the "
+        "blind checks score the diagnosis).")] = "decide",
     dem_specimens: Annotated[int | None, typer.Option(
         "--dem-specimens", help="Packings of the DEM check per model (default: twice the "
         "lab's replicates, 6 to 24).")] = None,
@@ -110,6 +112,7 @@ def diagnose(
     as_json: Annotated[bool, typer.Option("--json", help="Print the diagnosis as JSON.")] = False,
 ) -> None:
     """Where the model misses the lab curve, which effect explains it, and by how much."""
+    from cohesion_sa.gap.level import LEVEL_RUNS
     from cohesion_sa.gap.pipeline import (
         DEFAULT_CANDIDATES,
         EmulatorLibrary,
@@ -121,7 +124,7 @@ def diagnose(
     if library.is_file():
         lib = EmulatorLibrary.load(library)
         have = lib.level_runs
-        if level_runs and level_runs != have:
+        if level_runs is not None and level_runs != have:
             raise typer.BadParameter(
                 f"--level-runs {level_runs} applies to a new library, and {library} exists "
                 f"({f'level-corrected on {have} runs a model' if have else 'not level-corrected'}"
@@ -130,7 +133,8 @@ def diagnose(
     elif build:
         typer.echo(f"building the emulator library {library} (DEM runs; once)", err=True)
         lib = build_library(config, names or DEFAULT_CANDIDATES, store=library.parent,
-                            workers=workers, level_runs=level_runs)
+                            workers=workers,
+                            level_runs=LEVEL_RUNS if level_runs is None else level_runs)
         lib.save(library)
     else:
         raise FileNotFoundError(f"emulator library {library} does not exist "

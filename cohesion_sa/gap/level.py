@@ -25,8 +25,10 @@ drop where the emulator predicts a fraction of one), by up to 0.1 (-0.19 against
 -0.10 for the compliance model); and where a feature saturates (the compliance model's
 ductility at its floor on nine tenths of the level runs), whose transition's residuals move its
 mean (+0.07), the emulator's own sd there (0.15 - 0.34) is what the calibration weighs it by,
-three times that shift and more. It is opt-in (``build_library(level_runs=...)``,
-:func:`level_library`): the verdict rules were tuned on libraries without it. A levelled
+three times that shift and more. ``cohesion-sa diagnose`` builds a new library with it
+(:data:`LEVEL_RUNS` runs a model; session 37, after the blind sets 2091-2094 run both ways);
+``build_library(level_runs=...)`` and :func:`level_library` ask for it from Python, whose
+default is the bare library. A levelled
 library declares the baseline's emulated gap at :data:`cohesion_sa.gap.diagnose.
 LEVELLED_GAP_LEVEL` (5 %) rather than 1 %: at its nominal size the test flags at 5 % about as
 many effect-free labs as the raw one did at 1 % (:attr:`cohesion_sa.gap.pipeline.

@@ -239,7 +239,8 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
     """Run the training designs (reusing stored runs; ``retry_failed`` recomputes the ones
     stored as failed) and fit the emulators; with ``level_runs`` > 0 each model's emulator is
     then moved to the level of that many runs on other packings
-    (:func:`cohesion_sa.gap.level.level_library`; opt-in)."""
+    (:func:`cohesion_sa.gap.level.level_library`; ``cohesion-sa diagnose`` asks for
+    :data:`cohesion_sa.gap.level.LEVEL_RUNS` of a new library)."""
     from .level import LEVEL_PACKINGS, MIN_LEVEL_RUNS
 
     if (isinstance(level_runs, bool) or not isinstance(level_runs, int | np.integer)

@@ -86,6 +86,40 @@ def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
     assert "--level-runs 50 applies to a new library" in err and "not level-corrected" in err
 
 
+def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_path, library,
+                                                                         monkeypatch, capsys):
+    """A new library is level-corrected on 100 runs a model and a "no gap" gets the directed
+    test deciding, unless asked otherwise; an existing library is used as it was built."""
+    import cohesion_sa.gap.pipeline as pl
+
+    seen = []
+
+    def build(config, effects, **kw):
+        seen.append(("build", kw["level_runs"]))
+        return EmulatorLibrary("analytic", FamilyEmulator(),
+                               {"residual": FamilyEmulator("residual")})
+
+    def run(lab_path, lib, **kw):
+        seen.append(("diagnose", kw["directed"], lib.level_runs))
+        return {"summary": "verdict: no_gap"}
+
+    monkeypatch.setattr(pl, "build_library", build)
+    monkeypatch.setattr(pl, "diagnose_lab", run)
+    case = write_curves(tmp_path / "case.csv", lab(7))
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "new.joblib")]) == 0
+    assert seen == [("build", 100), ("diagnose", "decide", 0)]
+    assert (tmp_path / "new.joblib").is_file()
+    seen.clear()
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "none.joblib"),
+                 "--level-runs", "0", "--directed", "off"]) == 0
+    assert seen == [("build", 0), ("diagnose", "off", 0)]
+    seen.clear()
+    # the raw library of the fixture: used as it is, no level asked of it
+    assert main(["diagnose", str(case), "--library", str(library)]) == 0
+    assert seen == [("diagnose", "decide", 0)]
+    capsys.readouterr()
+
+
 @pytest.mark.parametrize("runs", [5, 101, -1, 2.5, True])
 def test_build_library_refuses_a_level_run_count_outside_its_range(runs, tmp_path):
     from cohesion_sa.gap.pipeline import build_library
