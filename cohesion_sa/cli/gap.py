@@ -84,7 +84,8 @@ def diagnose(
         "--level-runs", help="With a new library: move each model's emulator to the mean of "
         "this many runs on packings 200-299 (10 to 100; 0: no level correction; default "
         "100, the library the blind checks score; cohesion_sa.gap.level). An existing "
-        "library is used as it was built.", show_default=False)] = None,
+        "library is used as it was built (a --level-runs other than its own is refused).",
+        show_default=False)] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,

@@ -1329,30 +1329,34 @@ def baseline_label(confirmation: Confirmation, refined: Refinement | None = None
 
 
 def rupture_rows(diagnosis: Diagnosis, confirmation: Confirmation | None,
-                 name: str | None = None) -> list[dict]:
+                 name: str | None = None, why: str | None = None) -> list[dict]:
     """What the overlay's rupture panel draws: one row per source of fracture offsets (mm from
     mid-length), each ``{"label", "color", "values", "mean", "sd"}``. The lab's replicates; with
-    a DEM check, its baseline runs and (``name``, where its runs exist) the candidate's; without
-    one, the calibrated models' emulated means with the replicate sd the test judged by
-    (``values`` empty). Empty where the diagnosis did not judge where the specimens broke."""
+    a DEM check, its baseline runs and (``name``, where its runs exist; ``why``: the reason the
+    DEM set them aside, as the curve panel gives it) the candidate's; without one, the
+    calibrated models' emulated means with the replicate sd the test judged by (``values``
+    empty). A label counts the runs that recorded a rupture, "k of m" where some did not.
+    Empty where the diagnosis did not judge where the specimens broke."""
     if diagnosis.lab is None or FRACTURE not in diagnosis.baseline.features:
         return []
     j = FEATURES.index(FRACTURE)
 
-    def specimens(label, color, F):
+    def specimens(label, color, F, why=None):
         v = np.asarray(F, float)[:, j]
+        m = v.size
         v = v[np.isfinite(v)]
+        count = f"{v.size}" if v.size == m else f"{v.size} of {m}"
+        label = f"{label} ({count}{', ' + why if why else ''})"
         return {"label": label, "color": color, "values": v,
                 "mean": float(v.mean()) if v.size else float("nan"), "sd": float("nan")}
 
-    rows = [specimens(f"lab ({diagnosis.lab.k})", "0.35", diagnosis.lab.values)]
+    rows = [specimens("lab", "0.35", diagnosis.lab.values)]
     if confirmation is not None:
         if confirmation.baseline_features is not None:
-            rows.append(specimens(f"baseline DEM ({len(confirmation.baseline_features)})",
-                                  "tab:red", confirmation.baseline_features))
+            rows.append(specimens("baseline DEM", "tab:red", confirmation.baseline_features))
         if name and confirmation.extended_features is not None:
-            rows.append(specimens(f"+ {name} DEM ({len(confirmation.extended_features)})",
-                                  "tab:blue", confirmation.extended_features))
+            rows.append(specimens(f"+ {name} DEM", "tab:blue", confirmation.extended_features,
+                                  why))
         return rows
     fits = [("baseline (emulated)", "tab:red", diagnosis.baseline)]
     best = diagnosis.best_candidate
@@ -1402,8 +1406,8 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    name = diagnosis.best or (set_aside[0] if set_aside is not None else None)
-    rows = rupture_rows(diagnosis, confirmation, name)
+    name, why = ((diagnosis.best, None) if diagnosis.best or set_aside is None else set_aside)
+    rows = rupture_rows(diagnosis, confirmation, name, why)
     if rows:
         fig, (ax, bx, cx) = plt.subplots(1, 3, figsize=(14.5, 4.2), width_ratios=(1.6, 1, 0.8))
         _rupture_panel(cx, rows)
@@ -1416,8 +1420,6 @@ def overlay_plot(path, lab_curves, diagnosis: Diagnosis, confirmation: Confirmat
         label = baseline_label(confirmation, refined, detection)
         for i, c in enumerate(confirmation.baseline_curves):
             ax.plot(*c.T, color="tab:red", lw=1.1, alpha=0.8, label=label if i == 0 else None)
-        name, why = ((diagnosis.best, None) if diagnosis.best or set_aside is None
-                     else set_aside)
         for i, c in enumerate(confirmation.extended_curves or ()):
             ax.plot(*c.T, color="tab:blue", lw=1.1, alpha=0.8, ls="--" if why else "-",
                     label=f"+ {name} DEM (gap {confirmation.gap_after:.2f}"
@@ -2073,7 +2075,10 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                      (emulated.best, "no gap by the DEM") if "dem_veto" in result
                      and emulated.best else
                      (arbiter["candidate"], "misses the lab") if arbiter is not None
-                     and not arbiter["explains"] else None)
+                     and not arbiter["explains"] else
+                     (detection["candidate"], "misses the lab") if detection is not None
+                     and detection.get("candidate") and not detection.get("explains")
+                     else None)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
                                                  set_aside=set_aside, refined=refined,
                                                  detection=detection))

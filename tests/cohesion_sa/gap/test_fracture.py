@@ -313,10 +313,13 @@ def test_the_overlay_shows_where_the_lab_and_model_specimens_broke(tmp_path):
     conf = pl.Confirmation((8, 9), [], 1.0, [], 0.1, baseline_features=F_base,
                            extended_features=F_ext)
     dem = pl.rupture_rows(seen, conf, "flaw")
-    assert [r["label"] for r in dem] == ["lab (5)", "baseline DEM (6)", "+ flaw DEM (6)"]
+    assert [r["label"] for r in dem] == ["lab (5)", "baseline DEM (5 of 6)", "+ flaw DEM (6)"]
     np.testing.assert_allclose(dem[1]["values"], [1.0, 2.0, 3.0, 4.0, 5.0])
     assert dem[1]["mean"] == pytest.approx(3.0) and dem[2]["mean"] == pytest.approx(7.0)
-    assert [r["label"] for r in pl.rupture_rows(seen, conf)] == ["lab (5)", "baseline DEM (6)"]
+    assert [r["label"] for r in pl.rupture_rows(seen, conf)] == ["lab (5)",
+                                                                 "baseline DEM (5 of 6)"]
+    # runs the DEM set aside are labelled so, as in the curve panel
+    assert pl.rupture_rows(seen, conf, "flaw", "refuted")[2]["label"] == "+ flaw DEM (6, refuted)"
     curve = np.column_stack([GRID, family(GRID, 10.0, 15.0, 0.4)])
     conf_c = pl.Confirmation((8, 9), [curve], 1.0, [curve], 0.1, baseline_features=F_base,
                              extended_features=F_ext)
