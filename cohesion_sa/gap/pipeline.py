@@ -1341,12 +1341,12 @@ def rupture_rows(diagnosis: Diagnosis, confirmation: Confirmation | None,
         return []
     j = FEATURES.index(FRACTURE)
 
-    def specimens(label, color, F, why=None):
+    def specimens(label, color, F, note=None):
         v = np.asarray(F, float)[:, j]
         m = v.size
         v = v[np.isfinite(v)]
         count = f"{v.size}" if v.size == m else f"{v.size} of {m}"
-        label = f"{label} ({count}{', ' + why if why else ''})"
+        label = f"{label} ({count}{', ' + note if note else ''})"
         return {"label": label, "color": color, "values": v,
                 "mean": float(v.mean()) if v.size else float("nan"), "sd": float("nan")}
 

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cohesion_sa.gap.calibrate import PRIOR_DOF
+from cohesion_sa.gap.calibrate import _pooled_sd
 from cohesion_sa.gap.features import SD_FLOOR
 from cohesion_sa.gap.identifiability import (
     _scatter,
@@ -52,9 +52,9 @@ def yardstick(library, cand, k: int, which: str):
     s_c = _scatter(cand)
     if which == "candidate":
         return s_c, None
-    s_b = np.asarray(library.baseline.replicate_sd, float)
-    var = ((k - 1) * s_c**2 + PRIOR_DOF * s_b**2) / (k - 1 + PRIOR_DOF)
-    s = np.sqrt(np.maximum(var, SD_FLOOR**2))
+    # the lab's variance is the true model's (the candidate's) at K - 1 dof, pooled with the
+    # baseline's as the calibration pools it (cohesion_sa.gap.calibrate._pooled_sd)
+    s = _pooled_sd(s_c**2, library.baseline.replicate_sd, k, SD_FLOOR)
     s = np.where(np.isfinite(s_c), s, np.inf)
     return s, (k if which == "pooled_em" else None)
 
@@ -72,8 +72,16 @@ def main():
     import pandas as pd
 
     warnings.filterwarnings("ignore")
+    with open(HERE / "power_calibration.jsonl", "w") as out:
+        rows = score_sets(out)
+    summarise(pd.DataFrame(rows))
+
+
+def score_sets(out) -> list[dict]:
+    """One row per in-library lab of :data:`SETS` (also written to ``out``, a line each)."""
+    import pandas as pd
+
     libs, rows = {}, []
-    out = open(HERE / "power_calibration.jsonl", "w")
     for s, libpath in SETS.items():
         lib = libs.setdefault(libpath, EmulatorLibrary.load(libpath))
         d = pd.read_csv(Path(s) / "cases.csv")
@@ -91,7 +99,11 @@ def main():
             rows.append(row)
             out.write(json.dumps(row) + "\n")
             out.flush()
-    t = pd.DataFrame(rows)
+    return rows
+
+
+def summarise(t):
+    """Brier score, log loss and binned rates of each yardstick; printed and written."""
     print(f"{len(t)} in-library labs; stored power reproduced: "
           f"max |candidate - stored| = {np.abs(t.candidate - t.stored_power).max():.2e}")
     y = t.found.to_numpy(float)
