@@ -140,14 +140,28 @@ class GPFeatureEmulator:
         GP: it is predicted NaN (not emulated), its ``replicate_sd`` is NaN, and a diagnosis
         leaves it out.
         """
-        X = space.to_design(space.check_matrix(X_physical))
         F = feature_matrix([_from_zero(c) for c in curves], fractures)
-        if F.shape[0] != X.shape[0]:
-            raise ValueError(f"{X.shape[0]} points but {F.shape[0]} curves")
+        if F.shape[0] != np.atleast_2d(X_physical).shape[0]:
+            raise ValueError(f"{np.atleast_2d(X_physical).shape[0]} points but {F.shape[0]} "
+                             "curves")
+        return cls.fit_features(space, X_physical, F, random_state=random_state,
+                                n_restarts_optimizer=n_restarts_optimizer)
+
+    @classmethod
+    def fit_features(cls, space: ParameterSpace, X_physical, F, *, random_state: int = 0,
+                     n_restarts_optimizer: int = 2) -> GPFeatureEmulator:
+        """Fit on physical points ``X`` (n, d) and their features ``F`` (n, p) in
+        :data:`cohesion_sa.gap.features.FEATURES` order (NaN: undefined on that run), as
+        :meth:`fit` does from curves."""
+        X = space.to_design(space.check_matrix(X_physical))
+        F = np.atleast_2d(np.asarray(F, dtype=float))
+        if F.shape != (X.shape[0], len(FEATURES)):
+            raise ValueError(f"F has shape {F.shape}; need ({X.shape[0]}, {len(FEATURES)}): "
+                             "one row of features per run")
         gps, sds = [], []
         for j, name in enumerate(FEATURES):
             ok = np.isfinite(F[:, j])
-            if name == FRACTURE and (fractures is None or ok.sum() < 2 * space.dim):
+            if name == FRACTURE and ok.sum() < 2 * space.dim:
                 # not recorded (or on too few runs to fit): this feature is not emulated
                 gps.append(None)
                 sds.append(np.nan)
