@@ -44,7 +44,7 @@ import numpy as np
 from .. import designs
 from .emulators import _from_zero
 from .features import FEATURES, SD_FLOOR, feature_matrix
-from .pipeline import EmulatorLibrary, design_runs, model_seed_offset
+from .pipeline import EmulatorLibrary, design_runs, model_seed_offset, run_training
 
 LEVEL_PACKINGS = tuple(range(200, 300))
 """Packing seeds of the level runs (compacted into data/packings): past the emulators' training
@@ -124,41 +124,91 @@ def level_design(space, n: int, seed: int) -> designs.Design:
     return designs.lhs(space, n, seed=seed)
 
 
-def measure_level(config: str, effect: str | None, emulator, n: int = LEVEL_RUNS, *,
-                  store="runs/gap_library", seed: int = 0, run_opts=None) -> Level:
+def level_runs(config: str, effect: str | None, space, n: int = LEVEL_RUNS, *,
+               store="runs/gap_library", seed: int = 0, run_opts=None):
     """Run model ``effect`` (None: the baseline) at the ``n`` points of :func:`level_design`
-    over ``emulator``'s space, point i on packing ``LEVEL_PACKINGS[i]``, into ``store``, and
-    return ``emulator``'s level correction from them (:func:`level_of`)."""
-    design = level_design(emulator.space, n, seed + LEVEL_DESIGN_SEED
-                          + model_seed_offset(effect))
+    over ``space``, point i on packing ``LEVEL_PACKINGS[i]``, into ``store`` (reusing stored
+    runs). Returns (X, F, seeds) of the runs that finished: physical points (m, d), features
+    (m, p) and the packings the level runs were given."""
+    design = level_design(space, n, seed + LEVEL_DESIGN_SEED + model_seed_offset(effect))
     seeds = LEVEL_PACKINGS[:n]
     X, curves, fractures = design_runs(config, effect, design, seeds, store,
                                        run_opts or {"backend": "serial", "progress": False})
     if len(curves) < MIN_LEVEL_RUNS:
         raise RuntimeError(f"only {len(curves)} of {n} level runs of "
                            f"{effect or 'the baseline'} finished (need {MIN_LEVEL_RUNS})")
-    F = feature_matrix([_from_zero(c) for c in curves], fractures)
+    return X, feature_matrix([_from_zero(c) for c in curves], fractures), seeds
+
+
+def measure_level(config: str, effect: str | None, emulator, n: int = LEVEL_RUNS, *,
+                  store="runs/gap_library", seed: int = 0, run_opts=None) -> Level:
+    """``emulator``'s level correction (:func:`level_of`) from the ``n`` level runs of model
+    ``effect`` over its space (:func:`level_runs`)."""
+    X, F, seeds = level_runs(config, effect, emulator.space, n, store=store, seed=seed,
+                             run_opts=run_opts)
     return level_of(emulator, X, F, effect or "baseline", seeds)
+
+
+def refit_on_level(emulator, X_training, F_training, X_level, F_level, level: Level, *,
+                   random_state: int = 0):
+    """``emulator`` refitted on its training runs moved to the level of the level runs and on
+    the level runs themselves (the *refit*, :func:`level_library` ``refit=True``).
+
+    The constant correction of :func:`level_of` moves an emulator's mean and leaves its shape
+    as 128 runs on eight packings drew it; the level runs are a second design over the same
+    space, each on a packing of its own, and hold as much information about that shape. Here
+    the training features are moved by the correction (``level.bias``: the eight packings'
+    offset from the population, so both designs stand at one level) and every feature GP is
+    fitted again, kernel and noise included, on both designs together. The result predicts at
+    the population's level with no offset of its own; its sd keeps the correction's standard
+    error in quadrature (``level_sd``), as a levelled emulator's does: the training runs' move
+    is known to that error. Held out at the blind check's points (studies/emulator_holdout.py,
+    twenty points a candidate on four packings each), the emulators' excess error fell from
+    0.60 to 0.44 replicate sd (rms over five candidates and seven features; session 38)."""
+    from .emulators import GPFeatureEmulator, ModelEmulator
+
+    X = np.vstack([np.atleast_2d(X_training), np.atleast_2d(X_level)])
+    F = np.vstack([np.atleast_2d(F_training) + level.bias, np.atleast_2d(F_level)])
+    features = GPFeatureEmulator.fit_features(emulator.space, X, F, random_state=random_state)
+    return ModelEmulator(features, emulator.curves, np.zeros(len(FEATURES)), level.bias_sd)
 
 
 def level_library(library: EmulatorLibrary, n: int = LEVEL_RUNS, *,
                   store="runs/gap_library", seed: int | None = None,
                   workers: int | None = None, backend: str = "local",
-                  progress: bool = True) -> EmulatorLibrary:
+                  progress: bool = True, refit: bool = False) -> EmulatorLibrary:
     """A copy of ``library`` with every model's emulator level-corrected (:func:`measure_level`,
     ``n`` runs a model; a correction it had is replaced, measured against the uncorrected
-    emulator) and the corrections in ``meta["level"]``; ``seed`` defaults to the library's."""
+    emulator) and the corrections in ``meta["level"]``; ``seed`` defaults to the library's.
+    ``refit``: each emulator is then fitted again on its training runs (from ``store``) moved by
+    its correction together with its level runs (:func:`refit_on_level`), and
+    ``meta["level"]["refit"]`` says so."""
+    if not isinstance(refit, bool):
+        raise ValueError(f"refit = {refit!r}; allowed: True or False")
     seed = library.meta.get("seed", 0) if seed is None else seed
     run_opts = {"backend": backend, "workers": workers, "progress": progress}
     models = {None: library.baseline, **library.candidates}
+    training = library.meta.get("runs", {})
     levelled, meta = {}, {}
     for effect, em in models.items():
         bare = em.with_level(np.zeros(len(FEATURES)), np.zeros(len(FEATURES)))
-        lv = measure_level(library.config, effect, bare, n, store=store, seed=seed,
-                           run_opts=run_opts)
-        levelled[effect] = bare.with_level(lv.bias, lv.bias_sd)
+        X, F, seeds = level_runs(library.config, effect, bare.space, n, store=store, seed=seed,
+                                 run_opts=run_opts)
+        lv = level_of(bare, X, F, effect or "baseline", seeds)
+        if refit:
+            n_training = training.get(lv.model, {}).get("runs")
+            if not n_training:
+                raise ValueError(f"refit: the library's meta does not say how many training "
+                                 f"runs {lv.model} had; rebuild it with build_library")
+            _, Xt, curves, fractures = run_training(library.config, effect, int(n_training),
+                                                    store, seed, run_opts)
+            Ft = feature_matrix([_from_zero(c) for c in curves], fractures)
+            levelled[effect] = refit_on_level(bare, Xt, Ft, X, F, lv, random_state=seed)
+        else:
+            levelled[effect] = bare.with_level(lv.bias, lv.bias_sd)
         meta[lv.model] = {**lv.to_dict(),
                           "bias_in_sd": [round(float(z), 3) for z in lv.in_sd(em.replicate_sd)]}
     base = levelled.pop(None)
     return EmulatorLibrary(library.config, base, levelled,
-                           {**library.meta, "level": {"runs": n, "seed": seed, **meta}})
+                           {**library.meta, "level": {"runs": n, "seed": seed, "refit": refit,
+                                                      **meta}})

@@ -122,6 +122,12 @@ class EmulatorLibrary:
         return int(self.meta.get("level", {}).get("runs", 0))
 
     @property
+    def level_refit(self) -> bool:
+        """Whether the level-corrected emulators were refitted on their training and level runs
+        together (:func:`cohesion_sa.gap.level.refit_on_level`) rather than shifted."""
+        return bool(self.meta.get("level", {}).get("refit", False))
+
+    @property
     def gap_level(self) -> float:
         """The level the baseline's emulated misfit is a gap at: :data:`cohesion_sa.gap.
         diagnose.LEVELLED_GAP_LEVEL` for a level-corrected library (its emulators' test at
@@ -235,18 +241,23 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
                   store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
                   progress: bool = True, retry_failed: bool = False,
-                  level_runs: int = 0) -> EmulatorLibrary:
+                  level_runs: int = 0, level_refit: bool = False) -> EmulatorLibrary:
     """Run the training designs (reusing stored runs; ``retry_failed`` recomputes the ones
     stored as failed) and fit the emulators; with ``level_runs`` > 0 each model's emulator is
     then moved to the level of that many runs on other packings
     (:func:`cohesion_sa.gap.level.level_library`; ``cohesion-sa diagnose`` asks for
-    :data:`cohesion_sa.gap.level.LEVEL_RUNS` of a new library)."""
+    :data:`cohesion_sa.gap.level.LEVEL_RUNS` of a new library); ``level_refit`` refits each
+    emulator on its training and level runs together instead of shifting it
+    (:func:`cohesion_sa.gap.level.refit_on_level`)."""
     from .level import LEVEL_PACKINGS, MIN_LEVEL_RUNS
 
     if (isinstance(level_runs, bool) or not isinstance(level_runs, int | np.integer)
             or not (level_runs == 0 or MIN_LEVEL_RUNS <= level_runs <= len(LEVEL_PACKINGS))):
         raise ValueError(f"level_runs = {level_runs!r}; allowed: 0 (no level correction) or an "
                          f"integer from {MIN_LEVEL_RUNS} to {len(LEVEL_PACKINGS)}")
+    if not isinstance(level_refit, bool) or (level_refit and not level_runs):
+        raise ValueError(f"level_refit = {level_refit!r} with level_runs = {level_runs}; "
+                         "allowed: True or False, and True only with level runs (> 0)")
     run_opts = {"backend": backend, "workers": workers, "progress": progress,
                 "retry_failed": retry_failed}
     base, meta = _train(config, None, n_baseline, store, seed, run_opts)
@@ -258,7 +269,7 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
         from .level import level_library
 
         library = level_library(library, level_runs, store=store, seed=seed, workers=workers,
-                                backend=backend, progress=progress)
+                                backend=backend, progress=progress, refit=level_refit)
     return library
 
 
@@ -1555,7 +1566,9 @@ def summary_text(result: dict) -> str:
             "judged (fracture_offset, region rupture)" if result["fractures_used"] else
             "not judged (no fracture positions given, or the library does not emulate them)"))
     if result.get("library_level_runs"):
-        lines.append(f"emulators level-corrected on {result['library_level_runs']} runs a model "
+        how = ("refitted on their training runs and" if result.get("library_level_refit")
+               else "level-corrected on")
+        lines.append(f"emulators {how} {result['library_level_runs']} runs a model "
                      "on other packings (cohesion_sa.gap.level)")
     left_out = [f for f in CURVE_FEATURES if f not in result.get("features_used", CURVE_FEATURES)]
     if left_out:
@@ -2020,7 +2033,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
               "packing_base": int(packing_base),
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
               "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
-              "library_level_runs": library.level_runs}
+              "library_level_runs": library.level_runs,
+              "library_level_refit": library.level_refit}
     if runoff is not None:
         result["dem_runoff"] = runoff
         # the runoff's DEM runs told its runners apart: none is an alternative any more

@@ -13,6 +13,7 @@ from cohesion_sa.gap.level import (
     MIN_LEVEL_RUNS,
     level_design,
     level_of,
+    refit_on_level,
 )
 from cohesion_sa.gap.pipeline import MODEL_PACKINGS, TRAINING_SEEDS
 from cohesion_sa.space import Parameter, ParameterSpace
@@ -72,6 +73,58 @@ def test_level_of_recovers_the_training_packings_offset():
     sd0 = em.predict_features(test)[1]
     np.testing.assert_allclose(leveled.predict_features(test)[1] ** 2, sd0 ** 2 + lv.bias_sd ** 2)
     assert lv.to_dict()["packings"] == [200, 299]
+
+
+def bumpy_features(X_physical, packing_offset, rng):
+    """A smooth but curved model (a bump of amplitude 0.1 over the unit square, a different
+    phase for each feature) plus each packing's offset and specimen scatter 0.05, each feature
+    in units of :data:`UNIT` (so that every feature's noise floor stands as far below its
+    scatter as the log features' does): 48 runs of it leave a GP a fit error a second design of
+    100 runs reduces."""
+    Xd = SPACE.to_design(X_physical)
+    lo, hi = np.array(SPACE.design_bounds).T
+    u = (Xd - lo) / (hi - lo)
+    phase = np.linspace(0.0, np.pi, P)
+    mean = 0.1 * np.sin(2 * np.pi * u[:, :1] + phase) * np.cos(np.pi * u[:, 1:2])
+    noisy = mean + packing_offset + SCATTER * rng.standard_normal((Xd.shape[0], P))
+    return mean * UNIT, noisy * UNIT
+
+
+UNIT = SD_FLOOR / SD_FLOOR.min()
+"""Each feature's unit in :func:`bumpy_features`: 1 for the log features and the nonlinearity,
+25 for the drop count, 100 for the fracture offset (their floors' ratio)."""
+
+
+def test_the_refit_stands_at_the_population_level_and_fits_closer_than_the_shift():
+    """Training runs (48) all carry a shared packing offset of +0.08; 100 level runs on packings
+    of their own (offset sd 0.04). The levelled emulator (the constant shift) and the refit
+    (both designs, the training runs moved by the shift) are compared with the population mean
+    at 200 held-out points: the refit's mean error is within 0.02 of zero (three standard errors
+    of the shift, ~0.0064: the residuals' sd ~0.064 over 10), and its mean absolute error is
+    below 0.8 of the shift's (the 100 further runs of scatter 0.05 resolve the bump the 48 leave
+    rough; 0.72 with these seeds). A refit that ignored the level runs would stand at ~1.0; one
+    that did not move the training runs would keep ~0.026 of their offset (0.08 x 48 / 148)."""
+    rng = np.random.default_rng(11)
+    Xt = designs.lhs(SPACE, 48, seed=3).X
+    _, Ft = bumpy_features(Xt, 0.08, rng)
+    gps = [GPSurrogate(bounds=SPACE.design_bounds, noise=True, n_restarts_optimizer=1,
+                       random_state=0).fit(SPACE.to_design(Xt), Ft[:, j]) for j in range(P)]
+    em = ModelEmulator(GPFeatureEmulator(SPACE, gps, np.array([np.sqrt(g.noise_variance_)
+                                                                for g in gps])))
+    Xl = level_design(SPACE, 100, seed=4).X
+    _, Fl = bumpy_features(Xl, 0.04 * rng.standard_normal((100, 1)), rng)
+    lv = level_of(em, Xl, Fl)
+    shifted = em.with_level(lv.bias, lv.bias_sd)
+    refit = refit_on_level(em, Xt, Ft, Xl, Fl, lv)
+    test = designs.lhs(SPACE, 200, seed=9).X
+    truth, _ = bumpy_features(test, 0.0, rng)
+    err_shift = (shifted.predict_features(test)[0] - truth) / UNIT
+    err_refit = (refit.predict_features(test)[0] - truth) / UNIT
+    assert np.all(np.abs(err_refit.mean(axis=0)) < 0.02)
+    assert np.abs(err_refit).mean() < 0.8 * np.abs(err_shift).mean()
+    # no offset of its own; the shift's standard error kept in its sd
+    np.testing.assert_array_equal(refit.level, np.zeros(P))
+    np.testing.assert_array_equal(refit.level_sd, lv.bias_sd)
 
 
 def test_level_of_leaves_out_what_too_few_runs_define():

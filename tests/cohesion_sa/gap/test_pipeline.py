@@ -129,6 +129,29 @@ def test_build_library_refuses_a_level_run_count_outside_its_range(runs, tmp_pat
     assert not any(tmp_path.iterdir())  # refused before any run
 
 
+@pytest.mark.parametrize("refit, runs", [(True, 0), (1, 100), ("yes", 100)])
+def test_build_library_refuses_a_refit_without_level_runs_or_not_a_bool(refit, runs, tmp_path):
+    from cohesion_sa.gap.pipeline import build_library
+
+    with pytest.raises(ValueError, match=r"level_refit = .*allowed: True or False, and True "
+                                         r"only with level runs"):
+        build_library("quick", (), store=tmp_path, level_runs=runs, level_refit=refit)
+    assert not any(tmp_path.iterdir())  # refused before any run
+
+
+def test_a_refitted_library_says_so(tmp_path, capsys):
+    lib = EmulatorLibrary("analytic", FamilyEmulator(), {"residual": FamilyEmulator("residual")},
+                          {"level": {"runs": 100, "refit": True}})
+    assert lib.level_refit and lib.gap_level == 0.05
+    path = lib.save(tmp_path / "lib.joblib")
+    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
+    assert main(["diagnose", str(case), "--library", str(path), "--no-confirm",
+                 "--out", str(tmp_path / "report"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["library_level_runs"] == 100 and result["library_level_refit"] is True
+    assert "emulators refitted on their training runs and 100 runs a model" in result["summary"]
+
+
 def test_a_level_corrected_library_says_so(tmp_path, capsys):
     lib = EmulatorLibrary("analytic", FamilyEmulator(), {"residual": FamilyEmulator("residual")},
                           {"level": {"runs": 100}})
@@ -137,7 +160,7 @@ def test_a_level_corrected_library_says_so(tmp_path, capsys):
     assert main(["diagnose", str(case), "--library", str(path), "--no-confirm",
                  "--out", str(tmp_path / "report"), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert result["library_level_runs"] == 100
+    assert result["library_level_runs"] == 100 and result["library_level_refit"] is False
     assert "emulators level-corrected on 100 runs a model" in result["summary"]
     # its emulated test runs at its nominal size, so a gap is declared at 5 % (diagnose.py)
     assert result["baseline"]["level"] == 0.05
