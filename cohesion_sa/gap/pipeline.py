@@ -1815,6 +1815,30 @@ def _veto_and_refute(settled: Diagnosis, conf: Confirmation | None, library: Emu
     return power, vetoed, saturated, dem_refute(vetoed, conf, saturated)
 
 
+def set_aside_answer(result: dict, emulated, *, cleared=None, short=None, arbiter=None,
+                     detection=None) -> tuple[str, str] | None:
+    """(candidate, why) when the DEM runs set an emulated answer aside, for the overlay to
+    draw as such; None when they did not (or a decision of the directed test stands). The
+    first that applies: the refined DEM found no gap (``cleared``), the candidate's runs closed
+    too little of it (``short``), its runs refuted it, the DEM veto took the gap away, the
+    arbiter's or the detection's candidate missed the lab."""
+    if (result.get("dem_directed") or {}).get("decision"):
+        return None
+    if cleared is not None:
+        return cleared["emulated_best"], "no gap by the refined DEM"
+    if short is not None:
+        return short["emulated_best"], "closes too little of the gap"
+    if "dem_refuted" in result:
+        return result["dem_refuted"]["emulated_best"], "refuted"
+    if "dem_veto" in result and emulated.best:
+        return emulated.best, "no gap by the DEM"
+    if arbiter is not None and not arbiter["explains"]:
+        return arbiter["candidate"], "misses the lab"
+    if detection is not None and detection.get("candidate") and not detection.get("explains"):
+        return detection["candidate"], "misses the lab"
+    return None
+
+
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
                  store=None, fractures=None, use_fractures: bool = True,
@@ -2079,20 +2103,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        set_aside = (None if (aimed_record or {}).get("decision") else
-                     (cleared["emulated_best"], "no gap by the refined DEM")
-                     if cleared is not None else
-                     (short["emulated_best"], "closes too little of the gap")
-                     if short is not None else
-                     (result["dem_refuted"]["emulated_best"], "refuted")
-                     if "dem_refuted" in result else
-                     (emulated.best, "no gap by the DEM") if "dem_veto" in result
-                     and emulated.best else
-                     (arbiter["candidate"], "misses the lab") if arbiter is not None
-                     and not arbiter["explains"] else
-                     (detection["candidate"], "misses the lab") if detection is not None
-                     and detection.get("candidate") and not detection.get("explains")
-                     else None)
+        set_aside = set_aside_answer(result, emulated, cleared=cleared, short=short,
+                                     arbiter=arbiter, detection=detection)
         result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
                                                  set_aside=set_aside, refined=refined,
                                                  detection=detection))
