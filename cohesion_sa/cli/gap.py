@@ -86,6 +86,11 @@ def diagnose(
         "100, the library the blind checks score; cohesion_sa.gap.level). An existing "
         "library is used as it was built (a --level-runs other than its own is refused).",
         show_default=False)] = None,
+    level_refit: Annotated[bool | None, typer.Option(
+        "--level-refit/--no-level-refit", help="With a new level-corrected library: refit "
+        "each model's emulator on its training runs and its level runs together (default; "
+        "cohesion_sa.gap.level.refit_on_level) or only shift it to their level. An existing "
+        "library is used as it was built.", show_default=False)] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
@@ -131,11 +136,22 @@ def diagnose(
                 f"({f'level-corrected on {have} runs a model' if have else 'not level-corrected'}"
                 "): level it with studies/level_library.py, or name a new --library",
                 param_hint="--level-runs")
+        if level_refit is not None and level_refit != lib.level_refit:
+            built = ("refitted on its level runs" if lib.level_refit else
+                     "shifted to its level runs" if have else "not level-corrected")
+            raise typer.BadParameter(
+                f"--{'' if level_refit else 'no-'}level-refit applies to a new library, and "
+                f"{library} exists ({built}): level it with studies/level_library.py, or "
+                "name a new --library", param_hint="--level-refit")
     elif build:
         typer.echo(f"building the emulator library {library} (DEM runs; once)", err=True)
+        runs = LEVEL_RUNS if level_runs is None else level_runs
+        if level_refit and not runs:
+            raise typer.BadParameter("--level-refit needs level runs (--level-runs > 0)",
+                                     param_hint="--level-refit")
         lib = build_library(config, names or DEFAULT_CANDIDATES, store=library.parent,
-                            workers=workers,
-                            level_runs=LEVEL_RUNS if level_runs is None else level_runs)
+                            workers=workers, level_runs=runs,
+                            level_refit=bool(runs) and level_refit is not False)
         lib.save(library)
     else:
         raise FileNotFoundError(f"emulator library {library} does not exist "

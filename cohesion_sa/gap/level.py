@@ -33,6 +33,14 @@ library declares the baseline's emulated gap at :data:`cohesion_sa.gap.diagnose.
 LEVELLED_GAP_LEVEL` (5 %) rather than 1 %: at its nominal size the test flags at 5 % about as
 many effect-free labs as the raw one did at 1 % (:attr:`cohesion_sa.gap.pipeline.
 EmulatorLibrary.gap_level`).
+
+The **refit** (:func:`refit_on_level`, ``level_library(refit=True)``): the level runs are a
+second Latin hypercube over the same space and hold as much about the shape of each feature
+as the training runs do; the shift uses them only for one number a feature. Refitted, each
+feature GP learns from both designs (the training runs moved by the shift first), kernel and
+noise fitted again. Held out at the blind check's points it cut the candidates' emulator error
+from 0.60 to 0.44 replicate sd (session 38, docs/results/blind_check_s38); ``cohesion-sa
+diagnose`` builds a new library with it (``--no-level-refit``: the shift alone).
 """
 
 from __future__ import annotations

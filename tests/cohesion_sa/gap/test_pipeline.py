@@ -88,14 +88,15 @@ def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
 
 def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_path, library,
                                                                          monkeypatch, capsys):
-    """A new library is level-corrected on 100 runs a model and a "no gap" gets the directed
-    test deciding, unless asked otherwise; an existing library is used as it was built."""
+    """A new library is level-corrected on 100 runs a model, its emulators refitted on them,
+    and a "no gap" gets the directed test deciding, unless asked otherwise; an existing library
+    is used as it was built."""
     import cohesion_sa.gap.pipeline as pl
 
     seen = []
 
     def build(config, effects, **kw):
-        seen.append(("build", kw["level_runs"]))
+        seen.append(("build", kw["level_runs"], kw["level_refit"]))
         return EmulatorLibrary("analytic", FamilyEmulator(),
                                {"residual": FamilyEmulator("residual")})
 
@@ -107,17 +108,29 @@ def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_
     monkeypatch.setattr(pl, "diagnose_lab", run)
     case = write_curves(tmp_path / "case.csv", lab(7))
     assert main(["diagnose", str(case), "--library", str(tmp_path / "new.joblib")]) == 0
-    assert seen == [("build", 100), ("diagnose", "decide", 0)]
+    assert seen == [("build", 100, True), ("diagnose", "decide", 0)]
     assert (tmp_path / "new.joblib").is_file()
     seen.clear()
     assert main(["diagnose", str(case), "--library", str(tmp_path / "none.joblib"),
                  "--level-runs", "0", "--directed", "off"]) == 0
-    assert seen == [("build", 0), ("diagnose", "off", 0)]
+    assert seen == [("build", 0, False), ("diagnose", "off", 0)]
     seen.clear()
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "shift.joblib"),
+                 "--no-level-refit"]) == 0
+    assert seen == [("build", 100, False), ("diagnose", "decide", 0)]
+    seen.clear()
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "bad.joblib"),
+                 "--level-runs", "0", "--level-refit"]) == 2
+    assert "--level-refit needs level runs" in capsys.readouterr().err
+    assert seen == [] and not (tmp_path / "bad.joblib").exists()
     # the raw library of the fixture: used as it is, no level asked of it
     assert main(["diagnose", str(case), "--library", str(library)]) == 0
     assert seen == [("diagnose", "decide", 0)]
-    capsys.readouterr()
+    seen.clear()
+    assert main(["diagnose", str(case), "--library", str(library), "--level-refit"]) == 2
+    err = capsys.readouterr().err
+    assert "--level-refit applies to a new library" in err and "not level-corrected" in err
+    assert seen == []
 
 
 @pytest.mark.parametrize("runs", [5, 101, -1, 2.5, True])
