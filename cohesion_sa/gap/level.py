@@ -193,6 +193,10 @@ def level_library(library: EmulatorLibrary, n: int = LEVEL_RUNS, *,
     ``meta["level"]["refit"]`` says so."""
     if not isinstance(refit, bool):
         raise ValueError(f"refit = {refit!r}; allowed: True or False")
+    if library.level_refit:
+        raise ValueError("the library's emulators were refitted on their level runs, so no "
+                         "uncorrected emulator is left to measure against: level the library "
+                         "it was built from")
     seed = library.meta.get("seed", 0) if seed is None else seed
     run_opts = {"backend": backend, "workers": workers, "progress": progress}
     models = {None: library.baseline, **library.candidates}

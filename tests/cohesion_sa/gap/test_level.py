@@ -127,6 +127,18 @@ def test_the_refit_stands_at_the_population_level_and_fits_closer_than_the_shift
     np.testing.assert_array_equal(refit.level_sd, lv.bias_sd)
 
 
+def test_a_refitted_library_is_not_levelled_again():
+    from cohesion_sa.gap.level import level_library
+    from cohesion_sa.gap.pipeline import EmulatorLibrary
+
+    em = trained_on_few_packings(0.0)
+    lib = EmulatorLibrary("quick", em, {}, {"level": {"runs": 100, "refit": True}})
+    with pytest.raises(ValueError, match="refitted on their level runs"):
+        level_library(lib, 100)
+    with pytest.raises(ValueError, match="refit = 1; allowed: True or False"):
+        level_library(EmulatorLibrary("quick", em, {}), 100, refit=1)
+
+
 def test_level_of_leaves_out_what_too_few_runs_define():
     em = trained_on_few_packings(0.0)
     rng = np.random.default_rng(1)
