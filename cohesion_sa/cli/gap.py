@@ -88,9 +88,11 @@ def diagnose(
         show_default=False)] = None,
     level_refit: Annotated[bool | None, typer.Option(
         "--level-refit/--no-level-refit", help="With a new level-corrected library: refit "
-        "each model's emulator on its training runs and its level runs together (default; "
-        "cohesion_sa.gap.level.refit_on_level) or only shift it to their level. An existing "
-        "library is used as it was built.", show_default=False)] = None,
+        "each model's emulator on its training runs and its level runs together "
+        "(cohesion_sa.gap.level.refit_on_level: closer to held-out DEM runs, not better on "
+        "the blind sets) or only shift it to their level (default, the library the blind "
+        "checks score). An existing library is used as it was built.",
+        show_default=False)] = None,
     workers: Annotated[int | None, typer.Option("--workers", help="Worker processes.")] = None,
     no_confirm: Annotated[bool, typer.Option(
         "--no-confirm", help="Skip the confirming DEM runs (emulated gaps only).")] = False,
@@ -151,7 +153,7 @@ def diagnose(
                                      param_hint="--level-refit")
         lib = build_library(config, names or DEFAULT_CANDIDATES, store=library.parent,
                             workers=workers, level_runs=runs,
-                            level_refit=bool(runs) and level_refit is not False)
+                            level_refit=bool(level_refit))
         lib.save(library)
     else:
         raise FileNotFoundError(f"emulator library {library} does not exist "

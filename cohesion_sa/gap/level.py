@@ -39,8 +39,12 @@ second Latin hypercube over the same space and hold as much about the shape of e
 as the training runs do; the shift uses them only for one number a feature. Refitted, each
 feature GP learns from both designs (the training runs moved by the shift first), kernel and
 noise fitted again. Held out at the blind check's points it cut the candidates' emulator error
-from 0.60 to 0.44 replicate sd (session 38, docs/results/blind_check_s38); ``cohesion-sa
-diagnose`` builds a new library with it (``--no-level-refit``: the shift alone).
+from 0.60 to 0.44 replicate sd (session 38, docs/results/blind_check_s38). It is opt-in
+(``cohesion-sa diagnose --level-refit``): the five blind sets 2091-2095 replayed with it scored
+top-1 58/80, no false alarm 38/40, "unexplained when removed" 47/80 against the shifted
+library's 60/80, 39/40, 50/80 on the same labs -- closer emulators, no better answers (the
+check is bounded by what the labs show, session 30; the DEM rules were set against the
+shifted library's test).
 """
 
 from __future__ import annotations

@@ -88,9 +88,9 @@ def test_bad_inputs_are_one_clear_line(tmp_path, library, capsys):
 
 def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_path, library,
                                                                          monkeypatch, capsys):
-    """A new library is level-corrected on 100 runs a model, its emulators refitted on them,
-    and a "no gap" gets the directed test deciding, unless asked otherwise; an existing library
-    is used as it was built."""
+    """A new library is level-corrected on 100 runs a model (shifted, not refitted) and a "no
+    gap" gets the directed test deciding, unless asked otherwise; an existing library is used
+    as it was built."""
     import cohesion_sa.gap.pipeline as pl
 
     seen = []
@@ -108,16 +108,16 @@ def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_
     monkeypatch.setattr(pl, "diagnose_lab", run)
     case = write_curves(tmp_path / "case.csv", lab(7))
     assert main(["diagnose", str(case), "--library", str(tmp_path / "new.joblib")]) == 0
-    assert seen == [("build", 100, True), ("diagnose", "decide", 0)]
+    assert seen == [("build", 100, False), ("diagnose", "decide", 0)]
     assert (tmp_path / "new.joblib").is_file()
     seen.clear()
     assert main(["diagnose", str(case), "--library", str(tmp_path / "none.joblib"),
                  "--level-runs", "0", "--directed", "off"]) == 0
     assert seen == [("build", 0, False), ("diagnose", "off", 0)]
     seen.clear()
-    assert main(["diagnose", str(case), "--library", str(tmp_path / "shift.joblib"),
-                 "--no-level-refit"]) == 0
-    assert seen == [("build", 100, False), ("diagnose", "decide", 0)]
+    assert main(["diagnose", str(case), "--library", str(tmp_path / "refit.joblib"),
+                 "--level-refit"]) == 0
+    assert seen == [("build", 100, True), ("diagnose", "decide", 0)]
     seen.clear()
     assert main(["diagnose", str(case), "--library", str(tmp_path / "bad.joblib"),
                  "--level-runs", "0", "--level-refit"]) == 2
