@@ -171,15 +171,26 @@ def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> 
 
 
 def startup() -> dict:
+    """A second process's start: from launching it to its first step done, as the launcher
+    sees it (the child says so on stdout the moment the step returns), and the child's own
+    clock from its first import to that step. ``process_exit_s`` is the launch to the child's
+    exit, which adds the interpreter's teardown (numba's and LLVM's, ~0.5 s on this host in
+    session 38): not part of the start, and what ``process_to_first_step_s`` counted before
+    session 38."""
     code = ("import time; t=time.perf_counter(); import numpy as np; "
             "from reference_dem import make_particles, Simulation; "
             "s=Simulation(make_particles(np.array([[0,0,0],[2.1e-3,0,0]]),[1e-3,1e-3],2650)); "
-            "s.activate_bonds(0.05); s.step(1); print(time.perf_counter()-t)")
+            "s.activate_bonds(0.05); s.step(1); print(time.perf_counter()-t, flush=True)")
     t = time.perf_counter()
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
-    return {"case": "startup", "process_to_first_step_s": time.perf_counter() - t,
-            "import_to_first_step_s": float(out.stdout.strip())}
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    line = child.stdout.readline()
+    first_step = time.perf_counter() - t
+    child.stdout.close()
+    if child.wait() != 0 or not line.strip():
+        raise RuntimeError(f"the startup child failed (exit {child.returncode})")
+    return {"case": "startup", "process_to_first_step_s": first_step,
+            "import_to_first_step_s": float(line.strip()),
+            "process_exit_s": time.perf_counter() - t}
 
 
 HOST_CHILD = """
