@@ -141,9 +141,9 @@ class GPFeatureEmulator:
         leaves it out.
         """
         F = feature_matrix([_from_zero(c) for c in curves], fractures)
-        if F.shape[0] != np.atleast_2d(X_physical).shape[0]:
-            raise ValueError(f"{np.atleast_2d(X_physical).shape[0]} points but {F.shape[0]} "
-                             "curves")
+        n = np.atleast_2d(X_physical).shape[0]
+        if F.shape[0] != n:
+            raise ValueError(f"{n} points but {F.shape[0]} curves")
         return cls.fit_features(space, X_physical, F, random_state=random_state,
                                 n_restarts_optimizer=n_restarts_optimizer)
 

@@ -152,27 +152,26 @@ def test_build_library_refuses_a_refit_without_level_runs_or_not_a_bool(refit, r
     assert not any(tmp_path.iterdir())  # refused before any run
 
 
-def test_a_refitted_library_says_so(tmp_path, capsys):
+def diagnosed_with_level(level, tmp_path, capsys):
+    """The diagnose command's JSON for a residual lab, with a library of that ``level`` meta."""
     lib = EmulatorLibrary("analytic", FamilyEmulator(), {"residual": FamilyEmulator("residual")},
-                          {"level": {"runs": 100, "refit": True}})
-    assert lib.level_refit and lib.gap_level == 0.05
+                          {"level": level})
     path = lib.save(tmp_path / "lib.joblib")
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     assert main(["diagnose", str(case), "--library", str(path), "--no-confirm",
                  "--out", str(tmp_path / "report"), "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
+    return lib, json.loads(capsys.readouterr().out)
+
+
+def test_a_refitted_library_says_so(tmp_path, capsys):
+    lib, result = diagnosed_with_level({"runs": 100, "refit": True}, tmp_path, capsys)
+    assert lib.level_refit and lib.gap_level == 0.05
     assert result["library_level_runs"] == 100 and result["library_level_refit"] is True
     assert "emulators refitted on their training runs and 100 runs a model" in result["summary"]
 
 
 def test_a_level_corrected_library_says_so(tmp_path, capsys):
-    lib = EmulatorLibrary("analytic", FamilyEmulator(), {"residual": FamilyEmulator("residual")},
-                          {"level": {"runs": 100}})
-    path = lib.save(tmp_path / "lib.joblib")
-    case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
-    assert main(["diagnose", str(case), "--library", str(path), "--no-confirm",
-                 "--out", str(tmp_path / "report"), "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
+    _, result = diagnosed_with_level({"runs": 100}, tmp_path, capsys)
     assert result["library_level_runs"] == 100 and result["library_level_refit"] is False
     assert "emulators level-corrected on 100 runs a model" in result["summary"]
     # its emulated test runs at its nominal size, so a gap is declared at 5 % (diagnose.py)
