@@ -384,8 +384,8 @@ def dem_features(config: str, store=None):
     """``features_of(effect, params, seeds) -> (m, p)``: the features of DEM runs (through
     ``store`` when given: runs already there are reused)."""
     def features_of(effect, params, seeds):
+        from .dem_check import _dem_runs
         from .features import feature_matrix
-        from .pipeline import _dem_runs
 
         curves, fractures = _dem_runs(config, effect, params, seeds, store)
         return feature_matrix(curves, fractures)

@@ -56,7 +56,7 @@ import numpy as np
 from .. import designs
 from .emulators import _from_zero
 from .features import FEATURES, SD_FLOOR, feature_matrix
-from .pipeline import EmulatorLibrary, design_runs, model_seed_offset, run_training
+from .library import EmulatorLibrary, design_runs, model_seed_offset, run_training
 
 LEVEL_PACKINGS = tuple(range(200, 300))
 """Packing seeds of the level runs (compacted into data/packings): past the emulators' training

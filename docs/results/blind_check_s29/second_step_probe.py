@@ -22,11 +22,11 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cohesion_sa.gap.calibrate import calibrate  # noqa: E402
+from cohesion_sa.gap.dem_check import _dem_check  # noqa: E402
 from cohesion_sa.gap.diagnose import diagnose  # noqa: E402
 from cohesion_sa.gap.pipeline import (  # noqa: E402
     SECOND_LOOK_LEVEL,
     EmulatorLibrary,
-    _dem_check,
     dem_detected,
     refine_seeds,
 )

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cohesion_sa.cli import main
+from cohesion_sa.gap import dem_check, dem_rules, directed_dem
 from cohesion_sa.gap.pipeline import EmulatorLibrary, calibration_space, diagnose_lab
 from reference_dem.tensile.curves import write_curves
 
@@ -246,7 +247,6 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     ],
 )
 def test_dem_veto(verdict, baseline_p, dem_p, want, monkeypatch):
-    import cohesion_sa.gap.pipeline as pl
     from cohesion_sa.gap.diagnose import Diagnosis, ModelFit
     from cohesion_sa.gap.pipeline import CONFIRM_LEVEL, Confirmation, dem_veto
 
@@ -254,13 +254,13 @@ def test_dem_veto(verdict, baseline_p, dem_p, want, monkeypatch):
     d = Diagnosis(verdict, "weibull" if verdict == "explained" else None, base)
     conf = Confirmation((0, 1), [], 0.4, None, None, dem_p)
     assert conf.confirms_gap == (dem_p < CONFIRM_LEVEL)
-    monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.95)  # a check that sees the gap
+    monkeypatch.setattr(dem_rules, "veto_power", lambda *a, **k: 0.95)  # a check that sees the gap
     out = dem_veto(d, conf)
     assert out.verdict == want
     assert (out.best is None) == (want != "explained")
     assert dem_veto(d, None) is d  # no DEM runs: the emulated answer stands
     # a check too weak to have seen the emulated gap says nothing when it misses it
-    monkeypatch.setattr(pl, "veto_power", lambda *a, **k: 0.85)
+    monkeypatch.setattr(dem_rules, "veto_power", lambda *a, **k: 0.85)
     assert dem_veto(d, conf) is d
 
 
@@ -343,7 +343,7 @@ def test_summary_gives_the_dem_p_values_before_and_after():
 
 
 def test_confirmation_runs_through_a_store_are_the_direct_runs_and_are_reused(tmp_path):
-    from cohesion_sa.gap.pipeline import _dem_runs
+    from cohesion_sa.gap.dem_check import _dem_runs
 
     params = calibration_space().point({"YM": 40.0, "NS": 1e9, "NSL": 500.0})
     direct, direct_fx = _dem_runs("quick", None, params, (0, 1))
@@ -498,7 +498,7 @@ def test_overlay_cuts_off_only_a_recoil_after_the_peak():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cohesion_sa.gap.pipeline import _recoil_only_below
+    from cohesion_sa.gap.report import _recoil_only_below
 
     x = np.linspace(0, 1, 11)
     snap = np.array([0, 2, 4, 6, 8, 10, 9, -20, 0.5, np.nan, np.inf])  # recoil after the peak
@@ -581,7 +581,7 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
         curve = np.column_stack([u, family(u, 10.0, 15.0 * 1.03, 0.4, c=0.25)])
         return [curve] * len(seeds), [float("nan")] * len(seeds)
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))  # 5 replicates
     default = diagnose_lab(case, lib, confirm_runs=True)
@@ -924,7 +924,7 @@ def test_the_dem_decides_a_supported_candidate_below_the_grey_band(tmp_path, lib
 
 
 def stub_dem(seen, force):
-    """A stand-in for ``pipeline._dem_runs``: the curve ``force(effect, params, u)`` on every
+    """A stand-in for ``dem_check._dem_runs``: the curve ``force(effect, params, u)`` on every
     packing asked for, (effect, packings) of each call appended to ``seen``."""
     def runs(config, effect, params, seeds, store=None):
         seen.append((effect, tuple(seeds)))
@@ -963,9 +963,9 @@ def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
 
     seen = []
     monkeypatch.setattr(pl, "diagnose", grey)
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     if vetoed:
-        monkeypatch.setattr(pl, "vetoes", lambda *a, **k: True)
+        monkeypatch.setattr(dem_rules, "vetoes", lambda *a, **k: True)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     arb = result["dem_arbiter"]
@@ -1021,6 +1021,7 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
     refutation stands, the second look recorded with it). The first check's own answer is kept
     beside the final one."""
     import cohesion_sa.gap.pipeline as pl
+    from cohesion_sa.gap.diagnose import GAP_LEVEL
 
     from .test_diagnose import family
 
@@ -1030,13 +1031,13 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
         return 1.2 * family(u, p["k"], p["F_p"], p["soft"], c=p["c"])
 
     seen = []
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     monkeypatch.setattr(pl, "at_range_bound", lambda *a: True)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           out_dir=tmp_path / "out")
     conf, look = result["dem_confirmation"], result["dem_second_look"]
-    assert conf["p_after"] < pl.GAP_LEVEL  # the first runs refute it
+    assert conf["p_after"] < GAP_LEVEL  # the first runs refute it
     assert result["first_check"] == {"verdict": "unexplained", "best": None}
     assert look["rule"] == "refutation" and look["candidate"] == "residual"
     assert look["seeds"] == list(range(B + 10, B + 20)) and look["overturns"] is overturns
@@ -1052,7 +1053,7 @@ def test_a_refutation_by_the_first_runs_gets_a_second_look(tmp_path, library, mo
         assert "the first miss was the emulator's error" in result["summary"]
     else:
         assert result["verdict"] == "unexplained" and result["dem_refuted"]
-        assert "dem_refined" not in result and look["p_after"] < pl.GAP_LEVEL
+        assert "dem_refined" not in result and look["p_after"] < GAP_LEVEL
         assert "do not fit it either" in result["summary"]
     assert (tmp_path / "out" / "overlay.png").stat().st_size > 10_000
     plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
@@ -1067,7 +1068,6 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
     own family with 4 % more force, an error the parameters can absorb (a 4 % lower slope and
     peak), so the refined calibrations land about 4 % lower in k and F_p and their fresh runs
     (packings B+10..B+19 after the check's B..B+9) fit the lab better than the check's did."""
-    import cohesion_sa.gap.pipeline as pl
 
     from .test_diagnose import family
 
@@ -1079,7 +1079,7 @@ def test_diagnose_lab_refines_an_explained_answer_on_fresh_packings(tmp_path, li
         f = 1.04 * family(u, params["k"], params["F_p"], params["soft"], c=params.get("c", 0.0))
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, lib, confirm_runs=True, out_dir=tmp_path / "out")
@@ -1154,9 +1154,9 @@ def test_an_explained_gap_whose_refined_baseline_fits_the_lab_is_no_gap(tmp_path
             f = family(u, params["k"], params["F_p"], params["soft"], c=params.get("c", 0.0))
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     if not overrule:
-        monkeypatch.setattr(pl, "OVERRULE_SHRINK", 1.01)  # no runs close more than the gap
+        monkeypatch.setattr(dem_rules, "OVERRULE_SHRINK", 1.01)  # no runs close more than the gap
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           out_dir=tmp_path / "out")
@@ -1213,7 +1213,7 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
              else family(u, k, f_p, soft, c=0.3))
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
@@ -1269,7 +1269,7 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
 
     seen = []
     monkeypatch.setattr(pl, "diagnose", diagnose)
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
@@ -1328,7 +1328,7 @@ def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_o
         return family(u, p["k"], p["F_p"], p["soft"], **kw)
 
     seen = []
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(0))
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
     det = result["dem_detection"]
@@ -1368,7 +1368,8 @@ def test_a_dem_check_on_the_emulators_training_packings_is_refused():
     or a refinement given such seeds is an error that names them."""
     from types import SimpleNamespace
 
-    from cohesion_sa.gap.pipeline import _not_training, check_seeds, confirm
+    from cohesion_sa.gap.packings import _not_training
+    from cohesion_sa.gap.pipeline import check_seeds, confirm
 
     with pytest.raises(ValueError, match=r"seeds \[6, 7\] are training packings"):
         confirm(SimpleNamespace(lab=None), "quick", seeds=(6, 7, 8, 9))
@@ -1462,7 +1463,7 @@ def test_the_dem_runoff_names_the_tied_candidate_whose_runs_fit(tmp_path, librar
 
     seen = []
     monkeypatch.setattr(pl, "diagnose", tied)
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, force))
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     lib = EmulatorLibrary.load(library)
     result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=False)
@@ -1604,7 +1605,7 @@ def test_the_refined_runoff_names_the_runner_whose_refined_runs_fit(tmp_path, li
         return [np.column_stack([u, f])] * len(seeds), [float("nan")] * len(seeds)
 
     monkeypatch.setattr(pl, "diagnose", tied)
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
     lib = EmulatorLibrary.load(library)
     result = diagnose_lab(case, lib, confirm_runs=True, refine_runs=True)
@@ -1695,7 +1696,7 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
         tests.append(real_run(*a, **k))
         return tests[-1]
 
-    monkeypatch.setattr(pl, "_dem_runs", runs)
+    monkeypatch.setattr(dem_check, "_dem_runs", runs)
     monkeypatch.setattr(dt, "run_directed", run_directed)
     case = write_curves(tmp_path / "case.csv", lab(0))
     lib = EmulatorLibrary.load(library)
@@ -1820,9 +1821,10 @@ def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, librar
                                conf.baseline_features, runs)
 
     seen = []
-    monkeypatch.setattr(pl, "_dem_runs", stub_dem(seen, lambda e, q, u: family(
+    monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, lambda e, q, u: family(
         u, q["k"], q["F_p"], q["soft"])))
     monkeypatch.setattr(pl, "confirm", confirm)
+    monkeypatch.setattr(directed_dem, "confirm", confirm)  # the decision's own runs
     result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
                           directed="decide")
     check = tuple(result["dem_confirmation"]["seeds"])
