@@ -1843,3 +1843,36 @@ def test_the_directed_test_decides_a_no_gap_where_it_sees_a_gap(tmp_path, librar
         assert "do not account for it: unexplained" in result["summary"].splitlines()[-1]
     with pytest.raises(ValueError, match="directed"):
         diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True, directed="yes")
+
+
+def _globals_read(fn) -> set:
+    """The global names ``fn``'s code reads, its nested functions' included."""
+    names, codes = set(), [fn.__code__]
+    while codes:
+        code = codes.pop()
+        names |= set(code.co_names)
+        codes += [c for c in code.co_consts if hasattr(c, "co_names")]
+    return names
+
+
+@pytest.mark.parametrize("module, caller, stubbed", [
+    ("pipeline", "diagnose_lab", ("confirm", "diagnose", "refine", "lab_packing_base",
+                                  "directed_check", "detection_limits")),
+    ("pipeline", "_veto_and_refute", ("veto_power", "at_range_bound")),
+    ("dem_check", "_dem_check", ("_dem_runs",)),
+    ("dem_rules", "dem_veto", ("vetoes", "veto_power")),
+    ("dem_rules", "overrules", ("OVERRULE_SHRINK",)),
+    ("directed_dem", "directed_decision", ("confirm",)),
+])
+def test_the_names_the_tests_stub_are_read_where_they_are_stubbed(module, caller, stubbed):
+    """These tests stub a function (monkeypatch.setattr) in the module whose code calls it:
+    pipeline re-exports every part's names, and a stand-in set on a re-export that nothing in
+    pipeline reads would not take (the run would reach the DEM). Each stubbed name is read by
+    the caller the tests mean it for, in that module, so moving a caller to another module
+    fails here instead of running unstubbed."""
+    import importlib
+
+    mod = importlib.import_module(f"cohesion_sa.gap.{module}")
+    read = _globals_read(getattr(mod, caller))
+    assert set(stubbed) <= read, sorted(set(stubbed) - read)
+    assert all(hasattr(mod, n) for n in stubbed)
