@@ -21,12 +21,16 @@ between the first two CPUs, measured just before its timed runs (studies/cpu_rou
 two-thread speed-up on a VM follows it: docs/STATUS.md, #2 session 18; meaningful on an idle
 host only, since under load the spinning probe measures the scheduler).
 
+With ``--paired PAIRS`` a line "paired_threads_N..." per case: one simulation stepped on one
+and on two threads in turn, PAIRS pairs, the speed-up taken within each pair (ratio_per_pair,
+ratio_median: robust to the host's speed drifting between the sequential cases).
+
 With ``--host-check`` a line "host_check_N..." per case first: the one-thread case alone and
 then twice at once in two processes pinned to the two cores, timed together
 (two_process_throughput_ratio: what the second core gives work that shares nothing).
 
 Run: ``python studies/benchmark_dem.py [--cases 2000,8000,20000] [--threads 1,2] [--repeats 3]
-[--host-check]``
+[--host-check] [--paired PAIRS]``
 """
 
 from __future__ import annotations
@@ -170,6 +174,40 @@ def case(n_target: int, threads: int, steps: int, warmup: int, repeats: int) -> 
     }
 
 
+def paired_threads(n_target: int, steps: int, warmup: int, pairs: int) -> dict:
+    """The two-thread speed-up from interleaved runs of one simulation: ``pairs`` pairs of
+    ``steps`` steps, one on one thread and one on two (``Simulation.threads`` switched between
+    them; the order alternates pair by pair, 1-2 then 2-1, so a drift of the host's speed
+    within a pair falls on both sides alike), the ratio taken within each pair. On a host whose
+    CPUs change speed from one minute to the next (docs/STATUS.md, #2 session 39: 8.1-12.3 M
+    particle-steps/s on one thread within a minute) the sequential cases' two rates come from
+    different minutes; a pair's two runs are seconds apart. Before a one-thread run that
+    follows a two-thread one the second thread's spin (~0.25 s, reference_dem/__init__.py) is
+    waited out, so it does not share the CPUs with the run that does not use it."""
+    if pairs < 1 or steps < 1:
+        raise ValueError(f"pairs = {pairs!r}, steps = {steps!r}; both must be >= 1")
+    sim = build(n_target, 2)
+    sim.step(warmup)
+    sim.threads = 1
+    sim.step(warmup)  # the one-thread chunks' first steps, untimed too
+    n = sim.particles.n
+    rates = {1: [], 2: []}
+    for i in range(pairs):
+        for th in ((1, 2) if i % 2 == 0 else (2, 1)):
+            if th == 1 and sim.threads == 2:
+                time.sleep(0.5)
+            sim.threads = th
+            t0 = time.perf_counter()
+            sim.step(steps)
+            rates[th].append(n * steps / (time.perf_counter() - t0))
+    ratio = [b / a for a, b in zip(rates[1], rates[2], strict=True)]
+    return {"case": f"paired_threads_N{n_target}", "particles": n, "steps": steps,
+            "pairs": pairs, "one_thread_particle_steps_per_s": rates[1],
+            "two_thread_particle_steps_per_s": rates[2], "ratio_per_pair": ratio,
+            "ratio_median": float(np.median(ratio)), "ratio_min": float(min(ratio)),
+            "ratio_max": float(max(ratio)), "load_avg": os.getloadavg()[0]}
+
+
 def startup() -> dict:
     """A second process's start: from launching it to its first step done, as the launcher
     sees it (the child says so on stdout the moment the step returns), and the child's own
@@ -266,11 +304,16 @@ def main(argv=None):
     ap.add_argument("--host-check", action="store_true",
                     help="also run each case's one-thread benchmark alone and twice at once "
                          "in two pinned processes (host_check)")
+    ap.add_argument("--paired", type=int, default=0, metavar="PAIRS",
+                    help="also time each case's one- and two-thread runs interleaved in one "
+                         "simulation, PAIRS pairs (paired_threads)")
     args = ap.parse_args(argv)
     for n in (int(v) for v in args.cases.split(",")):
         steps = args.steps or max(100, int(4e6 / n))
         if args.host_check:
             print(json.dumps(host_check(n, steps, args.warmup, args.repeats)), flush=True)
+        if args.paired:
+            print(json.dumps(paired_threads(n, steps, args.warmup, args.paired)), flush=True)
         for th in (int(v) for v in args.threads.split(",")):
             print(json.dumps(case(n, th, steps, args.warmup, args.repeats)), flush=True)
     print(json.dumps(startup()), flush=True)
