@@ -231,12 +231,11 @@ def _refine_packings(confirmation: Confirmation, seeds) -> tuple[int, ...]:
 def refine(diagnosis: Diagnosis, confirmation: Confirmation, library: EmulatorLibrary, *,
            model_sd=None, seed: int = 0, store=None, seeds=None) -> Refinement | None:
     """For an "explained" diagnosis: the baseline and the best candidate each recalibrated
-    with its emulator corrected by its DEM check's runs at its calibrated point (conditioned
-    on them, :func:`cohesion_sa.gap.refine.corrected_emulator`), then run on ``seeds`` (None:
+    with its emulator corrected by its DEM check's runs at its calibrated point (conditioned on
+    them, :func:`cohesion_sa.gap.refine.corrected_emulator`), then run on ``seeds`` (None:
     :func:`cohesion_sa.gap.packings.refine_seeds` of the check's packings); None for any other
     verdict or a check without the candidate's runs. Both models are refined alike, so the shrink
-    compares each
-    at the point its own DEM runs favour."""
+    compares each at the point its own DEM runs favour."""
     best = diagnosis.best_candidate
     if (diagnosis.verdict != "explained" or best is None
             or confirmation.baseline_features is None

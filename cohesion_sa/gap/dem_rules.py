@@ -210,9 +210,8 @@ def dem_veto(diagnosis: Diagnosis, confirmation: Confirmation | None,
     """The diagnosis after the DEM check: a gap that rests on the baseline's emulated misfit
     becomes "no_gap" when the DEM runs of the calibrated baseline do not confirm it
     (:data:`cohesion_sa.gap.dem_check.CONFIRM_LEVEL`) though they could have (:data:`VETO_POWER`;
-    ``power`` the check's,
-    :func:`veto_power` if None), unless the named effect's own runs overrule it
-    (:func:`effect_runs_overrule`). A candidate supported while the baseline fits (strong
+    ``power`` the check's, :func:`veto_power` if None), unless the named effect's own runs overrule
+    it (:func:`effect_runs_overrule`). A candidate supported while the baseline fits (strong
     evidence, :data:`cohesion_sa.gap.diagnose.EVIDENCE_LEVEL`) is not judged by this check."""
     if confirmation is None:
         return diagnosis
@@ -324,8 +323,8 @@ def dem_refute(diagnosis: Diagnosis, confirmation: Confirmation | None,
                saturated: bool = False) -> Diagnosis:
     """The diagnosis after the refutation rule (:func:`dem_refutes`; ``saturated``: the best
     candidate is :func:`cohesion_sa.gap.dem_check.at_range_bound`): a refuted "explained" becomes
-    "unexplained" where a
-    gap stands (the baseline misses the lab, emulated or by the DEM check), else "no_gap"."""
+    "unexplained" where a gap stands (the baseline misses the lab, emulated or by the DEM check),
+    else "no_gap"."""
     if confirmation is None or not dem_refutes(diagnosis.verdict, confirmation.gap_before,
                                                confirmation.gap_after, confirmation.p_after,
                                                saturated):

@@ -92,13 +92,12 @@ def directed_decision(diagnosis: Diagnosis, confirmation: Confirmation, aimed,
                       library: EmulatorLibrary, *, seed: int = 0, store=None):
     """(diagnosis, confirmation, record) once the directed test (:func:`directed_check`) saw a
     gap the verdict had not: the candidate it points to is run at its calibrated point (the
-    emulators' calibration of it to the lab) on the check's packings beside the baseline's
-    runs (:func:`cohesion_sa.gap.dem_check.confirm`), and it explains the gap where its runs fit the
-    lab (``p_after`` >= CLOSE_LEVEL) and leave it along its direction within the two-sided 5 %
-    point (:func:`cohesion_sa.gap.directed.directed_after`): "explained" by it, else
-    "unexplained" (a gap the DEM sees that the candidate it points to does not account for).
-    The omnibus rules (:func:`cohesion_sa.gap.dem_rules.dem_settles`, the shrink bar) cannot judge
-    it: they read the
+    emulators' calibration of it to the lab) on the check's packings beside the baseline's runs
+    (:func:`cohesion_sa.gap.dem_check.confirm`), and it explains the gap where its runs fit the lab
+    (``p_after`` >= CLOSE_LEVEL) and leave it along its direction within the two-sided 5 % point
+    (:func:`cohesion_sa.gap.directed.directed_after`): "explained" by it, else "unexplained" (a gap
+    the DEM sees that the candidate it points to does not account for). The omnibus rules
+    (:func:`cohesion_sa.gap.dem_rules.dem_settles`, the shrink bar) cannot judge it: they read the
     all-features DEM gap, which is ~0 on the labs this test is for."""
     from .directed import directed_after
 

@@ -136,8 +136,7 @@ def confirm_seeds(k: int, base: int = CHECK_SEED_BASE) -> tuple[int, ...]:
 def refine_seeds(seeds, n: int | None = None) -> tuple[int, ...]:
     """Packings of the refined runs (:func:`cohesion_sa.gap.dem_check.refine`): ``n`` of them (None:
     as many as ``seeds``, the DEM check's), numbered on from the highest of ``seeds``, so that none
-    is one
-    the bias was measured on."""
+    is one the bias was measured on."""
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("refine_seeds: no packings given to number on from")

@@ -1,12 +1,7 @@
 """The diagnosis with the DEM: an emulator library trained on DEM runs, and its confirmation.
 
-:func:`cohesion_sa.gap.library.build_library` runs, for the baseline and for each candidate effect,
-a Latin hypercube of DEM tensile tests over the calibration space (extended by the effect's
-magnitude) into the run store, point i on packing ``TRAINING_SEEDS[i % 8]``, and fits per model a
-feature emulator (:class:`cohesion_sa.gap.emulators.GPFeatureEmulator`: what the diagnosis judges)
-and a curve emulator (:class:`cohesion_sa.gap.emulators.SurrogateEmulator`: what the overlay draws
-when no DEM confirmation is run). The library is saved once and reused for every lab file; its runs
-stay in the store, so a rebuild recomputes nothing.
+The library (:func:`cohesion_sa.gap.library.build_library`, its module says how it is trained)
+is built once and reused for every lab file.
 
 :func:`diagnose_lab` reads a lab file, calls :func:`cohesion_sa.gap.diagnose.diagnose` with the
 library's emulators, then **confirms** the answer with full DEM runs: the baseline at its
@@ -244,8 +239,7 @@ __all__ = [
 
 def _veto_and_refute(settled: Diagnosis, conf: Confirmation | None, library: EmulatorLibrary):
     """(the check's power, the diagnosis after :func:`cohesion_sa.gap.dem_rules.dem_veto`, whether
-    its best candidate is
-    :func:`cohesion_sa.gap.dem_check.at_range_bound`, the diagnosis after
+    its best candidate is :func:`cohesion_sa.gap.dem_check.at_range_bound`, the diagnosis after
     :func:`cohesion_sa.gap.dem_rules.dem_refute` as well)."""
     power = veto_power(settled, conf) if conf is not None else None
     vetoed = dem_veto(settled, conf, power)

@@ -111,15 +111,14 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
                model_sd=None, seed: int = 0, store=None,
                library: EmulatorLibrary | None = None):
     """Where the emulators cannot tell the named effect from others (:func:`runoff_rivals`),
-    their DEM runs decide: each rival runs at its own calibrated point on the check's packings
-    (the named one's and the baseline's runs are the check's). With the ``library`` given
-    (the refined runoff, session 29) every runner is then refined as
-    :func:`cohesion_sa.gap.dem_check.refine` refines a named effect -- its emulator corrected by its
-    check runs, recalibrated, run on the refined packings beside the one refined baseline -- and a
-    runner whose refined runs settle the gap and close at least :data:`RUNOFF_REFINED_SHRINK` of it
-    takes the name, the nearest such one; without one (or without the library) the check's first
-    runs decide: a rival takes the
-    name only where its runs also settle the gap by the arbiter's rule
+    their DEM runs decide: each rival runs at its own calibrated point on the check's packings (the
+    named one's and the baseline's runs are the check's). With the ``library`` given (the refined
+    runoff, session 29) every runner is then refined as :func:`cohesion_sa.gap.dem_check.refine`
+    refines a named effect -- its emulator corrected by its check runs, recalibrated, run on the
+    refined packings beside the one refined baseline -- and a runner whose refined runs settle the
+    gap and close at least :data:`RUNOFF_REFINED_SHRINK` of it takes the name, the nearest such one;
+    without one (or without the library) the check's first runs decide: a rival takes the name only
+    where its runs also settle the gap by the arbiter's rule
     (:func:`cohesion_sa.gap.dem_rules.dem_settles`: they fit the lab at the closing level and are
     nearer to it than the baseline's) and come nearest; otherwise the named one stays, for the DEM
     rules that follow to judge (:func:`runoff_winner`). The likelihood ratios of near-tied
@@ -128,17 +127,16 @@ def dem_runoff(diagnosis: Diagnosis, confirmation: Confirmation, config: str, *,
     in-library labs of blind sets 2059 - 2063 with such a tie, the true effect's runs were the
     nearer every time, three of them behind a wrong name, two of those three fitting the lab (p
     0.75, 0.09); where the true effect was left out, once an imitator's runs were the nearer at p
-    0.029, short of settling, and the lab stayed "unexplained" (docs/STATUS.md, #6 session
-    26). The first runs alone lost right answers where the right effect's emulator was off at
-    its point (three weak planes in fourteen runoffs, :data:`RUNOFF_REFINED_SHRINK`).
+    0.029, short of settling, and the lab stayed "unexplained" (docs/STATUS.md, #6 session 26). The
+    first runs alone lost right answers where the right effect's emulator was off at its point
+    (three weak planes in fourteen runoffs, :data:`RUNOFF_REFINED_SHRINK`).
 
-    Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there
-    is no rival, else with the winner named and the confirmation's "after" its runs; ``record``
-    lists every runner's DEM gap after and p (``runs``, with the refined figures where
-    refined), the ``emulated_best``, the ``winner``, ``decided_by`` ("refined" or "check") and
-    the refined baseline's gap and p; the winner's :class:`cohesion_sa.gap.dem_check.Refinement`
-    (not serialised) is
-    ``record["refinements"][winner]`` for the later rules to reuse."""
+    Returns ``(diagnosis, confirmation, record)``: unchanged with ``record`` None where there is no
+    rival, else with the winner named and the confirmation's "after" its runs; ``record`` lists
+    every runner's DEM gap after and p (``runs``, with the refined figures where refined), the
+    ``emulated_best``, the ``winner``, ``decided_by`` ("refined" or "check") and the refined
+    baseline's gap and p; the winner's :class:`cohesion_sa.gap.dem_check.Refinement` (not
+    serialised) is ``record["refinements"][winner]`` for the later rules to reuse."""
     rivals = runoff_rivals(diagnosis)
     if confirmation is None or not rivals or confirmation.gap_after is None:
         return diagnosis, confirmation, None
