@@ -305,7 +305,7 @@ def checked_as_now(res: dict, curves) -> bool:
 
 
 def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
-              directed="off"):
+              directed="decide"):
     """One diagnosis with DEM confirmation: ``variant`` "full" (all candidates) or "removed"
     (the true effect left out of the library); ``use_fractures``: with the specimens'
     fracture positions (the case's ``.fractures.csv``) or from the curves alone; ``directed``:
@@ -1057,7 +1057,8 @@ def rescore(out_dirs) -> dict:
     return out
 
 
-def main(argv=None) -> dict:
+def parser() -> argparse.ArgumentParser:
+    """The command line of :func:`main`."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=18)
     ap.add_argument("--seed", type=int, default=2026)
@@ -1076,9 +1077,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--library", default=None,
                     help="emulator library (default runs/gap_library/library_CONFIG.joblib; "
                          "built from DEM runs if missing)")
-    ap.add_argument("--directed", choices=("off", "report", "decide"), default="off",
+    ap.add_argument("--directed", choices=("off", "report", "decide"), default="decide",
                     help="a 'no gap' also gets the DEM test aimed at each candidate: reported "
-                         "(directed_* columns of cases.csv) or deciding the verdict")
+                         "(directed_* columns of cases.csv) or deciding the verdict (the "
+                         "default, as cohesion-sa diagnose runs it); off: neither")
     ap.add_argument("--fractures", choices=("use", "ignore"), default="use",
                     help="diagnose with the specimens' fracture positions (default) or from "
                          "the curves alone")
@@ -1092,7 +1094,11 @@ def main(argv=None) -> dict:
                          "before session 26)")
     ap.add_argument("--rescore", nargs="+", metavar="OUT", default=None,
                     help="score finished checks again under the current rules, then exit")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> dict:
+    args = parser().parse_args(argv)
     if args.rescore:
         res = rescore(args.rescore)
         print(json.dumps(res, indent=1, default=float))

@@ -200,15 +200,19 @@ def build_library(config: str = "quick", effects: Sequence[str] = DEFAULT_CANDID
                   store="runs/gap_library",
                   seed: int = 0, workers: int | None = None, backend: str = "local",
                   progress: bool = True, retry_failed: bool = False,
-                  level_runs: int = 0, level_refit: bool = False) -> EmulatorLibrary:
+                  level_runs: int | None = None,
+                  level_refit: bool = False) -> EmulatorLibrary:
     """Run the training designs (reusing stored runs; ``retry_failed`` recomputes the ones
-    stored as failed) and fit the emulators; with ``level_runs`` > 0 each model's emulator is
-    then moved to the level of that many runs on other packings
-    (:func:`cohesion_sa.gap.level.level_library`; ``cohesion-sa diagnose`` asks for
-    :data:`cohesion_sa.gap.level.LEVEL_RUNS` of a new library); ``level_refit`` refits each
-    emulator on its training and level runs together instead of shifting it
+    stored as failed) and fit the emulators; then each model's emulator is moved to the level
+    of ``level_runs`` runs on other packings (:func:`cohesion_sa.gap.level.level_library`;
+    None: :data:`cohesion_sa.gap.level.LEVEL_RUNS`, the library ``cohesion-sa diagnose`` builds
+    and the blind checks score; 0: no level correction, the raw library); ``level_refit``
+    refits each emulator on its training and level runs together instead of shifting it
     (:func:`cohesion_sa.gap.level.refit_on_level`)."""
-    from .level import LEVEL_PACKINGS, MIN_LEVEL_RUNS
+    from .level import LEVEL_PACKINGS, LEVEL_RUNS, MIN_LEVEL_RUNS
+
+    if level_runs is None:
+        level_runs = LEVEL_RUNS
 
     if (isinstance(level_runs, bool) or not isinstance(level_runs, int | np.integer)
             or not (level_runs == 0 or MIN_LEVEL_RUNS <= level_runs <= len(LEVEL_PACKINGS))):

@@ -249,12 +249,336 @@ def _veto_and_refute(settled: Diagnosis, conf: Confirmation | None, library: Emu
     return power, vetoed, saturated, dem_refute(vetoed, conf, saturated)
 
 
+@dataclasses.dataclass(frozen=True)
+class _LabCheck:
+    """What every stage of :func:`diagnose_lab` reads and none changes: the lab, the library,
+    the candidates tried and where and how the DEM runs go."""
+
+    lab_path: object
+    curves: list
+    library: EmulatorLibrary
+    names: list
+    packing_base: int
+    seeds: tuple
+    seed: int
+    store: object
+    refine_runs: bool
+    directed: str
+
+    @property
+    def model_sd(self):
+        return self.library.baseline.replicate_sd
+
+    @property
+    def refine_kw(self) -> dict:
+        return {"model_sd": self.model_sd, "seed": self.seed, "store": self.store}
+
+    def confirm(self, dx: Diagnosis) -> Confirmation:
+        """The DEM check of ``dx`` (the baseline's and its best candidate's runs) on the lab's
+        check packings."""
+        return confirm(dx, self.library.config, seeds=self.seeds, model_sd=self.model_sd,
+                       seed=self.seed, store=self.store)
+
+
+@dataclasses.dataclass
+class _Rulings:
+    """The answer as the DEM rules of :func:`diagnose_lab` hand it on, stage to stage, with each
+    rule's record.
+
+    ``emulated`` is the emulators' diagnosis (after a runoff, its winner named); ``settled`` the
+    answer the rules so far give; ``first`` what the check's first runs alone decide; ``second``
+    the refinement whose fresh runs overturned a "no" of theirs (the second look,
+    :func:`cohesion_sa.gap.dem_rules.second_look_refutes`) and ``look`` the last second look
+    taken (rule, candidate, refinement); ``conf`` the check the record gives and ``drawn`` the
+    one the overlay draws; ``final`` the answer after every rule."""
+
+    emulated: Diagnosis
+    grey: object = None  # the arbiter's candidate (arbitrated_candidate)
+    trial: Diagnosis | None = None  # the emulated answer with the arbiter's candidate named
+    conf: Confirmation | None = None
+    drawn: Confirmation | None = None
+    runoff: dict | None = None
+    runoff_refined: Refinement | None = None
+    detection: dict | None = None
+    refined_seeds: tuple | None = None
+    arbiter: dict | None = None
+    settled: Diagnosis | None = None
+    first: Diagnosis | None = None
+    second: Refinement | None = None
+    look: tuple | None = None
+    power: float | None = None
+    vetoed: Diagnosis | None = None
+    saturated: bool = False
+    final: Diagnosis | None = None
+    first_final: Diagnosis | None = None
+    refined: Refinement | None = None
+    refuted: bool = False
+    cleared: dict | None = None
+    overrule: dict | None = None
+    short: dict | None = None
+    limits: dict | None = None
+    aimed_record: dict | None = None
+
+
+def _first_runs(lab: _LabCheck, r: _Rulings) -> None:
+    """The DEM check's first runs. An "unexplained" with a supported candidate: the best-ranked
+    such candidate in the emulators' grey band (or, without one there, below it; with none
+    supported at all, the top-ranked candidate) has its DEM runs go with the baseline's, and
+    they decide (:func:`cohesion_sa.gap.dem_rules.arbitrated_candidate`, :func:`_arbiter`)."""
+    r.grey = arbitrated_candidate(r.emulated)
+    if r.grey is not None:
+        r.trial = dataclasses.replace(r.emulated, verdict="explained", best=r.grey.name)
+    r.conf = lab.confirm(r.trial if r.trial is not None else r.emulated)
+
+
+def _runoff(lab: _LabCheck, r: _Rulings) -> None:
+    """An "explained" the emulators cannot tell from other closing candidates: their DEM runs
+    decide which is named (:func:`cohesion_sa.gap.runoff.dem_runoff`); every rule after judges
+    the winner, whose refinement, run in the runoff, is the one the later rules read."""
+    if r.conf is not None and r.trial is None:
+        r.emulated, r.conf, r.runoff = dem_runoff(
+            r.emulated, r.conf, lab.library.config, seed=lab.seed, store=lab.store,
+            model_sd=lab.model_sd, library=lab.library if lab.refine_runs else None)
+        if r.runoff is not None:
+            r.runoff_refined = r.runoff.pop("refinements", {}).get(r.runoff["winner"])
+    r.settled = r.first = r.emulated
+
+
+def _detection(lab: _LabCheck, r: _Rulings) -> None:
+    """An emulated "no gap" whose DEM check misses the lab is a gap only if the refined
+    baseline's fresh runs miss it too (:func:`cohesion_sa.gap.dem_rules.dem_detection`); the
+    gap's candidate (with none supported, the top-ranked one) then has its DEM runs join the
+    check and decide, as the arbiter's do, with a second look where they say no."""
+    if r.conf is None or not lab.refine_runs or r.trial is not None:
+        return
+    det = r.detection = dem_detection(r.emulated, r.conf, lab.library, **lab.refine_kw)
+    if det is None or not det["detects"]:
+        return
+    r.settled = r.first = dem_detected(r.emulated)
+    # the refined baseline's runs decided that the gap stands: a shrink measured on them
+    # would start from runs kept because they missed, so refine() takes a third block
+    r.refined_seeds = refine_seeds(tuple(r.conf.seeds) + tuple(det["seeds"]), len(r.conf.seeds))
+    top = detection_candidate(r.settled)
+    if top is not None:
+        # no candidate supported: the top-ranked one's DEM runs are tried all the same
+        r.settled = r.first = dataclasses.replace(r.settled, verdict="explained", best=top.name)
+        det["unsupported"] = True
+    if r.settled.best is None:
+        return
+    # the baseline's runs come from the store, or are run again without one
+    r.conf = lab.confirm(r.settled)
+    det.update(candidate=r.settled.best,
+               explains=dem_settles(r.conf.gap_before, r.conf.gap_after, r.conf.p_after))
+    if det["explains"]:
+        return
+    r.first = dataclasses.replace(r.settled, verdict="unexplained", best=None)
+    r.look = ("detection", r.settled.best, refine(r.settled, r.conf, lab.library,
+                                                  seeds=r.refined_seeds, **lab.refine_kw))
+    if _settles(r.look[2]):
+        r.second = r.look[2]
+    else:
+        r.settled = r.first
+
+
+def _arbiter(lab: _LabCheck, r: _Rulings) -> None:
+    """The arbiter's candidate's DEM runs decide its "unexplained"
+    (:func:`cohesion_sa.gap.dem_rules.dem_settles`), with a second look where they say no and
+    the veto would not take the gap away whatever they showed; where the answer stays
+    "unexplained" the record has no gap after (the overlay draws the runs dashed)."""
+    r.drawn = r.conf  # the overlay draws the runs as they ran
+    if r.trial is None:
+        return
+    conf, grey = r.conf, r.grey
+    r.arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
+                 "unsupported": not grey.supported, "evidence_p": grey.evidence_p,
+                 "gap_before": conf.gap_before, "gap_after": conf.gap_after,
+                 "p_after": conf.p_after, "level": CLOSE_LEVEL,
+                 "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}
+    if r.arbiter["explains"]:
+        r.settled = r.first = r.trial
+        return
+    if lab.refine_runs and dem_veto(r.trial, conf) is r.trial:
+        r.look = ("arbiter", grey.name, refine(r.trial, conf, lab.library, **lab.refine_kw))
+        if _settles(r.look[2]):
+            r.settled, r.second = r.trial, r.look[2]
+    if r.second is None:
+        r.conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
+                                     p_after=float("nan"), extended_features=None)
+
+
+def _refined(lab: _LabCheck, r: _Rulings, dx: Diagnosis, seeds=None) -> Refinement | None:
+    """``dx``'s refinement (:func:`cohesion_sa.gap.dem_check.refine`): the runoff's, where it
+    ran one for the same winner on the default packings."""
+    if (r.runoff_refined is not None and seeds is None and dx.verdict == "explained"
+            and dx.best == r.runoff["winner"]):
+        return r.runoff_refined
+    return refine(dx, r.conf, lab.library, seeds=seeds, **lab.refine_kw)
+
+
+def _veto_refutation_second_look(lab: _LabCheck, r: _Rulings) -> None:
+    """The veto and the refutation on the check's runs
+    (:func:`cohesion_sa.gap.dem_rules.dem_veto`, :func:`cohesion_sa.gap.dem_rules.dem_refute`);
+    a refutation by the first runs is decided by the refined runs (the second look,
+    :func:`cohesion_sa.gap.dem_rules.second_look_refutes`), and refined runs that settled the
+    arbiter's or the detection's "no" stand against it. Then the answer's refinement."""
+    r.power, r.vetoed, r.saturated, d = _veto_and_refute(r.settled, r.conf, lab.library)
+    r.first_final = (d if r.first is r.settled
+                     else _veto_and_refute(r.first, r.conf, lab.library)[3])
+    if d is not r.vetoed and r.second is not None:
+        d = r.vetoed
+    elif d is not r.vetoed and lab.refine_runs:
+        r.look = ("refutation", r.vetoed.best, _refined(lab, r, r.vetoed, r.refined_seeds))
+        if r.look[2] is not None and not second_look_refutes(r.look[2]):
+            d, r.second = r.vetoed, r.look[2]
+    if r.second is not None and d.verdict != "explained":
+        r.second = None  # vetoed after the arbiter's or the detection's second look
+    r.refined = (r.second if r.second is not None else
+                 _refined(lab, r, d, r.refined_seeds)
+                 if r.conf is not None and lab.refine_runs else None)
+    r.refuted = d is not r.vetoed
+    r.final = d
+
+
+def _clearance_and_overrule(lab: _LabCheck, r: _Rulings) -> None:
+    """The refined clearance (:func:`cohesion_sa.gap.dem_rules.refined_clearance`: the refined
+    baseline fits, so no gap) and the rules the named effect's own DEM runs overrule
+    (:func:`cohesion_sa.gap.dem_rules.effect_runs_overrule`: the veto, the clearance, or both)."""
+    conf, cleared = r.conf, refined_clearance(r.final, r.refined, r.detection, r.conf)
+    overrule = {"rules": [], "candidate": r.final.best}
+    if conf is not None and veto_overruled(r.settled, conf, r.power):
+        overrule.update(p_before=conf.p_before, level=CONFIRM_LEVEL, power=r.power)
+        overrule["rules"].append("veto")
+    if cleared is not None and cleared["overruled"]:
+        overrule.update(p_before_refined=cleared["p_before_refined"],
+                        gap_before_refined=cleared["gap_before_refined"],
+                        level_refined=cleared["level"])
+        overrule["rules"].append("refined clearance")
+        cleared = None
+    if overrule["rules"]:
+        overrule.update(rule=" and ".join(overrule["rules"]), gap_before=conf.gap_before,
+                        gap_after=conf.gap_after, p_after=conf.p_after, shrink=conf.shrink,
+                        bar=OVERRULE_SHRINK)
+        r.overrule = overrule
+    r.cleared = cleared
+    if cleared is not None:
+        r.final = dataclasses.replace(r.final, verdict="no_gap", best=None)
+
+
+def _shrink_bar(lab: _LabCheck, r: _Rulings) -> None:
+    """An effect whose DEM runs close less than :data:`cohesion_sa.gap.dem_rules.SHRINK_BAR` of
+    the gap, first or refined, is no explanation of it
+    (:func:`cohesion_sa.gap.dem_rules.closes_enough`)."""
+    d, conf = r.final, r.conf
+    refined_shrink = None if r.refined is None else r.refined.shrink
+    if (d.verdict == "explained" and conf is not None and conf.gap_after is not None
+            and not closes_enough(conf.shrink, refined_shrink)):
+        r.short = {"emulated_best": d.best, "shrink": conf.shrink,
+                   "shrink_refined": refined_shrink, "bar": SHRINK_BAR}
+        r.final = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
+                                                                             conf.p_before))
+
+
+def _directed(lab: _LabCheck, r: _Rulings) -> None:
+    """What a "no gap" rules out, measured once (:func:`cohesion_sa.gap.directed_dem.
+    detection_limits`): the directed test's shares and the record's; with ``directed`` the DEM
+    test aimed at each candidate (:func:`cohesion_sa.gap.directed_dem.directed_check`), and with
+    "decide" the candidate it points to decides (:func:`cohesion_sa.gap.directed_dem.
+    directed_decision`; the record's confirmation becomes the decision's runs, the one the
+    verdict's rules read kept with the decision, which a rescoring re-reads the rules on)."""
+    d = r.final
+    r.limits = detection_limits(d, lab.library, lab.names) if d.verdict == "no_gap" else None
+    if lab.directed == "off" or r.limits is None:
+        return
+    aimed = directed_check(d, r.conf, lab.library, lab.names, lab.store, limits=r.limits)
+    if aimed is None:
+        return
+    r.aimed_record = aimed.to_dict()
+    if len(aimed.seeds) > len(r.conf.seeds):
+        # what the check's packings alone would have said (session 30's test), for the record
+        from .directed import first_block
+
+        r.aimed_record["check_block"] = first_block(aimed, _judged_lab(d), len(r.conf.seeds))
+    if aimed.seen and lab.directed == "decide":
+        before = r.conf.to_dict()
+        r.final, r.conf, r.aimed_record["decision"] = directed_decision(
+            d, r.conf, aimed, lab.library, seed=lab.seed, store=lab.store)
+        r.aimed_record["decision"]["confirmation_before"] = before
+        r.drawn = r.conf
+
+
+def _record(lab: _LabCheck, r: _Rulings) -> dict:
+    """The diagnosis' JSON record: the final answer and every rule's own entry."""
+    d, conf = r.final, r.conf
+    used = d.baseline.calibration.mask
+    result = {"lab": str(lab.lab_path), "effects_tried": lab.names, **d.to_dict(),
+              "packing_base": int(lab.packing_base),
+              "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
+              "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
+              "library_level_runs": lab.library.level_runs,
+              "library_level_refit": lab.library.level_refit}
+    if r.runoff is not None:
+        result["dem_runoff"] = r.runoff
+        # the runoff's DEM runs told its runners apart: none is an alternative any more
+        ran = {run["candidate"] for run in r.runoff["runs"]}
+        result["alternatives"] = [a for a in result["alternatives"] if a not in ran]
+    if r.arbiter is not None:
+        result["dem_arbiter"] = r.arbiter
+    if r.detection is not None:
+        result["dem_detection"] = r.detection
+    if r.power is not None:
+        result["dem_check_power"] = r.power
+    if r.vetoed is not r.settled:  # what the emulators said (the arbiter's is its own entry)
+        result["dem_veto"] = {"emulated_verdict": r.emulated.verdict,
+                              "emulated_best": r.emulated.best, "p_before": conf.p_before,
+                              "level": CONFIRM_LEVEL, "power": r.power}
+    if r.cleared is not None:
+        result["dem_refined_clearance"] = r.cleared
+    if r.overrule is not None:
+        result["dem_overrule"] = r.overrule
+    if r.short is not None:
+        result["dem_shrink_bar"] = r.short
+    if r.refuted:
+        result["dem_refuted"] = {"emulated_best": r.vetoed.best, "gap_before": conf.gap_before,
+                                 "gap_after": conf.gap_after, "p_after": conf.p_after,
+                                 "at_range_bound": bool(r.saturated)}
+    if r.look is not None and r.look[2] is not None:
+        rule, name, ref = r.look
+        result["dem_second_look"] = {"rule": rule, "candidate": name,
+                                     "overturns": r.second is ref, **ref.to_dict()}
+    if conf is not None:
+        result["first_check"] = {"verdict": r.first_final.verdict, "best": r.first_final.best}
+    if d.verdict == "no_gap":  # the diagnosis the limits were measured on (only a decision
+        result["detection_limits"] = r.limits  # of the directed test replaces it, and not so)
+    if r.aimed_record is not None:
+        result["dem_directed"] = r.aimed_record
+    if conf is not None:
+        result["dem_confirmation"] = conf.to_dict()
+    if r.refined is not None:
+        result["dem_refined"] = r.refined.to_dict()
+    result["summary"] = summary_text(result)
+    return result
+
+
+def _write_report(out_dir, lab: _LabCheck, r: _Rulings, result: dict) -> None:
+    """The overlay, the report and the JSON record in ``out_dir`` (their paths in ``result``)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    set_aside = set_aside_answer(result, r.emulated, cleared=r.cleared, short=r.short,
+                                 arbiter=r.arbiter, detection=r.detection)
+    result["overlay_png"] = str(overlay_plot(out / "overlay.png", lab.curves, r.final, r.drawn,
+                                             lab.library, set_aside=set_aside,
+                                             refined=r.refined, detection=r.detection))
+    result["report_md"] = str(out / "report.md")
+    (out / "report.md").write_text(report_markdown(result, r.final))
+    (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))
+
+
 def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] | None = None,
                  confirm_runs: bool = True, seed: int = 0, out_dir=None,
                  store=None, fractures=None, use_fractures: bool = True,
                  dem_specimens: int | None = None,
                  features: Sequence[str] | None = None, refine_runs: bool = True,
-                 directed: str = "off", packing_base: int | None = None) -> dict:
+                 directed: str = "decide", packing_base: int | None = None) -> dict:
     """Diagnose one lab file with the library; optionally confirm by DEM (through the run
     ``store`` if given) on ``dem_specimens`` packings per model (None:
     :func:`cohesion_sa.gap.packings.confirm_seeds`, twice the lab's replicates, 6 to 24); write the
@@ -282,7 +606,8 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
     all), reported as ``dem_directed``, the verdict unchanged; "decide" -- as "report", and where
     the test sees a gap the candidate it points to is run at its calibrated point and decides
     (:func:`cohesion_sa.gap.directed_dem.directed_decision`: "explained" where its runs account for
-    the gap, else "unexplained"); "off" (the default) -- neither.
+    the gap, else "unexplained"; the default, as ``cohesion-sa diagnose`` and the blind checks
+    run it); "off" -- neither.
     """
     from .synth import read_lab, read_lab_curves
 
@@ -321,206 +646,19 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                          f"{MODEL_PACKINGS[1] - 1}: below are the emulators' training "
                          "packings, above the synthetic cases' specimens), or None for the "
                          "lab's own")
-    seeds = check_seeds(m, packing_base)
-    # an "unexplained" with a supported candidate: the best-ranked such candidate in the
-    # emulators' grey band (or, without one there, below it; with none supported at all, the
-    # top-ranked candidate) has its DEM runs go with the baseline's, and they decide
-    # (arbitrated_candidate, dem_settles)
-    grey = arbitrated_candidate(emulated) if confirm_runs else None
-    trial = (None if grey is None else
-             dataclasses.replace(emulated, verdict="explained", best=grey.name))
-    conf = (confirm(trial if trial is not None else emulated, library.config, seeds=seeds,
-                    model_sd=library.baseline.replicate_sd, seed=seed, store=store)
-            if confirm_runs else None)
-    refine_kw = {"model_sd": library.baseline.replicate_sd, "seed": seed, "store": store}
-    # an "explained" the emulators cannot tell from other closing candidates: their DEM runs
-    # decide which is named (dem_runoff); everything after judges the winner
-    runoff, runoff_refined = None, None
-    if conf is not None and trial is None:
-        emulated, conf, runoff = dem_runoff(emulated, conf, library.config, seed=seed,
-                                            store=store,
-                                            model_sd=library.baseline.replicate_sd,
-                                            library=library if refine_runs else None)
-        if runoff is not None:
-            # the winner's refinement, run in the runoff, is the one the later rules read
-            runoff_refined = runoff.pop("refinements", {}).get(runoff["winner"])
-    # ``first``: what the check's first runs alone decide; ``second``: the refinement whose
-    # fresh runs overturned a "no" of theirs (the second look, second_look_refutes)
-    arbiter, settled, first, second, look = None, emulated, emulated, None, None
-    detection = (dem_detection(emulated, conf, library, **refine_kw)
-                 if conf is not None and refine_runs and trial is None else None)
-    refined_seeds = None
-    if detection is not None and detection["detects"]:
-        settled = first = dem_detected(emulated)
-        # the refined baseline's runs decided that the gap stands: a shrink measured on them
-        # would start from runs kept because they missed, so refine() takes a third block
-        refined_seeds = refine_seeds(tuple(conf.seeds) + tuple(detection["seeds"]),
-                                     len(conf.seeds))
-        top = detection_candidate(settled)
-        if top is not None:
-            # no candidate supported: the top-ranked one's DEM runs are tried all the same
-            settled = first = dataclasses.replace(settled, verdict="explained", best=top.name)
-            detection["unsupported"] = True
-        if settled.best is not None:
-            # the candidate's DEM runs join the check (the baseline's come from the store, or
-            # are run again without one) and decide, as the arbiter's do (dem_settles)
-            conf = confirm(settled, library.config, seeds=seeds,
-                           model_sd=library.baseline.replicate_sd, seed=seed, store=store)
-            detection.update(candidate=settled.best, explains=dem_settles(
-                conf.gap_before, conf.gap_after, conf.p_after))
-            if not detection["explains"]:
-                first = dataclasses.replace(settled, verdict="unexplained", best=None)
-                look = ("detection", settled.best, refine(settled, conf, library,
-                                                          seeds=refined_seeds, **refine_kw))
-                if _settles(look[2]):
-                    second = look[2]
-                else:
-                    settled = first
-    drawn = conf
-    if trial is not None:
-        arbiter = {"candidate": grey.name, "emulated_p": grey.fit.p_value,
-                   "unsupported": not grey.supported, "evidence_p": grey.evidence_p,
-                   "gap_before": conf.gap_before, "gap_after": conf.gap_after,
-                   "p_after": conf.p_after, "level": CLOSE_LEVEL,
-                   "explains": dem_settles(conf.gap_before, conf.gap_after, conf.p_after)}
-        if arbiter["explains"]:
-            settled = first = trial
-        else:
-            # no second look where the veto takes the gap away whatever the candidate's runs
-            if refine_runs and dem_veto(trial, conf) is trial:
-                look = ("arbiter", grey.name, refine(trial, conf, library, **refine_kw))
-                if _settles(look[2]):
-                    settled, second = trial, look[2]
-            if second is None:
-                # the verdict stays "unexplained": no gap after to report, the runs drawn dashed
-                conf = dataclasses.replace(conf, extended_curves=None, gap_after=None,
-                                           p_after=float("nan"), extended_features=None)
-    def refined_of(dx: Diagnosis, seeds=None) -> Refinement | None:
-        if (runoff_refined is not None and seeds is None and dx.verdict == "explained"
-                and dx.best == runoff["winner"]):
-            return runoff_refined
-        return refine(dx, conf, library, seeds=seeds, **refine_kw)
-
-    power, vetoed, saturated, d = _veto_and_refute(settled, conf, library)
-    first_d = d if first is settled else _veto_and_refute(first, conf, library)[3]
-    if d is not vetoed and second is not None:
-        d = vetoed  # refined runs that settled the arbiter's or the detection's "no" fit the lab
-    elif d is not vetoed and refine_runs:
-        # refuted by the check's first runs: the refined runs decide (second_look_refutes)
-        look = ("refutation", vetoed.best, refined_of(vetoed, refined_seeds))
-        if look[2] is not None and not second_look_refutes(look[2]):
-            d, second = vetoed, look[2]
-    if second is not None and d.verdict != "explained":
-        second = None  # vetoed after the arbiter's or the detection's second look
-    refined = (second if second is not None else
-               refined_of(d, refined_seeds) if conf is not None and refine_runs else None)
-    refuted = d is not vetoed
-    cleared = refined_clearance(d, refined, detection, conf)
-    # the rules the named effect's DEM runs overruled (effect_runs_overrule): the veto, the
-    # refined clearance, or both
-    overrule = {"rules": [], "candidate": d.best}
-    if conf is not None and veto_overruled(settled, conf, power):
-        overrule.update(p_before=conf.p_before, level=CONFIRM_LEVEL, power=power)
-        overrule["rules"].append("veto")
-    if cleared is not None and cleared["overruled"]:
-        overrule.update(p_before_refined=cleared["p_before_refined"],
-                        gap_before_refined=cleared["gap_before_refined"],
-                        level_refined=cleared["level"])
-        overrule["rules"].append("refined clearance")
-        cleared = None
-    if overrule["rules"]:
-        overrule.update(rule=" and ".join(overrule["rules"]), gap_before=conf.gap_before,
-                        gap_after=conf.gap_after, p_after=conf.p_after, shrink=conf.shrink,
-                        bar=OVERRULE_SHRINK)
-    else:
-        overrule = None
-    if cleared is not None:
-        d = dataclasses.replace(d, verdict="no_gap", best=None)
-    # an effect whose DEM runs close less than SHRINK_BAR of the gap, first or refined, is no
-    # explanation of it (closes_enough)
-    short = None
-    refined_shrink = None if refined is None else refined.shrink
-    if (d.verdict == "explained" and conf is not None and conf.gap_after is not None
-            and not closes_enough(conf.shrink, refined_shrink)):
-        short = {"emulated_best": d.best, "shrink": conf.shrink,
-                 "shrink_refined": refined_shrink, "bar": SHRINK_BAR}
-        d = dataclasses.replace(d, best=None, verdict=refuted_verdict(d.baseline.fits,
-                                                                       conf.p_before))
-    # what a "no gap" rules out, measured once: the directed test's shares and the record's
-    limits = detection_limits(d, library, names) if d.verdict == "no_gap" else None
-    aimed = (directed_check(d, conf, library, names, store, limits=limits)
-             if directed != "off" and limits is not None else None)
-    aimed_record = None if aimed is None else aimed.to_dict()
-    if aimed is not None and len(aimed.seeds) > len(conf.seeds):
-        # what the check's packings alone would have said (session 30's test), for the record
-        from .directed import first_block
-
-        aimed_record["check_block"] = first_block(aimed, _judged_lab(d), len(conf.seeds))
-    if aimed is not None and aimed.seen and directed == "decide":
-        # the record's confirmation becomes the decision's runs; the one the verdict's rules
-        # read is kept with the decision (a rescoring re-reads the rules on it)
-        before = conf.to_dict()
-        d, conf, aimed_record["decision"] = directed_decision(d, conf, aimed, library,
-                                                              seed=seed, store=store)
-        aimed_record["decision"]["confirmation_before"] = before
-        drawn = conf
-    used = d.baseline.calibration.mask
-    result = {"lab": str(lab_path), "effects_tried": names, **d.to_dict(),
-              "packing_base": int(packing_base),
-              "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
-              "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
-              "library_level_runs": library.level_runs,
-              "library_level_refit": library.level_refit}
-    if runoff is not None:
-        result["dem_runoff"] = runoff
-        # the runoff's DEM runs told its runners apart: none is an alternative any more
-        ran = {r["candidate"] for r in runoff["runs"]}
-        result["alternatives"] = [a for a in result["alternatives"] if a not in ran]
-    if arbiter is not None:
-        result["dem_arbiter"] = arbiter
-    if detection is not None:
-        result["dem_detection"] = detection
-    if power is not None:
-        result["dem_check_power"] = power
-    if vetoed is not settled:  # what the emulators said (the arbiter's answer is its own entry)
-        result["dem_veto"] = {"emulated_verdict": emulated.verdict, "emulated_best": emulated.best,
-                              "p_before": conf.p_before, "level": CONFIRM_LEVEL,
-                              "power": power}
-    if cleared is not None:
-        result["dem_refined_clearance"] = cleared
-    if overrule is not None:
-        result["dem_overrule"] = overrule
-    if short is not None:
-        result["dem_shrink_bar"] = short
-    if refuted:
-        result["dem_refuted"] = {"emulated_best": vetoed.best, "gap_before": conf.gap_before,
-                                 "gap_after": conf.gap_after, "p_after": conf.p_after,
-                                 "at_range_bound": bool(saturated)}
-    if look is not None and look[2] is not None:
-        rule, name, ref = look
-        result["dem_second_look"] = {"rule": rule, "candidate": name,
-                                     "overturns": second is ref, **ref.to_dict()}
-    if conf is not None:
-        result["first_check"] = {"verdict": first_d.verdict, "best": first_d.best}
-    if d.verdict == "no_gap":  # the diagnosis the limits were measured on (only a decision
-        result["detection_limits"] = limits  # of the directed test replaces it, and not so)
-    if aimed_record is not None:
-        result["dem_directed"] = aimed_record
-
-    if conf is not None:
-        result["dem_confirmation"] = conf.to_dict()
-    if refined is not None:
-        result["dem_refined"] = refined.to_dict()
-    result["summary"] = summary_text(result)
+    lab = _LabCheck(lab_path=lab_path, curves=curves, library=library,
+                    names=names, packing_base=int(packing_base),
+                    seeds=check_seeds(m, packing_base), seed=seed, store=store,
+                    refine_runs=refine_runs, directed=directed)
+    r = _Rulings(emulated=emulated)
+    if confirm_runs:
+        _first_runs(lab, r)
+    # the rules in the order they act, each reading what the ones before it decided (without
+    # the DEM check's runs only the emulated answer's records are made)
+    for stage in (_runoff, _detection, _arbiter, _veto_refutation_second_look,
+                  _clearance_and_overrule, _shrink_bar, _directed):
+        stage(lab, r)
+    result = _record(lab, r)
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        set_aside = set_aside_answer(result, emulated, cleared=cleared, short=short,
-                                     arbiter=arbiter, detection=detection)
-        result["overlay_png"] = str(overlay_plot(out / "overlay.png", curves, d, drawn, library,
-                                                 set_aside=set_aside, refined=refined,
-                                                 detection=detection))
-        result["report_md"] = str(out / "report.md")
-        (out / "report.md").write_text(report_markdown(result, d))
-        (out / "diagnosis.json").write_text(json.dumps(result, indent=2, default=float))
+        _write_report(out_dir, lab, r, result)
     return result

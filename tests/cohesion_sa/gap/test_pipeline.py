@@ -134,6 +134,45 @@ def test_the_diagnose_command_runs_the_configuration_the_blind_checks_score(tmp_
     assert seen == []
 
 
+def test_the_python_api_runs_the_configuration_the_command_runs(monkeypatch, tmp_path):
+    """``build_library()`` levels a new library on the runs the command asks (shifted, not
+    refitted) and ``diagnose_lab()`` lets the directed test decide, as ``cohesion-sa diagnose``
+    and studies/blind_check.py do; ``level_runs=0`` builds the raw library."""
+    import importlib.util
+    import inspect
+    import sys
+    from pathlib import Path
+
+    import cohesion_sa.gap.level as level
+    import cohesion_sa.gap.library as library_mod
+    from cohesion_sa.cli.gap import diagnose as diagnose_command
+    from cohesion_sa.gap.pipeline import build_library
+
+    seen = []
+    monkeypatch.setattr(library_mod, "_train", lambda config, effect, *a: (
+        FamilyEmulator(effect), {"runs": 0}))
+
+    def levelled(lib, runs, **kw):
+        seen.append((runs, kw["refit"]))
+        return lib
+
+    monkeypatch.setattr(level, "level_library", levelled)
+    build_library("quick", ("residual",), store=tmp_path)
+    assert seen == [(level.LEVEL_RUNS, False)]
+    seen.clear()
+    build_library("quick", ("residual",), store=tmp_path, level_runs=0)
+    assert seen == []
+    command = inspect.signature(diagnose_command).parameters["directed"].default
+    assert inspect.signature(diagnose_lab).parameters["directed"].default == command == "decide"
+    root = Path(__file__).resolve().parents[3]
+    spec = importlib.util.spec_from_file_location("_blind_check_defaults",
+                                                  root / "studies" / "blind_check.py")
+    blind = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "_blind_check_defaults", blind)
+    spec.loader.exec_module(blind)
+    assert blind.parser().parse_args([]).directed == "decide"
+
+
 @pytest.mark.parametrize("runs", [5, 101, -1, 2.5, True])
 def test_build_library_refuses_a_level_run_count_outside_its_range(runs, tmp_path):
     from cohesion_sa.gap.pipeline import build_library
@@ -214,7 +253,7 @@ def test_dem_library_round_trip_and_confirmation(tmp_path):
     from cohesion_sa.gap.pipeline import build_library, confirm_seeds, lab_packing_base
     from cohesion_sa.gap.synth import read_lab_curves
 
-    lib = build_library("quick", ("compliance",), n_baseline=8, n_effect=8,
+    lib = build_library("quick", ("compliance",), n_baseline=8, n_effect=8, level_runs=0,
                         store=tmp_path / "store", backend="serial", progress=False)
     path = lib.save(tmp_path / "lib.joblib")
     again = EmulatorLibrary.load(path)
@@ -584,7 +623,7 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     monkeypatch.setattr(dem_check, "_dem_runs", runs)
     lib = EmulatorLibrary.load(library)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))  # 5 replicates
-    default = diagnose_lab(case, lib, confirm_runs=True)
+    default = diagnose_lab(case, lib, confirm_runs=True, directed="off")
     curves = read_lab_curves(case)
     b = pl.lab_packing_base(curves, 10)  # past the emulators' training packings 0..7
     assert set(seen) == {tuple(range(b, b + 10))} and default["packing_base"] == b
@@ -592,7 +631,7 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     p = {}
     for m in (3, 30):
         seen.clear()
-        r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m)
+        r = diagnose_lab(case, lib, confirm_runs=True, dem_specimens=m, directed="off")
         b = pl.lab_packing_base(curves, m)
         assert r["packing_base"] == b and 8 <= b <= 100 - pl.packing_window(m)
         want = tuple(range(b, b + m))
@@ -601,16 +640,18 @@ def test_diagnose_lab_sizes_the_dem_check_by_the_lab(tmp_path, library, monkeypa
     assert p[3] > default["dem_confirmation"]["p_before"] > p[30] > 0.1  # near the lab: no gap
     for bad in (1, 0, 2.5, True, 31):  # 31: three blocks of 31 do not fit the model's 92
         with pytest.raises(ValueError, match="dem_specimens"):
-            diagnose_lab(case, lib, confirm_runs=True, dem_specimens=bad)
+            diagnose_lab(case, lib, confirm_runs=True, directed="off", dem_specimens=bad)
     seen.clear()
-    r = diagnose_lab(case, lib, confirm_runs=True, packing_base=40)  # given: taken as it is
+    # given: taken as it is
+    r = diagnose_lab(case, lib, confirm_runs=True, directed="off", packing_base=40)
     assert set(seen) == {tuple(range(40, 50))} and r["packing_base"] == 40
     assert "DEM check (packings 40-49, 10 specimens)" in r["summary"]
-    r = diagnose_lab(case, lib, confirm_runs=True, packing_base=np.int64(70))  # the last fits
+    # the last that fits
+    r = diagnose_lab(case, lib, confirm_runs=True, directed="off", packing_base=np.int64(70))
     assert r["packing_base"] == 70 and type(r["packing_base"]) is int
     for bad in (7, 0, 71, 2.5, True, "9"):  # 71: its window of 30 would pass seed 99
         with pytest.raises(ValueError, match="packing_base"):
-            diagnose_lab(case, lib, confirm_runs=True, packing_base=bad)
+            diagnose_lab(case, lib, confirm_runs=True, directed="off", packing_base=bad)
 
 
 def test_a_labs_packings_are_a_window_of_the_model_pool_drawn_from_its_own_data():
@@ -967,7 +1008,7 @@ def test_the_arbiters_no_gets_a_second_look_unless_the_veto_takes_the_gap(
     if vetoed:
         monkeypatch.setattr(dem_rules, "vetoes", lambda *a, **k: True)
     case = write_curves(tmp_path / "case.csv", lab(7, c=0.25))
-    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True, directed="off")
     arb = result["dem_arbiter"]
     assert arb["candidate"] == "residual" and arb["explains"] is False
     assert arb["p_after"] < pl.CLOSE_LEVEL  # the first runs miss
@@ -1707,7 +1748,7 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
                            + 0.25 * (par["residual"].high - par["residual"].low)},
               "rounding": {"parameter": par["rounding"].name, "limit": None}}
     monkeypatch.setattr(pl, "detection_limits", lambda *a, **k: limits)
-    plain = diagnose_lab(case, lib, confirm_runs=True)
+    plain = diagnose_lab(case, lib, confirm_runs=True, directed="off")
     assert plain["verdict"] == "no_gap" and "dem_directed" not in plain
     assert not any(e is not None for e, _ in seen)
     seen.clear()
@@ -1856,8 +1897,13 @@ def _globals_read(fn) -> set:
 
 
 @pytest.mark.parametrize("module, caller, stubbed", [
-    ("pipeline", "diagnose_lab", ("confirm", "diagnose", "refine", "lab_packing_base",
-                                  "directed_check", "detection_limits")),
+    ("pipeline", "diagnose_lab", ("diagnose", "lab_packing_base")),
+    # diagnose_lab's stages
+    ("pipeline", "_LabCheck.confirm", ("confirm",)),
+    ("pipeline", "_refined", ("refine",)),
+    ("pipeline", "_detection", ("refine",)),
+    ("pipeline", "_arbiter", ("refine",)),
+    ("pipeline", "_directed", ("directed_check", "detection_limits")),
     ("pipeline", "_veto_and_refute", ("veto_power", "at_range_bound")),
     ("dem_check", "_dem_check", ("_dem_runs",)),
     ("dem_rules", "dem_veto", ("vetoes", "veto_power")),
@@ -1873,6 +1919,9 @@ def test_the_names_the_tests_stub_are_read_where_they_are_stubbed(module, caller
     import importlib
 
     mod = importlib.import_module(f"cohesion_sa.gap.{module}")
-    read = _globals_read(getattr(mod, caller))
+    fn = mod
+    for part in caller.split("."):
+        fn = getattr(fn, part)
+    read = _globals_read(fn)
     assert set(stubbed) <= read, sorted(set(stubbed) - read)
     assert all(hasattr(mod, n) for n in stubbed)
