@@ -42,7 +42,7 @@ def main(argv=None) -> dict:
     seeds = list(range(lo, hi + 1))
 
     from cohesion_sa.gap.features import FEATURES, feature_matrix
-    from cohesion_sa.gap.pipeline import _model
+    from cohesion_sa.gap.pipeline import effect_model as _model
 
     t0 = time.perf_counter()
     F = {}

@@ -18,7 +18,7 @@ from ..space import ParameterSpace
 from ..store import open_store
 from .diagnose import CandidateResult, Diagnosis, gap_size
 from .features import run_fracture_offset
-from .library import EmulatorLibrary, _model, _space
+from .library import EmulatorLibrary, effect_model, model_space
 from .packings import _not_training, confirm_seeds, refine_seeds
 from .refine import correction_of, refined_calibration
 
@@ -85,11 +85,11 @@ def _dem_runs(config, effect, params, seeds, store=None):
     """(curves, fracture offsets) of the model at ``params`` on each packing of ``seeds``:
     evaluated here, or with ``store`` through it (runs already there are reused, new ones
     kept), in this process."""
-    model = _model(config, effect)
+    model = effect_model(config, effect)
     if store is None:
         runs = [model.evaluate(params, s) for s in seeds]
         return [r.curve for r in runs], [run_fracture_offset(r.meta) for r in runs]
-    space = _space(effect)
+    space = model_space(effect)
     point = [float(params[n]) for n in space.names]
     design = designs.given(space, [point] * len(seeds))
     frame = run_design(model, design, store, point_seeds=list(seeds), backend="serial",

@@ -52,17 +52,23 @@ def calibration_space() -> ParameterSpace:
     return ParameterSpace(tuple(space[n] for n in CALIBRATED), fixed=fixed)
 
 
-def _model(config: str, effect: str | None):
+def effect_model(config: str, effect: str | None):
+    """The DEM tensile model of ``config`` with ``effect`` switched on (None: the baseline)."""
     from reference_dem.effects.model import EffectTensileModel
 
     return EffectTensileModel(config, effects=(effect,) if effect else ())
 
 
-def _space(effect: str | None) -> ParameterSpace:
+def model_space(effect: str | None) -> ParameterSpace:
+    """The parameters a model is calibrated in: :func:`calibration_space`, with ``effect``'s own
+    parameter after them (None: the baseline's)."""
     from reference_dem.effects.model import effect_space
 
     base = calibration_space()
     return effect_space(base, [effect]) if effect else base
+
+
+_model, _space = effect_model, model_space  # the names studies and older scripts import
 
 
 @dataclass
@@ -157,7 +163,7 @@ def design_runs(config, effect, design, seeds, store, run_opts):
     the runs that finished (failed runs stay in the store as failed and are left out here;
     offsets by :func:`cohesion_sa.gap.features.run_fracture_offset`, NaN where a run recorded
     none)."""
-    frame = run_design(_model(config, effect), design, store, point_seeds=list(seeds),
+    frame = run_design(effect_model(config, effect), design, store, point_seeds=list(seeds),
                        **run_opts)
     store = open_store(store)
     X, curves, fractures = [], [], []
@@ -180,7 +186,7 @@ def run_training(config, effect, n, store, seed, run_opts):
     """The DEM training runs of one model: the ``n`` points of :func:`training_design`, point
     i on packing ``TRAINING_SEEDS[i % len(TRAINING_SEEDS)]`` (:func:`design_runs`). Returns
     (space, X, curves, fracture offsets) of the runs that finished."""
-    space = _space(effect)
+    space = model_space(effect)
     design = training_design(space, n, seed + model_seed_offset(effect))
     seeds = [TRAINING_SEEDS[i % len(TRAINING_SEEDS)] for i in range(n)]
     return (space, *design_runs(config, effect, design, seeds, store, run_opts))
