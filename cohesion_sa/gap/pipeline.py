@@ -301,27 +301,27 @@ class _Rulings:
     trial: Diagnosis | None = None  # the emulated answer with the arbiter's candidate named
     conf: Confirmation | None = None
     drawn: Confirmation | None = None
-    runoff: dict | None = None
-    runoff_refined: Refinement | None = None
-    detection: dict | None = None
-    refined_seeds: tuple | None = None
-    arbiter: dict | None = None
+    runoff: dict | None = None  # the runoff's record (dem_runoff)
+    runoff_refined: Refinement | None = None  # its winner's refinement
+    detection: dict | None = None  # the detection's record (dem_detection)
+    refined_seeds: tuple | None = None  # after a detection: the third block of packings
+    arbiter: dict | None = None  # the arbiter's record
     settled: Diagnosis | None = None
     first: Diagnosis | None = None
     second: Refinement | None = None
     look: tuple | None = None
-    power: float | None = None
-    vetoed: Diagnosis | None = None
-    saturated: bool = False
+    power: float | None = None  # the check's power to see the emulated gap (veto_power)
+    vetoed: Diagnosis | None = None  # the answer after the veto
+    saturated: bool = False  # its candidate calibrated at an end of its range
     final: Diagnosis | None = None
-    first_final: Diagnosis | None = None
-    refined: Refinement | None = None
+    first_final: Diagnosis | None = None  # ``first`` after the veto and the refutation
+    refined: Refinement | None = None  # the final answer's refinement
     refuted: bool = False
-    cleared: dict | None = None
-    overrule: dict | None = None
-    short: dict | None = None
-    limits: dict | None = None
-    aimed_record: dict | None = None
+    cleared: dict | None = None  # the refined clearance's record
+    overrule: dict | None = None  # the rules the named effect's runs overruled
+    short: dict | None = None  # the shrink bar's record
+    limits: dict | None = None  # a "no gap"'s detection limits
+    aimed_record: dict | None = None  # the directed test's record
 
 
 def _first_runs(lab: _LabCheck, r: _Rulings) -> None:
