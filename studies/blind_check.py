@@ -320,11 +320,16 @@ def _diagnose(spec, out_dir, library_path, variant, effects, use_fractures=True,
         from cohesion_sa.gap.synth import read_lab_curves
 
         stored = json.loads(done.read_text())
-        if checked_as_now(stored, read_lab_curves(lab_path)):
+        # a diagnosis since session 40 records its directed mode; one of another mode is made
+        # again, so that a resumed set does not mix them
+        asked = stored.get("directed", directed) == directed
+        if asked and checked_as_now(stored, read_lab_curves(lab_path)):
             return stored
-        print(f"{out.name}: its DEM check ran on packings "
-              f"{stored['dem_confirmation']['seeds']}, not the current rule's: diagnosed again",
-              file=sys.stderr)
+        print(f"{out.name}: " + (
+            f"its DEM check ran on packings {stored['dem_confirmation']['seeds']}, not the "
+            "current rule's" if asked else
+            f"diagnosed with --directed {stored['directed']}, not {directed}")
+            + ": diagnosed again", file=sys.stderr)
     lib = EmulatorLibrary.load(library_path)
     t0 = time.perf_counter()
     # confirmation runs through the library's store: the full and the removed diagnosis of a

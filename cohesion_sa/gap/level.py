@@ -27,8 +27,8 @@ ductility at its floor on nine tenths of the level runs), whose transition's res
 mean (+0.07), the emulator's own sd there (0.15 - 0.34) is what the calibration weighs it by,
 three times that shift and more. ``cohesion-sa diagnose`` builds a new library with it
 (:data:`LEVEL_RUNS` runs a model; session 37, after the blind sets 2091-2094 run both ways);
-``build_library(level_runs=...)`` and :func:`level_library` ask for it from Python, whose
-default is the bare library. A levelled
+``build_library()`` too since session 40 (``level_runs=0`` builds the bare library), and
+:func:`level_library` levels an existing one. A levelled
 library declares the baseline's emulated gap at :data:`cohesion_sa.gap.diagnose.
 LEVELLED_GAP_LEVEL` (5 %) rather than 1 %: at its nominal size the test flags at 5 % about as
 many effect-free labs as the raw one did at 1 % (:attr:`cohesion_sa.gap.pipeline.

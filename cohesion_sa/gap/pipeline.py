@@ -277,9 +277,9 @@ class _LabCheck:
     def refine_kw(self) -> dict:
         return {"model_sd": self.model_sd, "seed": self.seed, "store": self.store}
 
-    def confirm(self, dx: Diagnosis) -> Confirmation:
-        """The DEM check of ``dx`` (the baseline's and its best candidate's runs) on the lab's
-        check packings."""
+    def dem_check(self, dx: Diagnosis) -> Confirmation:
+        """The DEM check of ``dx`` (:func:`cohesion_sa.gap.dem_check.confirm`: the baseline's and
+        its best candidate's runs) on the lab's check packings."""
         return confirm(dx, self.library.config, seeds=self.seeds, model_sd=self.model_sd,
                        seed=self.seed, store=self.store)
 
@@ -314,8 +314,9 @@ class _Rulings:
     vetoed: Diagnosis | None = None  # the answer after the veto
     saturated: bool = False  # its candidate calibrated at an end of its range
     final: Diagnosis | None = None
-    first_final: Diagnosis | None = None  # ``first`` after the veto and the refutation
-    refined: Refinement | None = None  # the final answer's refinement
+    first_check: Diagnosis | None = None  # ``first`` after the veto and the refutation
+    refined: Refinement | None = None  # the refinement of the answer after the veto, the
+    # refutation and the second looks (the clearance and the shrink bar read it)
     refuted: bool = False
     cleared: dict | None = None  # the refined clearance's record
     overrule: dict | None = None  # the rules the named effect's runs overruled
@@ -332,7 +333,7 @@ def _first_runs(lab: _LabCheck, r: _Rulings) -> None:
     r.grey = arbitrated_candidate(r.emulated)
     if r.grey is not None:
         r.trial = dataclasses.replace(r.emulated, verdict="explained", best=r.grey.name)
-    r.conf = lab.confirm(r.trial if r.trial is not None else r.emulated)
+    r.conf = lab.dem_check(r.trial if r.trial is not None else r.emulated)
 
 
 def _runoff(lab: _LabCheck, r: _Rulings) -> None:
@@ -345,7 +346,6 @@ def _runoff(lab: _LabCheck, r: _Rulings) -> None:
             model_sd=lab.model_sd, library=lab.library if lab.refine_runs else None)
         if r.runoff is not None:
             r.runoff_refined = r.runoff.pop("refinements", {}).get(r.runoff["winner"])
-    r.settled = r.first = r.emulated
 
 
 def _detection(lab: _LabCheck, r: _Rulings) -> None:
@@ -370,7 +370,7 @@ def _detection(lab: _LabCheck, r: _Rulings) -> None:
     if r.settled.best is None:
         return
     # the baseline's runs come from the store, or are run again without one
-    r.conf = lab.confirm(r.settled)
+    r.conf = lab.dem_check(r.settled)
     det.update(candidate=r.settled.best,
                explains=dem_settles(r.conf.gap_before, r.conf.gap_after, r.conf.p_after))
     if det["explains"]:
@@ -389,7 +389,6 @@ def _arbiter(lab: _LabCheck, r: _Rulings) -> None:
     (:func:`cohesion_sa.gap.dem_rules.dem_settles`), with a second look where they say no and
     the veto would not take the gap away whatever they showed; where the answer stays
     "unexplained" the record has no gap after (the overlay draws the runs dashed)."""
-    r.drawn = r.conf  # the overlay draws the runs as they ran
     if r.trial is None:
         return
     conf, grey = r.conf, r.grey
@@ -410,7 +409,8 @@ def _arbiter(lab: _LabCheck, r: _Rulings) -> None:
                                      p_after=float("nan"), extended_features=None)
 
 
-def _refined(lab: _LabCheck, r: _Rulings, dx: Diagnosis, seeds=None) -> Refinement | None:
+def _refinement_of(lab: _LabCheck, r: _Rulings, dx: Diagnosis,
+                   seeds=None) -> Refinement | None:
     """``dx``'s refinement (:func:`cohesion_sa.gap.dem_check.refine`): the runoff's, where it
     ran one for the same winner on the default packings."""
     if (r.runoff_refined is not None and seeds is None and dx.verdict == "explained"
@@ -426,18 +426,18 @@ def _veto_refutation_second_look(lab: _LabCheck, r: _Rulings) -> None:
     :func:`cohesion_sa.gap.dem_rules.second_look_refutes`), and refined runs that settled the
     arbiter's or the detection's "no" stand against it. Then the answer's refinement."""
     r.power, r.vetoed, r.saturated, d = _veto_and_refute(r.settled, r.conf, lab.library)
-    r.first_final = (d if r.first is r.settled
+    r.first_check = (d if r.first is r.settled
                      else _veto_and_refute(r.first, r.conf, lab.library)[3])
     if d is not r.vetoed and r.second is not None:
         d = r.vetoed
     elif d is not r.vetoed and lab.refine_runs:
-        r.look = ("refutation", r.vetoed.best, _refined(lab, r, r.vetoed, r.refined_seeds))
+        r.look = ("refutation", r.vetoed.best, _refinement_of(lab, r, r.vetoed, r.refined_seeds))
         if r.look[2] is not None and not second_look_refutes(r.look[2]):
             d, r.second = r.vetoed, r.look[2]
     if r.second is not None and d.verdict != "explained":
         r.second = None  # vetoed after the arbiter's or the detection's second look
     r.refined = (r.second if r.second is not None else
-                 _refined(lab, r, d, r.refined_seeds)
+                 _refinement_of(lab, r, d, r.refined_seeds)
                  if r.conf is not None and lab.refine_runs else None)
     r.refuted = d is not r.vetoed
     r.final = d
@@ -483,12 +483,13 @@ def _shrink_bar(lab: _LabCheck, r: _Rulings) -> None:
 
 
 def _directed(lab: _LabCheck, r: _Rulings) -> None:
-    """What a "no gap" rules out, measured once (:func:`cohesion_sa.gap.directed_dem.
-    detection_limits`): the directed test's shares and the record's; with ``directed`` the DEM
-    test aimed at each candidate (:func:`cohesion_sa.gap.directed_dem.directed_check`), and with
-    "decide" the candidate it points to decides (:func:`cohesion_sa.gap.directed_dem.
-    directed_decision`; the record's confirmation becomes the decision's runs, the one the
-    verdict's rules read kept with the decision, which a rescoring re-reads the rules on)."""
+    """What a "no gap" rules out, measured once
+    (:func:`cohesion_sa.gap.directed_dem.detection_limits`): the directed test's shares and the
+    record's; with ``directed`` "report" or "decide" the DEM test aimed at each candidate
+    (:func:`cohesion_sa.gap.directed_dem.directed_check`), and with "decide" the candidate it
+    points to decides (:func:`cohesion_sa.gap.directed_dem.directed_decision`; the record's
+    confirmation becomes the decision's runs, the one the verdict's rules read kept with the
+    decision, which a rescoring re-reads the rules on)."""
     d = r.final
     r.limits = detection_limits(d, lab.library, lab.names) if d.verdict == "no_gap" else None
     if lab.directed == "off" or r.limits is None:
@@ -519,7 +520,7 @@ def _record(lab: _LabCheck, r: _Rulings) -> dict:
               "features_used": [f for f, m in zip(FEATURES, used, strict=True) if m],
               "fractures_used": bool(used[FEATURES.index(FRACTURE)]),
               "library_level_runs": lab.library.level_runs,
-              "library_level_refit": lab.library.level_refit}
+              "library_level_refit": lab.library.level_refit, "directed": lab.directed}
     if r.runoff is not None:
         result["dem_runoff"] = r.runoff
         # the runoff's DEM runs told its runners apart: none is an alternative any more
@@ -550,7 +551,7 @@ def _record(lab: _LabCheck, r: _Rulings) -> dict:
         result["dem_second_look"] = {"rule": rule, "candidate": name,
                                      "overturns": r.second is ref, **ref.to_dict()}
     if conf is not None:
-        result["first_check"] = {"verdict": r.first_final.verdict, "best": r.first_final.best}
+        result["first_check"] = {"verdict": r.first_check.verdict, "best": r.first_check.best}
     if d.verdict == "no_gap":  # the diagnosis the limits were measured on (only a decision
         result["detection_limits"] = r.limits  # of the directed test replaces it, and not so)
     if r.aimed_record is not None:
@@ -654,13 +655,17 @@ def diagnose_lab(lab_path, library: EmulatorLibrary, *, effects: Sequence[str] |
                     names=names, packing_base=int(packing_base),
                     seeds=check_seeds(m, packing_base), seed=seed, store=store,
                     refine_runs=refine_runs, directed=directed)
+    # the DEM rules in the order they act, each reading what the ones before it decided
+    # (without the DEM check's runs only the emulated answer's records are made)
     r = _Rulings(emulated=emulated)
     if confirm_runs:
         _first_runs(lab, r)
-    # the rules in the order they act, each reading what the ones before it decided (without
-    # the DEM check's runs only the emulated answer's records are made)
-    for stage in (_runoff, _detection, _arbiter, _veto_refutation_second_look,
-                  _clearance_and_overrule, _shrink_bar, _directed):
+    _runoff(lab, r)
+    r.settled = r.first = r.emulated  # the emulators' answer (a runoff's winner named)
+    _detection(lab, r)
+    r.drawn = r.conf  # the overlay draws the check's runs as they ran
+    for stage in (_arbiter, _veto_refutation_second_look, _clearance_and_overrule,
+                  _shrink_bar, _directed):
         stage(lab, r)
     result = _record(lab, r)
     if out_dir is not None:

@@ -22,7 +22,8 @@ if __name__ == "__main__":
         lib = joblib.load(path)["library"]
     else:
         lib = build_library(
-            "quick", DEFAULT_CANDIDATES, store=Path("runs/gap_library"), workers=1, progress=False
+            "quick", DEFAULT_CANDIDATES, store=Path("runs/gap_library"), workers=1, progress=False,
+            level_runs=0,  # the raw library session 27 scanned
         )
         lib.save(path)
     done = {

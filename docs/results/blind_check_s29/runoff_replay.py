@@ -45,7 +45,8 @@ if __name__ == "__main__":
             case = name.split("_")[0]
             new = diagnose_lab(old["lab"], lib, effects=old["effects_tried"], confirm_runs=True,
                                store=lib_path.parent,
-                               use_fractures=bool(old.get("fractures_used", False)))
+                               use_fractures=bool(old.get("fractures_used", False)),
+                               directed="off")  # as session 29 ran it
             run = new.get("dem_runoff") or {}
             print(json.dumps({
                 "set": d0.rstrip("/").split("/")[-1], "diag": name,

@@ -428,6 +428,41 @@ def test_rescoring_keeps_a_gap_only_the_dem_saw_and_drops_a_refinement_not_its_o
                       )["shrink_refined"] == 0.875
 
 
+def test_a_resumed_check_redoes_a_diagnosis_made_with_another_directed_mode(tmp_path,
+                                                                             monkeypatch):
+    """A stored diagnosis records its ``directed`` mode (session 40, when blind_check's default
+    became "decide"): a resumed set keeps it only where the mode asked is the same, so that
+    no set mixes them; one from before the field keeps its packings' check alone."""
+    import json
+
+    import cohesion_sa.gap.pipeline as pl
+    from reference_dem.tensile.curves import write_curves
+
+    calls = []
+    monkeypatch.setattr(pl.EmulatorLibrary, "load", staticmethod(lambda path: "lib"))
+    monkeypatch.setattr(pl, "diagnose_lab", lambda lab, lib, **kw: calls.append(
+        kw["directed"]) or {"verdict": "no_gap", "directed": kw["directed"]})
+    u = np.linspace(0, 1, 20)
+    (tmp_path / "cases").mkdir()
+    write_curves(tmp_path / "cases" / "case000.csv",
+                 {f"r{i}": np.column_stack([u, u * (1 + 0.01 * i)]) for i in range(3)})
+    done = tmp_path / "diagnoses" / "case000_full"
+    done.mkdir(parents=True)
+    spec = {"name": "case000"}
+
+    def stored(record):
+        (done / "diagnosis.json").write_text(json.dumps(record))
+        return blind._diagnose(spec, tmp_path, tmp_path / "lib.joblib", "full", None,
+                               directed="decide")
+
+    assert stored({"replicates": 3, "verdict": "no_gap", "directed": "decide"})["verdict"] \
+        == "no_gap" and calls == []
+    assert stored({"replicates": 3, "verdict": "unexplained"})["verdict"] == "unexplained"
+    assert calls == []  # made before the mode was recorded: kept, as before
+    assert stored({"replicates": 3, "verdict": "unexplained", "directed": "off"})[
+        "directed"] == "decide" and calls == ["decide"]
+
+
 def test_a_resumed_check_redoes_a_diagnosis_whose_dem_check_ran_on_other_packings():
     """Up to session 14 the DEM check ran on seeds 0 .. m - 1 (among them the emulators'
     training packings 0..7), up to session 32 on 8 .. for every lab; a resumed set keeps a

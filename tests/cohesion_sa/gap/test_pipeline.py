@@ -1256,7 +1256,8 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
 
     monkeypatch.setattr(dem_check, "_dem_runs", runs)
     case = write_curves(tmp_path / "case.csv", lab(0))
-    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          directed="off")
     det = result["dem_detection"]
     assert det["p_before"] < pl.DEM_GAP_LEVEL and det["seeds"] == list(range(B + 10, B + 20))
     assert det["detects"] is detects and (det["p_refined"] < pl.DEM_GAP_LEVEL) is detects
@@ -1271,7 +1272,7 @@ def test_a_gap_only_the_dem_sees_stands_if_its_refined_runs_miss_too(tmp_path, l
     else:
         assert result["verdict"] == "no_gap" and "the emulators' calibration error" in line
     plain = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
-                         refine_runs=False)
+                         refine_runs=False, directed="off")
     assert plain["verdict"] == "no_gap" and "dem_detection" not in plain
 
 
@@ -1312,7 +1313,8 @@ def test_a_dem_detected_gap_is_explained_only_if_its_candidates_dem_runs_fit(
     monkeypatch.setattr(pl, "diagnose", diagnose)
     monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(0))
-    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          directed="off")
     det = result["dem_detection"]
     top = result["candidates"][0]["name"]
     assert det["detects"] and det["candidate"] == top and det["explains"] is explains
@@ -1371,7 +1373,8 @@ def test_a_dem_detected_gap_without_a_supported_candidate_tries_the_top_ranked_o
     seen = []
     monkeypatch.setattr(dem_check, "_dem_runs", stub_dem(seen, force))
     case = write_curves(tmp_path / "case.csv", lab(0))
-    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True)
+    result = diagnose_lab(case, EmulatorLibrary.load(library), confirm_runs=True,
+                          directed="off")
     det = result["dem_detection"]
     top = result["candidates"][0]["name"]
     assert det["detects"] and not any(c["supported"] for c in result["candidates"])
@@ -1899,8 +1902,8 @@ def _globals_read(fn) -> set:
 @pytest.mark.parametrize("module, caller, stubbed", [
     ("pipeline", "diagnose_lab", ("diagnose", "lab_packing_base")),
     # diagnose_lab's stages
-    ("pipeline", "_LabCheck.confirm", ("confirm",)),
-    ("pipeline", "_refined", ("refine",)),
+    ("pipeline", "_LabCheck.dem_check", ("confirm",)),
+    ("pipeline", "_refinement_of", ("refine",)),
     ("pipeline", "_detection", ("refine",)),
     ("pipeline", "_arbiter", ("refine",)),
     ("pipeline", "_directed", ("directed_check", "detection_limits")),
