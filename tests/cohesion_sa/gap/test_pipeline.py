@@ -1795,11 +1795,13 @@ def test_a_no_gap_lab_gets_the_directed_test_reported_beside_its_verdict(tmp_pat
     assert aimed["seen"] is False and aimed["pointed"] is None
     assert all(abs(z) < aimed["thresholds"][c] for c, z in aimed["z"].items() if np.isfinite(z))
     assert result["summary"].splitlines()[-1].startswith("DEM test aimed at each candidate")
-    keep = {k: v for k, v in result.items() if k not in ("dem_directed", "summary", "seconds")}
+    assert (result["directed"], plain["directed"]) == ("report", "off")
+    keep = {k: v for k, v in result.items()
+            if k not in ("dem_directed", "summary", "seconds", "directed")}
     # compared as JSON text (a record's NaN is unequal to itself as a float)
     assert (json.dumps(keep, sort_keys=True, default=float) == json.dumps(
-        {k: v for k, v in plain.items() if k not in ("summary", "seconds")}, sort_keys=True,
-        default=float))
+        {k: v for k, v in plain.items() if k not in ("summary", "seconds", "directed")},
+        sort_keys=True, default=float))
 
 
 def test_the_directed_tests_packings_follow_the_checks():
