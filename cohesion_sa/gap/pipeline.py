@@ -511,6 +511,12 @@ def _directed(lab: _LabCheck, r: _Rulings) -> None:
         r.drawn = r.conf
 
 
+def _put_records(result: dict, **records) -> None:
+    """Each rule's record into ``result`` under its key, in the order given, where the rule
+    made one (not None)."""
+    result.update({k: v for k, v in records.items() if v is not None})
+
+
 def _record(lab: _LabCheck, r: _Rulings) -> dict:
     """The diagnosis' JSON record: the final answer and every rule's own entry."""
     d, conf = r.final, r.conf
@@ -526,22 +532,14 @@ def _record(lab: _LabCheck, r: _Rulings) -> dict:
         # the runoff's DEM runs told its runners apart: none is an alternative any more
         ran = {run["candidate"] for run in r.runoff["runs"]}
         result["alternatives"] = [a for a in result["alternatives"] if a not in ran]
-    if r.arbiter is not None:
-        result["dem_arbiter"] = r.arbiter
-    if r.detection is not None:
-        result["dem_detection"] = r.detection
-    if r.power is not None:
-        result["dem_check_power"] = r.power
+    _put_records(result, dem_arbiter=r.arbiter, dem_detection=r.detection,
+                 dem_check_power=r.power)
     if r.vetoed is not r.settled:  # what the emulators said (the arbiter's is its own entry)
         result["dem_veto"] = {"emulated_verdict": r.emulated.verdict,
                               "emulated_best": r.emulated.best, "p_before": conf.p_before,
                               "level": CONFIRM_LEVEL, "power": r.power}
-    if r.cleared is not None:
-        result["dem_refined_clearance"] = r.cleared
-    if r.overrule is not None:
-        result["dem_overrule"] = r.overrule
-    if r.short is not None:
-        result["dem_shrink_bar"] = r.short
+    _put_records(result, dem_refined_clearance=r.cleared, dem_overrule=r.overrule,
+                 dem_shrink_bar=r.short)
     if r.refuted:
         result["dem_refuted"] = {"emulated_best": r.vetoed.best, "gap_before": conf.gap_before,
                                  "gap_after": conf.gap_after, "p_after": conf.p_after,
